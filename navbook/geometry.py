@@ -1,0 +1,272 @@
+"""Spatial relationships in 2-D (Smith, Self & Cheeseman) and angle helpers.
+
+A pose (or transform) is ``x = (x, y, theta)`` in metres and radians, stored as a
+1-D array of shape ``(3,)``. Every function also accepts a stack of poses of shape
+``(..., 3)`` and then returns the matching stack, so that whole trajectories can be
+processed without a Python loop.
+
+The functions reproduce the CAS toolbox's ``lib`` folder exactly (see
+``spec/ALGORITHMS.md`` section 1): in particular, the orientation returned by
+:func:`compound` and :func:`icompound` is folded *once* into ``[0, 2*pi)``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "compound",
+    "icompound",
+    "j1comp",
+    "j2comp",
+    "jinv",
+    "diffangleunwrap",
+    "setangletorange",
+    "wrap_angle",
+    "fold_once",
+]
+
+TWO_PI = 2.0 * np.pi
+
+
+def _as_poses(x: ArrayLike, name: str) -> NDArray[np.float64]:
+    """Return ``x`` as a float array of shape ``(..., 3)``, or raise ``ValueError``."""
+    a = np.asarray(x, dtype=float)
+    if a.ndim == 0 or a.shape[-1] != 3:
+        raise ValueError(
+            f"{name} must be a pose of shape (3,) or a stack of shape (..., 3), "
+            f"got shape {a.shape}"
+        )
+    if np.isnan(a).any():
+        raise ValueError(f"{name} contains NaN: {a!r}")
+    return a
+
+
+def _as_angles(a: ArrayLike, name: str) -> NDArray[np.float64]:
+    arr = np.asarray(a, dtype=float)
+    if np.isnan(arr).any():
+        raise ValueError(f"{name} contains NaN")
+    return arr
+
+
+def fold_once(theta: ArrayLike) -> NDArray[np.float64] | float:
+    """Fold an angle into ``[0, 2*pi)`` by adding or subtracting ``2*pi`` at most once.
+
+    This is how the original toolbox normalises the orientation in ``compound``,
+    ``icompound`` and ``robotdd/predict``: the input is assumed to lie within
+    ``[-2*pi, 4*pi)``, which holds whenever two angles in ``[0, 2*pi)`` are added.
+
+    Parameters
+    ----------
+    theta : float or array_like
+        Angle(s) in radians.
+
+    Returns
+    -------
+    float or ndarray
+        The folded angle(s), same shape as ``theta``.
+    """
+    t = np.asarray(theta, dtype=float)
+    out = np.where(t >= TWO_PI, t - TWO_PI, np.where(t < 0.0, t + TWO_PI, t))
+    return out if out.ndim else float(out)
+
+
+def compound(xij: ArrayLike, xjk: ArrayLike) -> NDArray[np.float64]:
+    """Compound two transforms arranged head to tail: ``x_ik = x_ij ⊕ x_jk``.
+
+    Toolbox name: ``compound``.
+
+    Parameters
+    ----------
+    xij, xjk : array_like, shape (3,) or (..., 3)
+        Poses ``(x, y, theta)`` in [m, m, rad]; stacks broadcast against each other.
+
+    Returns
+    -------
+    ndarray, shape (3,) or (..., 3)
+        ``x_ik``, with the orientation folded once into ``[0, 2*pi)``.
+
+    Examples
+    --------
+    >>> compound([1.0, 0.0, np.pi / 2], [1.0, 0.0, 0.0]).round(12)
+    array([1.        , 1.        , 1.57079633])
+    """
+    a = _as_poses(xij, "xij")
+    b = _as_poses(xjk, "xjk")
+    c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
+    x = b[..., 0] * c - b[..., 1] * s + a[..., 0]
+    y = b[..., 0] * s + b[..., 1] * c + a[..., 1]
+    t = fold_once(a[..., 2] + b[..., 2])
+    return np.stack(np.broadcast_arrays(x, y, t), axis=-1)
+
+
+def icompound(xij: ArrayLike) -> NDArray[np.float64]:
+    """Inverse transform ``x_ji = ⊖x_ij``.
+
+    Toolbox name: ``icompound``.
+
+    Parameters
+    ----------
+    xij : array_like, shape (3,) or (..., 3)
+        Pose ``(x, y, theta)`` in [m, m, rad].
+
+    Returns
+    -------
+    ndarray, shape (3,) or (..., 3)
+        ``x_ji``, with the orientation folded once into ``[0, 2*pi)``, so that
+        ``compound(x, icompound(x))`` is the zero pose (up to the fold of theta).
+    """
+    a = _as_poses(xij, "xij")
+    c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
+    x = -a[..., 0] * c - a[..., 1] * s
+    y = a[..., 0] * s - a[..., 1] * c
+    t = fold_once(-a[..., 2])
+    return np.stack(np.broadcast_arrays(x, y, t), axis=-1)
+
+
+def j1comp(xij: ArrayLike, xjk: ArrayLike) -> NDArray[np.float64]:
+    """Jacobian of ``xij ⊕ xjk`` with respect to ``xij``.
+
+    Toolbox name: ``j1comp``.
+
+    Parameters
+    ----------
+    xij, xjk : array_like, shape (3,) or (..., 3)
+
+    Returns
+    -------
+    ndarray, shape (3, 3) or (..., 3, 3)
+    """
+    a = _as_poses(xij, "xij")
+    b = _as_poses(xjk, "xjk")
+    a, b = np.broadcast_arrays(a, b)
+    c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
+    J = np.zeros(a.shape[:-1] + (3, 3))
+    J[..., 0, 0] = 1.0
+    J[..., 1, 1] = 1.0
+    J[..., 2, 2] = 1.0
+    J[..., 0, 2] = -b[..., 0] * s - b[..., 1] * c
+    J[..., 1, 2] = b[..., 0] * c - b[..., 1] * s
+    return J
+
+
+def j2comp(xij: ArrayLike) -> NDArray[np.float64]:
+    """Jacobian of ``xij ⊕ xjk`` with respect to ``xjk``.
+
+    Toolbox name: ``j2comp``. It depends on ``xij`` only: a rotation by
+    ``theta_ij`` in the upper-left 2x2 block and 1 at (3, 3).
+
+    Parameters
+    ----------
+    xij : array_like, shape (3,) or (..., 3)
+
+    Returns
+    -------
+    ndarray, shape (3, 3) or (..., 3, 3)
+    """
+    a = _as_poses(xij, "xij")
+    c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
+    J = np.zeros(a.shape[:-1] + (3, 3))
+    J[..., 0, 0] = c
+    J[..., 0, 1] = -s
+    J[..., 1, 0] = s
+    J[..., 1, 1] = c
+    J[..., 2, 2] = 1.0
+    return J
+
+
+def jinv(xij: ArrayLike) -> NDArray[np.float64]:
+    """Jacobian of the inverse transform ``⊖xij`` with respect to ``xij``.
+
+    Toolbox name: ``jinv``.
+
+    Parameters
+    ----------
+    xij : array_like, shape (3,) or (..., 3)
+
+    Returns
+    -------
+    ndarray, shape (3, 3) or (..., 3, 3)
+    """
+    a = _as_poses(xij, "xij")
+    x, y = a[..., 0], a[..., 1]
+    c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
+    J = np.zeros(a.shape[:-1] + (3, 3))
+    J[..., 0, 0] = -c
+    J[..., 0, 1] = -s
+    J[..., 0, 2] = x * s - y * c
+    J[..., 1, 0] = s
+    J[..., 1, 1] = -c
+    J[..., 1, 2] = x * c + y * s
+    J[..., 2, 2] = -1.0
+    return J
+
+
+def setangletorange(a: ArrayLike, m: float = 0.0) -> NDArray[np.float64] | float:
+    """Put angle(s) into the interval ``[m, m + 2*pi)``.
+
+    Toolbox name: ``setangletorange``. ``inf`` in gives ``inf`` out.
+
+    Parameters
+    ----------
+    a : float or array_like
+        Angle(s) in radians.
+    m : float, optional
+        Lower bound of the interval in radians (default 0).
+
+    Returns
+    -------
+    float or ndarray
+        Same shape as ``a``.
+    """
+    arr = _as_angles(a, "a")
+    with np.errstate(invalid="ignore"):
+        out = m + np.mod(arr - m, TWO_PI)
+    # np.mod can round a tiny negative offset up to exactly 2*pi.
+    out = np.where(out >= m + TWO_PI, out - TWO_PI, out)
+    out = np.where(np.isinf(arr), arr, out)
+    return out if out.ndim else float(out)
+
+
+def wrap_angle(a: ArrayLike) -> NDArray[np.float64] | float:
+    """Wrap angle(s) into ``[-pi, pi)``, the usual symmetric range.
+
+    Not in the original toolbox; equivalent to ``setangletorange(a, -pi)``.
+    """
+    return setangletorange(a, -np.pi)
+
+
+def diffangleunwrap(a1: ArrayLike, a2: ArrayLike) -> NDArray[np.float64] | float:
+    """Smallest signed difference ``a1 - a2`` of two angles, in ``[-pi, pi]``.
+
+    Toolbox name: ``diffangleunwrap``. Both angles are first put into ``[0, 2*pi)``;
+    the difference is then unwrapped by one multiple of ``2*pi``. If either angle is
+    infinite, ``inf`` is returned.
+
+    Parameters
+    ----------
+    a1, a2 : float or array_like
+        Angles in radians; they broadcast against each other.
+
+    Returns
+    -------
+    float or ndarray
+
+    Examples
+    --------
+    The manual's example: 107.5391 deg minus -115.9741 deg is -136.4867 deg.
+
+    >>> round(float(np.degrees(diffangleunwrap(np.radians(107.5391),
+    ...                                        np.radians(-115.9741)))), 4)
+    -136.4868
+    """
+    x1 = _as_angles(a1, "a1")
+    x2 = _as_angles(a2, "a2")
+    w1 = setangletorange(x1, 0.0)
+    w2 = setangletorange(x2, 0.0)
+    with np.errstate(invalid="ignore"):
+        d = np.asarray(w1 - w2, dtype=float)
+    d = np.where(d > np.pi, d - TWO_PI, np.where(d < -np.pi, d + TWO_PI, d))
+    d = np.where(np.isinf(x1) | np.isinf(x2), np.inf, d)
+    return d if d.ndim else float(d)
