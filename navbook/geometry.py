@@ -68,7 +68,10 @@ def fold_once(theta: ArrayLike) -> NDArray[np.float64] | float:
         The folded angle(s), same shape as ``theta``.
     """
     t = np.asarray(theta, dtype=float)
-    out = np.where(t >= TWO_PI, t - TWO_PI, np.where(t < 0.0, t + TWO_PI, t))
+    up = t + TWO_PI
+    # A tiny negative angle plus 2*pi rounds to exactly 2*pi; keep the range half-open.
+    up = np.where(up >= TWO_PI, 0.0, up)
+    out = np.where(t >= TWO_PI, t - TWO_PI, np.where(t < 0.0, up, t))
     return out if out.ndim else float(out)
 
 

@@ -154,7 +154,9 @@ def meanwm(x: ArrayLike, C: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.
         Cs = Cs[:, :, None]
     m, n = xs.shape
     if Cs.shape != (m, m, n):
-        raise ValueError(f"x has shape {xs.shape}, so C must have shape {(m, m, n)}; got {Cs.shape}")
+        raise ValueError(
+            f"x has shape {xs.shape}, so C must have shape {(m, m, n)}; got {Cs.shape}"
+        )
     if np.isnan(xs).any() or np.isnan(Cs).any():
         raise ValueError("x or C contains NaN")
     Ci = np.moveaxis(Cs, -1, 0)  # (n, m, m)
