@@ -1,0 +1,1230 @@
+"""Feature extraction: beacons and (α, r)-lines from one step's raw sensor readings.
+
+Toolbox counterparts: ``featureextr/beaconextr/extractbeacons`` and
+``featureextr/lineextr/{extractlines, fitlinepolar, calccompactness, findregions,
+calcendpoint, isneighbour, mahalanobisar}`` (manual sections 2.3 and 2.4; the exact
+procedure, reproduced here to rounding, is ``spec/ALGORITHMS.md`` sections 6 and 7).
+
+An extraction function turns the raw readings of one sensor in one step into the *local
+map*: a list of features (:class:`navbook.features.PointFeature` for beacons,
+:class:`navbook.features.ArLineFeature` for lines) expressed in the **robot frame**, the
+sensor offset ``xs`` already applied. The setup file selects the function by name
+(``params.sensor2.extractionfnc = 'extractlines'``); :func:`get_extractor` resolves that
+name and :func:`register_extractor` adds your own.
+
+Two layers:
+
+- :func:`extract_beacons` and :func:`extract_lines` take ``navbook.io`` readings and
+  settings and return features;
+- :func:`extract_beacons_xy` and :func:`extract_lines_xy` do the work on plain arrays of
+  sensor-frame Cartesian points and return every intermediate result (window fits,
+  compactness, regions, raw segments, clusters), which is what the book plots.
+
+Index conventions: point indices, begin and end indices of segments and regions are
+**0-based** (Python); segment, cluster and line *identifiers* are 1-based like the
+toolbox's. A segment whose end index is smaller than its begin index wraps around the end of
+a cyclic scan.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from navbook.geometry import compound, diffangleunwrap
+from navbook.io.errors import NavbookInputError
+from navbook.stats import chi2inv, meanwm
+
+__all__ = [
+    "ExtractionInputError",
+    "fit_line_polar",
+    "compactness",
+    "find_regions",
+    "mahalanobis_ar",
+    "endpoint",
+    "is_neighbour",
+    "segments_overlap",
+    "RawSegment",
+    "LineSegment",
+    "LineRecord",
+    "BeaconExtraction",
+    "LineExtraction",
+    "extract_beacons_xy",
+    "extract_lines_xy",
+    "extract_beacons",
+    "extract_lines",
+    "get_extractor",
+    "register_extractor",
+    "available_extractors",
+]
+
+TWO_PI = 2.0 * np.pi
+
+
+class ExtractionInputError(NavbookInputError):
+    """Raw data or parameters that an extraction method cannot work with.
+
+    A subclass of :class:`navbook.io.errors.NavbookInputError` (hence of ``ValueError``)
+    with its ``file``, ``line`` and ``field`` attributes; the message names the reading
+    (file, line, field) or the setup parameter (``params.windowsize``) concerned.
+    """
+
+
+# --------------------------------------------------------------------------------------
+# helpers (public, toolbox names in the docstrings)
+# --------------------------------------------------------------------------------------
+
+
+def _fit_polar_batch(phi: NDArray, rho: NDArray, sigma: NDArray):
+    """Vectorised ``fitlinepolar`` over the last axis; returns x, C and a degeneracy mask."""
+    w = 1.0 / sigma**2
+    c, s = np.cos(phi), np.sin(phi)
+    x = rho * c
+    y = rho * s
+    W = w.sum(axis=-1)
+    xm = (w * x).sum(axis=-1) / W
+    ym = (w * y).sum(axis=-1) / W
+    dx = x - xm[..., None]
+    dy = y - ym[..., None]
+    N = -2.0 * (w * dx * dy).sum(axis=-1)
+    D = (w * (dy * dy - dx * dx)).sum(axis=-1)
+    spread = (w * (dx * dx + dy * dy)).sum(axis=-1)
+    # N = D = 0: the scatter is isotropic (e.g. all points identical), the direction of
+    # the line is undefined and the covariance divides by zero.
+    degenerate = ~(np.hypot(N, D) > 1e-12 * spread)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        alpha = 0.5 * np.arctan2(N, D)
+        r = xm * np.cos(alpha) + ym * np.sin(alpha)
+        neg = r < 0
+        alpha = np.where(neg, alpha + np.pi, alpha)
+        r = np.where(neg, -r, r)
+        dN = 2.0 * w * (xm[..., None] * s + ym[..., None] * c - rho * np.sin(2.0 * phi))
+        dD = 2.0 * w * (xm[..., None] * c - ym[..., None] * s - rho * np.cos(2.0 * phi))
+        da = (D[..., None] * dN - N[..., None] * dD) / (2.0 * (N * N + D * D))[..., None]
+        ca, sa = np.cos(alpha), np.sin(alpha)
+        dr = (da * (ym * ca - xm * sa)[..., None]
+              + w * np.cos(phi - alpha[..., None]) / W[..., None])
+    s2 = sigma**2
+    saa = (da * da * s2).sum(axis=-1)
+    srr = (dr * dr * s2).sum(axis=-1)
+    sar = (da * dr * s2).sum(axis=-1)
+    xo = np.stack([alpha, r], axis=-1)
+    C = np.stack([np.stack([saa, sar], axis=-1), np.stack([sar, srr], axis=-1)], axis=-2)
+    return xo, C, degenerate
+
+
+def fit_line_polar(phi: ArrayLike, rho: ArrayLike | None = None,
+                   sigma: ArrayLike | float | None = None
+                   ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Weighted least-squares (α, r)-line through points in polar coordinates.
+
+    Toolbox name: ``fitlinepolar``. Minimises the weighted sum of squared perpendicular
+    distances of the points to the line ``x cos α + y sin α = r`` (weights ``σ_i⁻²``);
+    the covariance is the first-order propagation of the range uncertainties ``σ_i``
+    through the closed-form solution (angles are taken as exact). ``r`` is made
+    non-negative, so ``α`` lies in ``(−π/2, 3π/2]``.
+
+    Parameters
+    ----------
+    phi : array_like, shape (n,) or (m, n); or shape (n, 3) when ``rho`` is omitted
+        Bearings of the points in rad. Called with one ``(n, 3)`` array, its columns are
+        ``θ, ρ, σ_ρ`` as in the toolbox (``fitlinepolar(P)``).
+    rho : array_like, shape like ``phi``
+        Ranges in m.
+    sigma : float or array_like, broadcastable to ``phi``
+        Standard deviations of the ranges in m, all ``> 0``.
+
+    Returns
+    -------
+    x : ndarray, shape (2,) or (m, 2)
+        ``(α, r)`` in rad and m.
+    C : ndarray, shape (2, 2) or (m, 2, 2)
+        ``[[σ_αα, σ_αr], [σ_αr, σ_rr]]``.
+
+    Raises
+    ------
+    ValueError
+        With fewer than 3 points, NaN or inf input, a ``σ`` that is not positive, or a
+        degenerate point set whose direction is undefined (all points identical, or an
+        isotropic scatter).
+
+    Examples
+    --------
+    The manual's example (section 2.4.5):
+
+    >>> P = [[1.9, 1, 0.1], [1.6, 1.1, 0.1], [1.3, 1.1, 0.1], [1, 1.4, 0.1], [0.7, 1.5, 0.1]]
+    >>> x, C = fit_line_polar(P)
+    >>> x.round(4)
+    array([1.2374, 1.0749])
+    """
+    if rho is None:
+        P = np.asarray(phi, dtype=float)
+        if P.ndim != 2 or P.shape[1] != 3:
+            raise ValueError(f"a single argument must be an (n, 3) array [theta rho sigma]; "
+                             f"got shape {P.shape}")
+        phi_a, rho_a, sig_a = P[:, 0], P[:, 1], P[:, 2]
+    else:
+        if sigma is None:
+            raise ValueError("sigma is required when rho is given")
+        phi_a = np.asarray(phi, dtype=float)
+        rho_a = np.asarray(rho, dtype=float)
+        try:
+            phi_a, rho_a, sig_a = np.broadcast_arrays(phi_a, rho_a,
+                                                      np.asarray(sigma, dtype=float))
+        except ValueError as exc:
+            raise ValueError(f"phi, rho and sigma do not broadcast: {exc}") from None
+    if phi_a.ndim not in (1, 2):
+        raise ValueError(f"phi must have shape (n,) or (m, n); got {phi_a.shape}")
+    n = phi_a.shape[-1]
+    if n < 3:
+        raise ValueError(f"fit_line_polar needs at least 3 points, got {n}")
+    for name, a in (("phi", phi_a), ("rho", rho_a), ("sigma", sig_a)):
+        if not np.isfinite(a).all():
+            raise ValueError(f"{name} contains NaN or inf")
+    if not (sig_a > 0).all():
+        raise ValueError("every sigma must be > 0")
+    x, C, degenerate = _fit_polar_batch(phi_a, rho_a, sig_a)
+    if np.any(degenerate):
+        raise ValueError("degenerate point set: the line direction is undefined "
+                         "(all points identical or an isotropic scatter)")
+    return x, C
+
+
+def _inv2(C: NDArray) -> NDArray:
+    """Inverses of a stack of 2x2 matrices (..., 2, 2)."""
+    return np.linalg.inv(C)
+
+
+def _ar_nu(x1: NDArray, x2: NDArray) -> NDArray:
+    """(α, r) difference x1 − x2 with α unwrapped."""
+    da = diffangleunwrap(x1[..., 0], x2[..., 0])
+    return np.stack(np.broadcast_arrays(np.asarray(da), x1[..., 1] - x2[..., 1]), axis=-1)
+
+
+def _quad(nu: NDArray, Sinv: NDArray) -> NDArray:
+    return np.einsum("...i,...ij,...j->...", nu, Sinv, nu)
+
+
+def mahalanobis_ar(x1: ArrayLike, C1: ArrayLike, x2: ArrayLike, C2: ArrayLike
+                   ) -> float | NDArray[np.float64]:
+    """Squared Mahalanobis distance of two (α, r)-lines, α unwrapped.
+
+    Toolbox name: ``mahalanobisar`` (which takes ``[α r σ_αα σ_rr σ_αr]`` rows).
+    ``d = νᵀ (C1 + C2)⁻¹ ν`` with ``ν = (diffangleunwrap(α1, α2), r1 − r2)``.
+
+    Parameters
+    ----------
+    x1, x2 : array_like, shape (2,) or (..., 2)
+        ``(α, r)`` in rad, m; stacks broadcast.
+    C1, C2 : array_like, shape (2, 2) or (..., 2, 2)
+
+    Returns
+    -------
+    float or ndarray, shape (...)
+    """
+    a1 = np.asarray(x1, dtype=float)
+    a2 = np.asarray(x2, dtype=float)
+    S = np.asarray(C1, dtype=float) + np.asarray(C2, dtype=float)
+    if a1.shape[-1:] != (2,) or a2.shape[-1:] != (2,) or S.shape[-2:] != (2, 2):
+        raise ValueError("x1, x2 must have shape (..., 2) and C1, C2 shape (..., 2, 2)")
+    d = _quad(_ar_nu(a1, a2), _inv2(S))
+    return float(d) if np.ndim(d) == 0 else d
+
+
+def _compactness_batch(x: NDArray, C: NDArray) -> NDArray:
+    """``calccompactness`` over stacks: x (..., n, 2), C (..., n, 2, 2) -> (...)."""
+    a = x[..., 0]
+    a = a - a.min(axis=-1, keepdims=True)
+    a = np.where(a > np.pi, a - TWO_PI, a)
+    xs = np.stack([a, x[..., 1]], axis=-1)
+    Ci = _inv2(C)
+    Cw = _inv2(Ci.sum(axis=-3))
+    xw = np.einsum("...ij,...j->...i", Cw, np.einsum("...kij,...kj->...i", Ci, xs))
+    nu = _ar_nu(xs, xw[..., None, :])
+    return _quad(nu, Ci).sum(axis=-1)
+
+
+def compactness(x: ArrayLike, C: ArrayLike) -> float | NDArray[np.float64]:
+    """Model-fidelity measure of n (α, r)-lines: distances from their weighted mean.
+
+    Toolbox name: ``calccompactness``. The α values are shifted so the smallest is 0 (an
+    α more than π above it gets −2π), the lines are fused by the information filter
+    (:func:`navbook.stats.meanwm`) and the result is the sum of the n squared Mahalanobis
+    distances ``ν_kᵀ C_k⁻¹ ν_k`` of the lines from that mean (the mean is treated as
+    exact; α differences unwrapped). With identity covariances it is the sum of squared
+    Euclidean distances from the arithmetic mean.
+
+    Parameters
+    ----------
+    x : array_like, shape (n, 2) or (..., n, 2)
+        The lines' ``(α, r)``.
+    C : array_like, shape (n, 2, 2) or (..., n, 2, 2)
+        Their covariances, positive definite.
+
+    Returns
+    -------
+    float or ndarray, shape (...)
+    """
+    xa = np.asarray(x, dtype=float)
+    Ca = np.asarray(C, dtype=float)
+    if xa.ndim < 2 or xa.shape[-1] != 2 or Ca.shape != xa.shape[:-1] + (2, 2):
+        raise ValueError(f"x must have shape (..., n, 2) and C shape (..., n, 2, 2); "
+                         f"got {xa.shape} and {Ca.shape}")
+    if not (np.isfinite(xa).all() and np.isfinite(Ca).all()):
+        raise ValueError("x or C contains NaN or inf")
+    out = _compactness_batch(xa, Ca)
+    return float(out) if out.ndim == 0 else out
+
+
+_OPS: dict[str, Callable[[NDArray, Any], NDArray]] = {
+    "==": np.equal, "~=": np.not_equal, "!=": np.not_equal, "<": np.less,
+    ">": np.greater, "<=": np.less_equal, ">=": np.greater_equal,
+}
+
+
+def find_regions(x: ArrayLike, value: float, op: str = "==", cyclic: bool = False
+                 ) -> NDArray[np.int64]:
+    """Maximal runs of an array whose elements satisfy ``x op value``.
+
+    Toolbox name: ``findregions``. With ``cyclic`` true and more than one run, a run that
+    starts at the first element and one that ends at the last are joined into one run
+    that wraps (begin > end); it becomes the *first* run and the last run is dropped.
+
+    Parameters
+    ----------
+    x : array_like, shape (n,)
+    value : float
+        The toolbox's ``id``.
+    op : {'==', '~=', '!=', '<', '>', '<=', '>='}
+    cyclic : bool
+
+    Returns
+    -------
+    ndarray of int, shape (k, 3)
+        Rows ``(region id, begin, end)``: id 1-based, begin and end **0-based inclusive**
+        indices. ``k = 0`` (shape ``(0, 3)``) when no element satisfies the relation
+        (the toolbox returns −1 then).
+
+    Raises
+    ------
+    ValueError
+        If ``x`` is not 1-D or ``op`` is unknown (the toolbox returns −2, −3).
+
+    Examples
+    --------
+    The manual's examples (it prints 1-based indices):
+
+    >>> find_regions([-2, 1, 0, 2, -9, -6, 1, 2, -5, -4, -3], 0, "<") + [0, 1, 1]
+    array([[ 1,  1,  1],
+           [ 2,  5,  6],
+           [ 3,  9, 11]])
+    >>> find_regions([5, 0, 1, 5, 5, 0, 5, 5], 5, "==", cyclic=True) + [0, 1, 1]
+    array([[1, 7, 1],
+           [2, 4, 5]])
+    """
+    a = np.asarray(x)
+    if a.ndim != 1:
+        raise ValueError(f"x must be 1-D, got shape {a.shape}")
+    if op not in _OPS:
+        raise ValueError(f"unknown relation {op!r}; use one of {sorted(_OPS)}")
+    m = np.asarray(_OPS[op](a, value), dtype=bool)
+    dm = np.diff(np.concatenate([[False], m, [False]]).astype(np.int8))
+    begins = np.flatnonzero(dm == 1)
+    ends = np.flatnonzero(dm == -1) - 1
+    if cyclic and begins.size > 1 and begins[0] == 0 and ends[-1] == a.size - 1:
+        begins = np.concatenate([[begins[-1]], begins[1:-1]])
+        ends = ends[:-1]
+    k = begins.size
+    return np.column_stack([np.arange(1, k + 1), begins, ends]).astype(np.int64)
+
+
+def endpoint(p: ArrayLike, x: ArrayLike) -> NDArray[np.float64]:
+    """Perpendicular projection of Cartesian point(s) onto an (α, r)-line.
+
+    Toolbox name: ``calcendpoint``; used to turn the first and last point of a segment
+    into the endpoints of the finite segment on its fitted line.
+
+    Parameters
+    ----------
+    p : array_like, shape (2,) or (..., 2)
+        Point(s) ``(x, y)`` in m.
+    x : array_like, shape (2,) or (..., 2)
+        Line ``(α, r)`` (``x cos α + y sin α = r``); broadcasts against ``p``.
+
+    Returns
+    -------
+    ndarray, shape of the broadcast (..., 2)
+    """
+    pa = np.asarray(p, dtype=float)
+    la = np.asarray(x, dtype=float)
+    if pa.shape[-1:] != (2,) or la.shape[-1:] != (2,):
+        raise ValueError("p and x must have a last axis of length 2")
+    n = np.stack([np.cos(la[..., 0]), np.sin(la[..., 0])], axis=-1)
+    dist = (pa * n).sum(axis=-1) - la[..., 1]
+    return pa - dist[..., None] * n
+
+
+def segments_overlap(b1: int, e1: int, b2: int, e2: int) -> bool:
+    """Whether two scan segments ``(b1, e1)`` and ``(b2, e2)`` overlap.
+
+    The rule of the toolbox's ``isneighbour`` (``spec/ALGORITHMS.md`` §7.5); a segment with
+    ``e < b`` wraps around the end of a cyclic scan. With ``c11 = e1≥b1, c22 = e2≥b2,
+    c12 = e1≥b2, c21 = e2≥b1`` they overlap iff
+    ``(c11∧c22∧c12∧c21) ∨ (¬c11∧c22∧c12∧¬c21) ∨ (c11∧c22∧¬c12∧¬c21) ∨ (c11∧¬c22∧c12∧¬c21)``
+    (the third term can never hold; it mirrors the original).
+    """
+    c11, c22, c12, c21 = e1 >= b1, e2 >= b2, e1 >= b2, e2 >= b1
+    return bool((c11 and c22 and c12 and c21)
+                or (not c11 and c22 and c12 and not c21)
+                or (c11 and c22 and not c12 and not c21)
+                or (c11 and not c22 and c12 and not c21))
+
+
+def is_neighbour(segments: ArrayLike, i: int, j: int, *, overlap: bool = False,
+                 cyclic: bool = False) -> bool:
+    """Whether clusters ``i`` and ``j`` hold adjacent (and, optionally, overlapping) raw segments.
+
+    Toolbox name: ``isneighbour``. True when some consecutive raw segments ``p, p+1``
+    (also the last and the first when ``cyclic``) carry the cluster labels ``{i, j}`` and,
+    with ``overlap`` true, those two segments also overlap (:func:`segments_overlap`).
+
+    Parameters
+    ----------
+    segments : array_like of int, shape (m, 3)
+        One row per raw segment in scan order: ``(cluster label, begin, end)``, begin and
+        end 0-based inclusive indices (end < begin wraps).
+    i, j : int
+        Cluster labels.
+    overlap : bool
+    cyclic : bool
+
+    Returns
+    -------
+    bool
+    """
+    s = np.asarray(segments, dtype=np.int64)
+    if s.ndim != 2 or s.shape[1] != 3:
+        raise ValueError(f"segments must have shape (m, 3); got {s.shape}")
+    m = s.shape[0]
+    pairs = [(p, p + 1) for p in range(m - 1)]
+    if cyclic and m > 1:
+        pairs.append((m - 1, 0))
+    want = {int(i), int(j)}
+    for p, q in pairs:
+        if {int(s[p, 0]), int(s[q, 0])} != want or len(want) != 2:
+            continue
+        if not overlap or segments_overlap(s[p, 1], s[p, 2], s[q, 1], s[q, 2]):
+            return True
+    return False
+
+
+# --------------------------------------------------------------------------------------
+# beacons
+# --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class BeaconExtraction:
+    """Result of :func:`extract_beacons_xy`.
+
+    Attributes
+    ----------
+    points : ndarray, shape (n, 2)
+        The raw points in the robot frame.
+    clusters : list of ndarray of int
+        Point indices of every cluster in scan order (before the ``minnpoints`` test).
+    accepted : ndarray of bool, shape (len(clusters),)
+    x : ndarray, shape (k, 2)
+        Beacon positions (information-filter means), robot frame, m.
+    C : ndarray, shape (k, 2, 2)
+        Their covariances.
+    ids : ndarray of int, shape (k,)
+        1, 2, … over the accepted clusters.
+    """
+
+    points: NDArray[np.float64]
+    clusters: list[NDArray[np.int64]]
+    accepted: NDArray[np.bool_]
+    x: NDArray[np.float64]
+    C: NDArray[np.float64]
+    ids: NDArray[np.int64]
+
+
+def _to_robot(x: ArrayLike, y: ArrayLike, xs: ArrayLike, what: str = "points"
+              ) -> NDArray[np.float64]:
+    xa = np.asarray(x, dtype=float).reshape(-1)
+    ya = np.asarray(y, dtype=float).reshape(-1)
+    if xa.shape != ya.shape:
+        raise ExtractionInputError(f"{what}: x and y have different lengths "
+                                   f"({xa.size} and {ya.size})")
+    bad = ~(np.isfinite(xa) & np.isfinite(ya))
+    if bad.any():
+        raise ExtractionInputError(
+            f"{what}: NaN or inf coordinates at point indices {np.flatnonzero(bad)[:10].tolist()}"
+            " (remove invalid ranges before extraction)")
+    xsa = np.asarray(xs, dtype=float).reshape(-1)
+    if xsa.size == 1:
+        xsa = np.repeat(xsa, 3)
+    if xsa.shape != (3,) or not np.isfinite(xsa).all():
+        raise ExtractionInputError(f"must be 3 finite numbers, got {xs!r}",
+                                   field="params.sensor<i>.xs")
+    if xa.size == 0:
+        return np.zeros((0, 2))
+    P = compound(xsa, np.column_stack([xa, ya, np.zeros_like(xa)]))
+    return P[:, :2]
+
+
+def extract_beacons_xy(x: ArrayLike, y: ArrayLike, *, beaconthreshdist: float,
+                       minnpoints: int, Cb: ArrayLike, xs: ArrayLike = (0.0, 0.0, 0.0)
+                       ) -> BeaconExtraction:
+    """Beacon extraction on arrays of sensor-frame points (``extractbeacons``' core).
+
+    1. ``p_R = xs ⊕ p_S``;
+    2. walking the points in order, a gap larger than ``beaconthreshdist`` from point i to
+       point i+1 (the last point compares with the first) closes a cluster at i;
+    3. if the last gap closes no cluster, the last cluster is merged into the first
+       (cyclic scan);
+    4. clusters with at least ``minnpoints`` points become beacons: information-filter
+       mean of their points, each with covariance ``Cb`` (so ``C = Cb / n``), numbered 1, 2,
+       … in scan order (rejected clusters take no number).
+
+    Parameters
+    ----------
+    x, y : array_like, shape (n,)
+        Beacon reflections in the sensor frame, m. ``n = 0`` gives an empty result.
+    beaconthreshdist : float
+        Jump distance for segmentation, m, ``> 0``.
+    minnpoints : int
+        Minimal number of points of a cluster, ``>= 1``.
+    Cb : array_like, shape (2, 2)
+        Covariance of one raw point, positive definite.
+    xs : array_like, shape (3,)
+        Robot-to-sensor transform ``(x, y, θ)``.
+
+    Returns
+    -------
+    BeaconExtraction
+
+    Raises
+    ------
+    ExtractionInputError
+        On NaN/inf points, mismatched x and y, or invalid parameters.
+    """
+    thr = _check_pos_float(beaconthreshdist, "beaconthreshdist", allow_zero=True)
+    nmin = _check_int(minnpoints, "minnpoints", lo=1)
+    Cba = np.asarray(Cb, dtype=float)
+    if Cba.shape != (2, 2) or not np.isfinite(Cba).all() or not np.allclose(Cba, Cba.T):
+        raise ExtractionInputError(f"must be a symmetric 2x2 matrix, got {Cb!r}",
+                                   field="params.Cb")
+    try:
+        np.linalg.cholesky(Cba)
+    except np.linalg.LinAlgError:
+        raise ExtractionInputError(f"must be positive definite, got {Cba.tolist()}",
+                                   field="params.Cb") from None
+    P = _to_robot(x, y, xs, "beacon points")
+    n = P.shape[0]
+    if n == 0:
+        return BeaconExtraction(P, [], np.zeros(0, bool), np.zeros((0, 2)),
+                                np.zeros((0, 2, 2)), np.zeros(0, np.int64))
+    gaps = np.hypot(*(np.roll(P, -1, axis=0) - P).T)  # gap i -> i+1, last -> first
+    closes = np.flatnonzero(gaps > thr)
+    starts = np.concatenate([[0], closes + 1])
+    bounds = [(int(b), int(e)) for b, e in zip(starts, np.append(closes, n - 1), strict=True)
+              if b <= e]
+    clusters = [np.arange(b, e + 1) for b, e in bounds]
+    if not gaps[-1] > thr and len(clusters) > 1:
+        clusters[0] = np.concatenate([clusters[-1], clusters[0]])
+        clusters.pop()
+    accepted = np.array([c.size >= nmin for c in clusters], dtype=bool)
+    xs_out, Cs_out = [], []
+    for c in (c for c, ok in zip(clusters, accepted, strict=True) if ok):
+        xw, Cw = meanwm(P[c].T, np.repeat(Cba[:, :, None], c.size, axis=2))
+        xs_out.append(xw)
+        Cs_out.append(Cw)
+    k = len(xs_out)
+    return BeaconExtraction(
+        P, clusters, accepted,
+        np.array(xs_out).reshape(k, 2), np.array(Cs_out).reshape(k, 2, 2),
+        np.arange(1, k + 1, dtype=np.int64))
+
+
+# --------------------------------------------------------------------------------------
+# lines
+# --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class RawSegment:
+    """One raw segment: a homogeneous region widened by half a window (before fusion).
+
+    Attributes
+    ----------
+    id : int
+        1-based position in scan order (= its initial cluster id).
+    cluster : int
+        Cluster (line) label after fusion.
+    begin, end : int
+        0-based inclusive point indices (end < begin wraps around a cyclic scan).
+    npoints : int
+    x : ndarray, shape (2,)
+        Its own fit ``(α, r)``.
+    C : ndarray, shape (2, 2)
+    """
+
+    id: int
+    cluster: int
+    begin: int
+    end: int
+    npoints: int
+    x: NDArray[np.float64]
+    C: NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class LineSegment:
+    """A finite segment: a connected run of a line's points (the manual's ``segs``).
+
+    Attributes
+    ----------
+    id : int
+        1-based, in order of lines then scan order.
+    line : int
+        Id of the line (cluster) it belongs to.
+    nraw : int
+        Number of raw segments it is made of.
+    npoints : int
+    x : ndarray, shape (2,)
+        The ``(α, r)`` of the line it belongs to (the line is fitted to all its
+        segments' points jointly).
+    C : ndarray, shape (2, 2)
+        That line's fit covariance (without the compensation terms).
+    begin, end : int
+        0-based inclusive point indices (end < begin wraps).
+    start, stop : ndarray, shape (2,)
+        The first and last point projected onto the line (robot frame, m).
+    length : float
+        ``|stop − start|`` in m.
+    """
+
+    id: int
+    line: int
+    nraw: int
+    npoints: int
+    x: NDArray[np.float64]
+    C: NDArray[np.float64]
+    begin: int
+    end: int
+    start: NDArray[np.float64]
+    stop: NDArray[np.float64]
+    length: float
+
+    @property
+    def trace(self) -> float:
+        """Trace of the covariance."""
+        return float(np.trace(self.C))
+
+
+@dataclass(frozen=True)
+class LineRecord:
+    """A cluster's supporting infinite line (the manual's ``lines`` table).
+
+    Attributes
+    ----------
+    id : int
+        Cluster id (the id of the first raw segment fused into it).
+    nraw, npoints : int
+    x : ndarray, shape (2,)
+        ``(α, r)``, α in ``(−π/2, 3π/2]``.
+    C : ndarray, shape (2, 2)
+        Fit covariance plus the compensation terms (as in the local map).
+    segments : tuple of int
+        Ids of its :class:`LineSegment` s.
+    length : float
+        Length of its longest segment, m.
+    accepted : bool
+        Whether it passed the ``minlength`` test (only accepted lines enter the local map).
+    """
+
+    id: int
+    nraw: int
+    npoints: int
+    x: NDArray[np.float64]
+    C: NDArray[np.float64]
+    segments: tuple[int, ...]
+    length: float
+    accepted: bool
+
+    @property
+    def nsegments(self) -> int:
+        return len(self.segments)
+
+    @property
+    def trace(self) -> float:
+        return float(np.trace(self.C))
+
+
+@dataclass(frozen=True)
+class LineExtraction:
+    """Result of :func:`extract_lines_xy`, every stage of the algorithm.
+
+    Attributes
+    ----------
+    points : ndarray, shape (n, 2)
+        Points in the robot frame (m).
+    phi, rho : ndarray, shape (n,)
+        Their polar coordinates in the robot frame.
+    centres : ndarray of int, shape (m,)
+        Point indices at which a window line was fitted.
+    window_x, window_C : ndarray, shape (m, 2) and (m, 2, 2)
+        The window fits, in the order of ``centres``.
+    compactness : ndarray, shape (n,)
+        Model fidelity at every point; 0 where not computed.
+    regions : ndarray of int, shape (k, 3)
+        Homogeneous regions ``(id, begin, end)`` as point indices (before widening).
+    raw_segments, segments, lines : lists
+        :class:`RawSegment`, :class:`LineSegment`, :class:`LineRecord`.
+    x, C, ids : ndarray, shape (k, 2), (k, 2, 2), (k,)
+        The local map: accepted lines (compensated covariances), increasing id.
+    endpoints : list of ndarray, shape (s, 2, 2)
+        For each accepted line, start and stop of each of its segments.
+    """
+
+    points: NDArray[np.float64]
+    phi: NDArray[np.float64]
+    rho: NDArray[np.float64]
+    centres: NDArray[np.int64]
+    window_x: NDArray[np.float64]
+    window_C: NDArray[np.float64]
+    compactness: NDArray[np.float64]
+    regions: NDArray[np.int64]
+    raw_segments: list[RawSegment] = field(default_factory=list)
+    segments: list[LineSegment] = field(default_factory=list)
+    lines: list[LineRecord] = field(default_factory=list)
+    x: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2)))
+    C: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2, 2)))
+    ids: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))
+    endpoints: list[NDArray[np.float64]] = field(default_factory=list)
+
+
+def _seg_indices(b: int, e: int, n: int) -> NDArray[np.int64]:
+    if b <= e:
+        return np.arange(b, e + 1)
+    return np.concatenate([np.arange(b, n), np.arange(0, e + 1)])
+
+
+def _runs(mask: NDArray[np.bool_], cyclic: bool) -> list[tuple[int, int]]:
+    """Connected runs of True in mask as (begin, end), joined across the end if cyclic."""
+    reg = find_regions(mask, True, "==", cyclic)
+    return [(int(b), int(e)) for _, b, e in reg]
+
+
+def _field(name: str) -> str:
+    return name if "." in name else f"params.{name}"
+
+
+def _check_pos_float(v: Any, name: str, *, allow_zero: bool = False) -> float:
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        raise ExtractionInputError(f"must be a number, got {v!r}", field=_field(name)) from None
+    if not np.isfinite(f) or f < 0 or (f == 0 and not allow_zero):
+        raise ExtractionInputError(f"must be a finite number {'>=' if allow_zero else '>'} 0, "
+                                   f"got {v!r}", field=_field(name))
+    return f
+
+
+def _check_int(v: Any, name: str, *, lo: int) -> int:
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        raise ExtractionInputError(f"must be an integer, got {v!r}", field=_field(name)) from None
+    if not np.isfinite(f) or f != int(f) or f < lo:
+        raise ExtractionInputError(f"must be an integer >= {lo}, got {v!r}", field=_field(name))
+    return int(f)
+
+
+def _check_windowsize(v: Any) -> int:
+    w = _check_int(v, "windowsize", lo=3)
+    if w % 2 == 0:
+        raise ExtractionInputError(f"must be odd (and >= 3), got {v!r}",
+                                   field=_field("windowsize"))
+    return w
+
+
+def _check_prob(v: Any, name: str) -> float:
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        raise ExtractionInputError(f"must be a number, got {v!r}", field=_field(name)) from None
+    if not 0.0 < f < 1.0:
+        raise ExtractionInputError(f"must lie in (0, 1), got {v!r}", field=_field(name))
+    return f
+
+
+def extract_lines_xy(x: ArrayLike, y: ArrayLike, *, stdrho: float, windowsize: int,
+                     threshfidel: float, fusealpha: float, minlength: float,
+                     compensa: float = 0.0, compensr: float = 0.0, cyclic: bool = False,
+                     xs: ArrayLike = (0.0, 0.0, 0.0)) -> LineExtraction:
+    """Line extraction on arrays of sensor-frame points (``extractlines``' core).
+
+    The algorithm of Arras (2003) exactly as the toolbox runs it (``spec/ALGORITHMS.md``
+    §7): sliding-window fits (:func:`fit_line_polar`), compactness over three consecutive
+    windows (:func:`compactness`), homogeneous regions under ``threshfidel``
+    (:func:`find_regions`) widened by half a window into raw segments, agglomerative
+    fusion of collinear segments at significance ``fusealpha`` (neighbours that overlap
+    first, then neighbours, then any pair), the ``minlength`` test on each line's longest
+    segment, and the compensation terms added to the variances.
+
+    Parameters
+    ----------
+    x, y : array_like, shape (n,)
+        Scan points in the sensor frame (m), in scan order.
+    stdrho : float
+        Range standard deviation σ_ρ of every point, m.
+    windowsize : int
+        Odd, ``>= 3``.
+    threshfidel : float
+        Compactness threshold.
+    fusealpha : float
+        Significance level in (0, 1) of the fusion test (gate ``chi2inv(fusealpha, 2)``).
+    minlength : float
+        Minimal length of a line's longest segment, m.
+    compensa, compensr : float
+        Added to σ_αα (rad²) and σ_rr (m²) of every output line (the toolbox adds the
+        values as they are, not squared).
+    cyclic : bool
+        Whether the scan is cyclic (360°; the last point neighbours the first).
+    xs : array_like, shape (3,)
+        Robot-to-sensor transform.
+
+    Returns
+    -------
+    LineExtraction
+        Empty local map when the scan has too few points for the window (non-cyclic:
+        ``n < windowsize + 1``; cyclic: ``n < windowsize``) or no homogeneous region.
+
+    Raises
+    ------
+    ExtractionInputError
+        On NaN/inf coordinates or invalid parameters (e.g. an even ``windowsize``).
+
+    Notes
+    -----
+    A window whose points are degenerate (all identical, direction undefined) gets
+    compactness ``inf``, so it never seeds a region. In a cyclic scan a region so long
+    that widening it by ``h`` on both sides would reach around onto itself (``length + 2h
+    >= n``) gives a raw segment of the whole scan ``(0, n-1)``: the original's widening
+    modulo n is not meaningful there (it would keep only part of the points). No scan of
+    the datasets comes close (at most 44% of a scan).
+    """
+    w = _check_windowsize(windowsize)
+    sig = _check_pos_float(stdrho, "params.sensor<i>.stdrho")
+    tf = _check_pos_float(threshfidel, "threshfidel", allow_zero=True)
+    fa = _check_prob(fusealpha, "fusealpha")
+    ml = _check_pos_float(minlength, "minlength", allow_zero=True)
+    ca = _check_pos_float(compensa, "compensa", allow_zero=True)
+    cr = _check_pos_float(compensr, "compensr", allow_zero=True)
+    cyc = bool(cyclic)
+    h = (w - 1) // 2
+
+    P = _to_robot(x, y, xs, "scan points")
+    n = P.shape[0]
+    phi = np.arctan2(P[:, 1], P[:, 0])
+    rho = np.hypot(P[:, 0], P[:, 1])
+    comp = np.zeros(n)
+    empty = LineExtraction(P, phi, rho, np.zeros(0, np.int64), np.zeros((0, 2)),
+                           np.zeros((0, 2, 2)), comp, np.zeros((0, 3), np.int64))
+    if (cyc and n < max(w, 3)) or (not cyc and n < w + 1):
+        return empty
+
+    # 1. sliding window fits, all windows at once
+    centres = np.arange(n) if cyc else np.arange(h, n - h)
+    idx = (centres[:, None] + np.arange(-h, h + 1)[None, :]) % n
+    sigv = np.full(idx.shape, sig)
+    wx, wC, wdeg = _fit_polar_batch(phi[idx], rho[idx], sigv)
+
+    # 2. compactness of three consecutive window lines
+    if cyc:
+        ci = np.arange(n)
+        trip = (ci[:, None] + np.arange(-1, 2)[None, :]) % n  # positions in centres (= i)
+    else:
+        ci = np.arange(h + 1, n - h - 1)
+        trip = (ci - h)[:, None] + np.arange(-1, 2)[None, :]  # positions in centres
+    bad = wdeg[trip].any(axis=1)
+    tx = wx[trip]
+    tC = wC[trip].copy()
+    tC[bad] = np.eye(2)  # placeholder, result overwritten below
+    tx[bad] = 0.0
+    with np.errstate(all="ignore"):
+        cval = _compactness_batch(tx, tC)
+    cval[bad] = np.inf
+    comp[ci] = cval
+
+    # 3. homogeneous regions -> raw segments
+    reg = find_regions(cval, tf, "<", cyc)
+    if not cyc:
+        reg[:, 1:] += h + 1
+    regions = reg.copy()
+    if reg.shape[0] == 0:
+        return LineExtraction(P, phi, rho, centres, wx, wC, comp, regions)
+    bounds = []
+    for _, b, e in reg:
+        if cyc and (e - b) % n + 1 + 2 * h >= n:
+            bounds.append((0, n - 1))  # widening would wrap onto itself: the whole scan
+        else:
+            bounds.append((int((b - h) % n), int((e + h) % n)))
+    nseg = len(bounds)
+    seg_pts = [_seg_indices(b, e, n) for b, e in bounds]
+
+    # 4. fit raw segments
+    seg_x = np.zeros((nseg, 2))
+    seg_C = np.zeros((nseg, 2, 2))
+    for k, pts in enumerate(seg_pts):
+        sx, sC, _ = _fit_polar_batch(phi[pts], rho[pts], np.full(pts.size, sig))
+        seg_x[k], seg_C[k] = sx, sC
+    raw_x, raw_C = seg_x.copy(), seg_C.copy()
+
+    # 5. fusion (agglomerative clustering) over cluster ids 0..nseg-1
+    thresh = chi2inv(fa, 2)
+    labels = np.arange(nseg)
+    lx, lC = seg_x.copy(), seg_C.copy()  # current line of every cluster id
+    D = np.full((nseg, nseg), -1.0)
+    iu = np.triu_indices(nseg, 1)
+    if iu[0].size:
+        D[iu] = mahalanobis_ar(lx[iu[0]], lC[iu[0]], lx[iu[1]], lC[iu[1]])
+    marks = np.zeros((nseg, nseg), dtype=np.int8)
+    upper = np.zeros((nseg, nseg), dtype=bool)
+    upper[iu] = True
+    segtab = np.column_stack([labels, [b for b, _ in bounds], [e for _, e in bounds]])
+
+    def neighbours(i: int, j: int, need_overlap: bool) -> bool:
+        segtab[:, 0] = labels
+        return is_neighbour(segtab, i, j, overlap=need_overlap, cyclic=cyc)
+
+    mode = 2
+    while True:
+        cand = upper & (D >= 0)
+        if mode:
+            cand &= marks != mode
+        if not cand.any():
+            if mode == 0:
+                break
+            mode -= 1
+            continue
+        Dm = np.where(cand, D, np.inf)
+        flat = int(np.argmin(Dm))  # row-major: lowest i, then lowest j
+        i, j = divmod(flat, nseg)
+        if not Dm[i, j] < thresh:
+            if mode == 0:
+                break
+            mode -= 1
+            continue
+        if mode == 0 or neighbours(i, j, mode == 2):
+            labels[labels == j] = i
+            mask = np.zeros(n, dtype=bool)
+            for k in np.flatnonzero(labels == i):
+                mask[seg_pts[k]] = True
+            pts = np.flatnonzero(mask)
+            fx, fC, _ = _fit_polar_batch(phi[pts], rho[pts], np.full(pts.size, sig))
+            lx[i], lC[i], lx[j], lC[j] = fx, fC, fx, fC
+            for other in range(nseg):
+                a, b = (other, i) if other < i else (i, other)
+                if a != b and D[a, b] > 0:
+                    D[a, b] = mahalanobis_ar(lx[a], lC[a], lx[b], lC[b])
+                    marks[a, b] = 0
+            D[j, :] = -1.0
+            D[:, j] = -1.0
+            marks[j, :] = 0
+            marks[:, j] = 0
+        else:
+            marks[i, j] = mode
+
+    # 6. joint segments and the length test; 7. output
+    raw_segments = [RawSegment(k + 1, int(labels[k]) + 1, b, e, int(seg_pts[k].size),
+                               raw_x[k], raw_C[k]) for k, (b, e) in enumerate(bounds)]
+    segments: list[LineSegment] = []
+    lines: list[LineRecord] = []
+    out_x, out_C, out_ids, out_end = [], [], [], []
+    comp_add = np.array([[ca, 0.0], [0.0, cr]])
+    for cid in np.unique(labels):
+        members = np.flatnonzero(labels == cid)
+        mask = np.zeros(n, dtype=bool)
+        for k in members:
+            mask[seg_pts[k]] = True
+        xl, Cl = lx[cid], lC[cid]
+        seg_ids = []
+        ends = []
+        best = 0.0
+        runs = _runs(mask, cyc)
+        run_of = np.full(n, -1)
+        for r_id, (b, e) in enumerate(runs):
+            run_of[_seg_indices(b, e, n)] = r_id
+        raw_run = [int(run_of[seg_pts[k][0]]) for k in members]
+        for r_id, (b, e) in enumerate(runs):
+            pe = endpoint(P[[b, e]], xl)
+            length = float(np.hypot(*(pe[1] - pe[0])))
+            best = max(best, length)
+            nraw = raw_run.count(r_id)
+            sid = len(segments) + 1
+            segments.append(LineSegment(sid, int(cid) + 1, nraw,
+                                        int(_seg_indices(b, e, n).size), xl, Cl, b, e,
+                                        pe[0], pe[1], length))
+            seg_ids.append(sid)
+            ends.append(pe)
+        accepted = best >= ml
+        Cc = Cl + comp_add
+        lines.append(LineRecord(int(cid) + 1, int(members.size), int(mask.sum()), xl, Cc,
+                                tuple(seg_ids), best, bool(accepted)))
+        if accepted:
+            out_x.append(xl)
+            out_C.append(Cc)
+            out_ids.append(int(cid) + 1)
+            out_end.append(np.array(ends))
+    k = len(out_x)
+    return LineExtraction(
+        P, phi, rho, centres, wx, wC, comp, regions, raw_segments, segments, lines,
+        np.array(out_x).reshape(k, 2), np.array(out_C).reshape(k, 2, 2),
+        np.array(out_ids, dtype=np.int64), out_end)
+
+
+# --------------------------------------------------------------------------------------
+# the Reading / Feature layer
+# --------------------------------------------------------------------------------------
+
+
+def _reading_where(reading: Any) -> str:
+    parts = []
+    for attr in ("file", "path", "datafile", "source"):
+        v = getattr(reading, attr, None)
+        if v is not None:
+            parts.append(f"file {v}")
+            break
+    for attr in ("line", "lineno", "line_number"):
+        v = getattr(reading, attr, None)
+        if v is not None:
+            parts.append(f"line {v}")
+            break
+    t = getattr(reading, "time", None)
+    if t is not None:
+        parts.append(f"time {t}")
+    return ", ".join(parts) or "reading"
+
+
+def _last_xy(readings: Sequence[Any], what: str) -> tuple[NDArray, NDArray, Any] | None:
+    if readings is None or len(readings) == 0:
+        return None
+    r = readings[-1]
+    try:
+        xv, yv = r["data2"], r["data3"]
+    except (KeyError, IndexError, TypeError) as exc:
+        raise ExtractionInputError(
+            f"{_reading_where(r)}: {what} needs fields data2 (x) and data3 (y) "
+            f"(index string like '1,2,3,4:2:end,5:2:end'): {exc}") from None
+    xa = np.atleast_1d(np.asarray(xv, dtype=float))
+    ya = np.atleast_1d(np.asarray(yv, dtype=float))
+    if xa.shape != ya.shape:
+        raise ExtractionInputError(f"{_reading_where(r)}: fields data2 and data3 differ in "
+                                   f"length ({xa.size} and {ya.size})")
+    bad = ~(np.isfinite(xa) & np.isfinite(ya))
+    if bad.any():
+        raise ExtractionInputError(
+            f"{_reading_where(r)}: fields data2/data3 hold NaN or inf at point indices "
+            f"{np.flatnonzero(bad)[:10].tolist()}")
+    return xa, ya, r
+
+
+def _param(params: Any, name: str) -> Any:
+    v = getattr(params, name, None)
+    if v is None:
+        extra = getattr(params, "extra", None) or {}
+        v = extra.get(name) if isinstance(extra, dict) else None
+    if v is None:
+        raise ExtractionInputError(f"the setup file does not define params.{name}, "
+                                   f"which the extraction needs")
+    return v
+
+
+def _sensor_xs(sensor: Any) -> NDArray[np.float64]:
+    xs = getattr(sensor, "xs", None)
+    return np.zeros(3) if xs is None else np.asarray(xs, dtype=float).reshape(-1)
+
+
+def extract_beacons(readings: Sequence[Any], sensor: Any, params: Any) -> list:
+    """Extract beacons (point features) from one step's readings of a beacon sensor.
+
+    Toolbox name: ``extractbeacons``. Uses the *last* reading of the step (the one
+    nearest the master time; the datasets have exactly one), its fields ``data2`` (x) and
+    ``data3`` (y) in the sensor frame, ``sensor.xs``, and ``params.beaconthreshdist``,
+    ``params.minnpoints``, ``params.Cb``. See :func:`extract_beacons_xy` for the method.
+    ``params.ignoredist`` is not used (neither by the original).
+
+    Parameters
+    ----------
+    readings : list of navbook.io.Reading
+        The step's readings of the sensor; empty gives an empty local map.
+    sensor : navbook.io.SensorSettings
+    params : navbook.io.AlgorithmParams
+
+    Returns
+    -------
+    list of navbook.features.PointFeature
+        Robot frame, ids 1, 2, …, in scan order.
+
+    Raises
+    ------
+    ExtractionInputError
+        NaN/inf coordinates (naming the reading), missing or invalid parameters.
+    """
+    from navbook.features import PointFeature
+
+    thr = _param(params, "beaconthreshdist")
+    nmin = _param(params, "minnpoints")
+    Cb = _param(params, "Cb")
+    got = _last_xy(readings, "extractbeacons")
+    if got is None:
+        return []
+    xa, ya, _ = got
+    res = extract_beacons_xy(xa, ya, beaconthreshdist=thr, minnpoints=nmin, Cb=Cb,
+                             xs=_sensor_xs(sensor))
+    return [PointFeature(int(i), x, C) for i, x, C in zip(res.ids, res.x, res.C, strict=True)]
+
+
+def extract_lines(readings: Sequence[Any], sensor: Any, params: Any, *,
+                  return_tables: bool = False):
+    """Extract (α, r)-lines from one step's readings of a range sensor.
+
+    Toolbox name: ``extractlines``. Uses the last reading of the step, its fields
+    ``data2`` (x) and ``data3`` (y) in the sensor frame (in the order the index string
+    produces; it matters), ``sensor.xs``, ``sensor.stdrho`` and ``params.windowsize``,
+    ``threshfidel``, ``fusealpha``, ``minlength``, ``compensa``, ``compensr``, ``cyclic``.
+    See :func:`extract_lines_xy` for the method.
+
+    Parameters
+    ----------
+    readings : list of navbook.io.Reading
+        Empty gives an empty local map.
+    sensor : navbook.io.SensorSettings
+    params : navbook.io.AlgorithmParams
+    return_tables : bool
+        Also return the segment and line tables (the manual's ``[L, segs, lines]``).
+
+    Returns
+    -------
+    features : list of navbook.features.ArLineFeature
+        Robot frame, increasing cluster id (the feature's id); ``endpoints`` of shape
+        ``(k, 2, 2)`` hold the start and stop point of each of the line's segments.
+    segments : list of LineSegment
+        Only with ``return_tables``.
+    lines : list of LineRecord
+        Only with ``return_tables``; all clusters, with an ``accepted`` flag.
+
+    Raises
+    ------
+    ExtractionInputError
+        NaN/inf coordinates (naming the reading), missing or invalid parameters (e.g. an
+        even or too small ``windowsize``).
+    """
+    from navbook.features import ArLineFeature
+
+    kw = dict(
+        stdrho=getattr(sensor, "stdrho", None),
+        windowsize=_param(params, "windowsize"),
+        threshfidel=_param(params, "threshfidel"),
+        fusealpha=_param(params, "fusealpha"),
+        minlength=_param(params, "minlength"),
+        compensa=_param(params, "compensa"),
+        compensr=_param(params, "compensr"),
+        cyclic=bool(_param(params, "cyclic")),
+    )
+    if kw["stdrho"] is None:
+        raise ExtractionInputError(f"sensor {getattr(sensor, 'name', '')!r} has no stdrho "
+                                   f"(params.sensor<i>.stdrho), which extractlines needs")
+    got = _last_xy(readings, "extractlines")
+    if got is None:
+        xa = ya = np.zeros(0)
+    else:
+        xa, ya, _ = got
+    res = extract_lines_xy(xa, ya, xs=_sensor_xs(sensor), **kw)
+    feats = [ArLineFeature(int(i), x, C, endpoints=e)
+             for i, x, C, e in zip(res.ids, res.x, res.C, res.endpoints, strict=True)]
+    if return_tables:
+        return feats, res.segments, res.lines
+    return feats
+
+
+# --------------------------------------------------------------------------------------
+# registry
+# --------------------------------------------------------------------------------------
+
+Extractor = Callable[..., list]
+
+_REGISTRY: dict[str, Extractor] = {}
+
+
+def _norm(name: str) -> str:
+    return str(name).strip().lower()
+
+
+def register_extractor(name: str, fn: Extractor, *, overwrite: bool = False) -> None:
+    """Make an extraction function selectable by name (``params.sensor<i>.extractionfnc``).
+
+    Parameters
+    ----------
+    name : str
+        Looked up case-insensitively.
+    fn : callable
+        ``fn(readings, sensor, params) -> list[Feature]`` (robot frame).
+    overwrite : bool
+        Allow replacing an existing name (also a built-in one).
+
+    Raises
+    ------
+    ValueError
+        Empty name, a name already taken (without ``overwrite``) or a non-callable.
+    """
+    key = _norm(name)
+    if not key:
+        raise ValueError("extractor name must not be empty")
+    if not callable(fn):
+        raise ValueError(f"extractor {name!r} must be callable, got {fn!r}")
+    if key in _REGISTRY and not overwrite and _REGISTRY[key] is not fn:
+        raise ValueError(f"an extractor named {name!r} exists; pass overwrite=True")
+    _REGISTRY[key] = fn
+
+
+def get_extractor(name: str) -> Extractor:
+    """The extraction function registered under ``name``.
+
+    Accepts the setup files' names ``'extractlines'`` and ``'extractbeacons'`` (and
+    ``'extract_lines'``, ``'lines'``, ``'extract_beacons'``, ``'beacons'``), plus any
+    name given to :func:`register_extractor`; case-insensitive.
+
+    Raises
+    ------
+    ExtractionInputError
+        For an unknown or empty name (an empty ``extractionfnc`` means the sensor gives
+        no observations; check that before calling).
+    """
+    key = _norm(name)
+    try:
+        return _REGISTRY[key]
+    except KeyError:
+        raise ExtractionInputError(
+            f"unknown extraction function {name!r} (params.sensor<i>.extractionfnc); "
+            f"known: {', '.join(available_extractors())}") from None
+
+
+def available_extractors() -> list[str]:
+    """Names :func:`get_extractor` accepts, sorted."""
+    return sorted(_REGISTRY)
+
+
+for _n in ("extractlines", "extract_lines", "lines"):
+    register_extractor(_n, extract_lines)
+for _n in ("extractbeacons", "extract_beacons", "beacons"):
+    register_extractor(_n, extract_beacons)
+del _n
