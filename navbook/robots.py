@@ -1,0 +1,491 @@
+"""Differential-drive robot and its odometry error model (Chong & Kleeman, 1997).
+
+Toolbox counterparts: ``@robot``, ``@robotdd`` (manual 2.10–2.11; exact equations in
+``spec/ALGORITHMS.md`` section 4).
+
+The default model is the correct one: signed wheel displacements throughout, correct
+signs, and a prediction from two readings on. The original toolbox has three quirks in
+``robotdd/predict``; ``compat=True`` (or a :class:`Compat` with some of them switched on)
+reproduces them, so that results match the original to rounding. Nothing else differs
+between the modes.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "Compat",
+    "DiffDriveRobot",
+    "Path",
+    "odometry_step",
+    "odometry_jacobians",
+]
+
+TWO_PI = 2.0 * math.pi
+
+
+@dataclass(frozen=True)
+class Compat:
+    """Which quirks of the original ``robotdd/predict`` to reproduce (spec §4).
+
+    Every flag is off by default (the corrected model); :meth:`original` switches all of
+    them on. Pass an instance, or ``True``/``False``, as ``compat`` to
+    :meth:`DiffDriveRobot.predict`.
+
+    Attributes
+    ----------
+    abs_displacements : bool
+        Quirk 1: the Jacobians ``F_x``, ``F_u`` and their angle ``φ`` are built from
+        ``|s_l|``, ``|s_r|`` instead of the signed wheel displacements (the pose itself
+        is still propagated with the signed ones). Wrong when turning on the spot or
+        reversing.
+    cross_sign : bool
+        Quirk 2: the input-noise term ``Q = F_u U F_uᵀ`` is added with its entries
+        (1,3), (3,1), (2,3), (3,2) (1-based) negated — as if the third row of ``F_u``
+        were ``[+1/b, −1/b]`` in the cross terms; ``Q_33`` is unchanged.
+    min_three_readings : bool
+        Quirk 3: with fewer than three readings in a step the pose is not predicted at
+        all (``F = I``); the original tests ``nSteps > 2``.
+    """
+
+    abs_displacements: bool = False
+    cross_sign: bool = False
+    min_three_readings: bool = False
+
+    @classmethod
+    def original(cls) -> Compat:
+        """All quirks on: the behaviour of the original toolbox."""
+        return cls(True, True, True)
+
+    @classmethod
+    def corrected(cls) -> Compat:
+        """All quirks off: navbook's default model."""
+        return cls()
+
+    @classmethod
+    def resolve(cls, compat: bool | Compat | None) -> Compat:
+        """``True`` → :meth:`original`, ``False``/``None`` → :meth:`corrected`, else as is."""
+        if isinstance(compat, Compat):
+            return compat
+        if compat is None or compat is False:
+            return cls()
+        if compat is True:
+            return cls.original()
+        raise TypeError(f"compat must be a bool or a navbook.robots.Compat, got {compat!r}")
+
+    @property
+    def any(self) -> bool:
+        """Whether any quirk is switched on."""
+        return self.abs_displacements or self.cross_sign or self.min_three_readings
+
+
+@dataclass(frozen=True)
+class Path:
+    """Poses and covariances after every encoder reading of a prediction.
+
+    Attributes
+    ----------
+    x : ndarray, shape (n, 3)
+        Pose ``(x, y, θ)`` after reading ``i`` (row 0 is the start pose).
+    C : ndarray, shape (n, 3, 3)
+        Pose covariance after reading ``i``.
+    """
+
+    x: NDArray[np.float64]
+    C: NDArray[np.float64]
+
+    def __len__(self) -> int:
+        return int(self.x.shape[0])
+
+
+def odometry_step(pose: ArrayLike, s_l: float, s_r: float, b: float) -> NDArray[np.float64]:
+    """First moment of one odometry increment (``robotdd/predict``, spec §4).
+
+    Parameters
+    ----------
+    pose : array_like, shape (3,)
+        Pose ``(x, y, θ)`` before the increment [m, m, rad].
+    s_l, s_r : float
+        Signed left and right wheel displacements ``Δφ · r`` [m].
+    b : float
+        Wheelbase [m].
+
+    Returns
+    -------
+    ndarray, shape (3,)
+        ``x + Δs cos(θ + Δθ/2)``, ``y + Δs sin(θ + Δθ/2)``, ``θ + Δθ`` folded once into
+        ``[0, 2π)``, with ``Δs = (s_r + s_l)/2``, ``Δθ = (s_r − s_l)/b``.
+    """
+    x, y, th = (float(v) for v in np.asarray(pose, dtype=float).reshape(3))
+    ds = 0.5 * (s_r + s_l)
+    dth = (s_r - s_l) / b
+    ph = th + 0.5 * dth
+    return np.array([x + ds * math.cos(ph), y + ds * math.sin(ph), _fold(th + dth)])
+
+
+def odometry_jacobians(pose: ArrayLike, s_l: float, s_r: float, b: float,
+                       compat: bool | Compat = False
+                       ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Jacobians of :func:`odometry_step` as used for the covariance.
+
+    Parameters
+    ----------
+    pose : array_like, shape (3,)
+        Pose before the increment.
+    s_l, s_r : float
+        Signed wheel displacements [m].
+    b : float
+        Wheelbase [m].
+    compat : bool or Compat
+        With quirk 1 (:attr:`Compat.abs_displacements`) the Jacobians are built from
+        ``|s_l|``, ``|s_r|``; quirk 2 is *not* applied here (it acts on ``Q``).
+
+    Returns
+    -------
+    F_x : ndarray, shape (3, 3)
+        ``∂pose'/∂pose = [[1, 0, −Δs sin φ], [0, 1, Δs cos φ], [0, 0, 1]]``.
+    F_u : ndarray, shape (3, 2)
+        ``∂pose'/∂(s_l, s_r)``, ``φ = θ + Δθ/2``.
+    """
+    q = Compat.resolve(compat)
+    th = float(np.asarray(pose, dtype=float).reshape(3)[2])
+    if q.abs_displacements:
+        s_l, s_r = abs(s_l), abs(s_r)
+    ds = 0.5 * (s_r + s_l)
+    dth = (s_r - s_l) / b
+    ph = th + 0.5 * dth
+    c, s = math.cos(ph), math.sin(ph)
+    k = ds / (2.0 * b)
+    F_x = np.array([[1.0, 0.0, -ds * s], [0.0, 1.0, ds * c], [0.0, 0.0, 1.0]])
+    F_u = np.array([[0.5 * c + k * s, 0.5 * c - k * s],
+                    [0.5 * s - k * c, 0.5 * s + k * c],
+                    [-1.0 / b, 1.0 / b]])
+    return F_x, F_u
+
+
+def _fold(t: float) -> float:
+    # navbook.geometry.fold_once for one float, inlined: it runs once per encoder reading.
+    if t >= TWO_PI:
+        return t - TWO_PI
+    if t < 0.0:
+        return t + TWO_PI
+    return t
+
+
+def _wheel_angles(readings: Any) -> list[tuple[float, float]]:
+    """``[(φ_l, φ_r), ...]`` from Readings (data1, data2) or an ``(n, 2)`` array."""
+    if isinstance(readings, np.ndarray):
+        a = np.asarray(readings, dtype=float)
+        if a.ndim != 2 or a.shape[1] != 2:
+            raise ValueError(f"encoder readings array must have shape (n, 2), got {a.shape}")
+        if np.isnan(a).any():
+            raise ValueError("encoder readings contain NaN")
+        return [(float(p), float(q)) for p, q in a]
+    out: list[tuple[float, float]] = []
+    for i, r in enumerate(readings):
+        data = getattr(r, "data", None)
+        if data is None:  # a plain pair
+            pair = tuple(r)
+        else:
+            pair = tuple(data)
+        if len(pair) < 2:
+            raise ValueError(f"encoder reading {i} needs two data fields (φ_l, φ_r), got {r!r}")
+        vals = []
+        for j in (0, 1):
+            v = np.asarray(pair[j], dtype=float).reshape(-1)
+            if v.size != 1 or math.isnan(v[0]):
+                raise ValueError(
+                    f"encoder reading {i}: data{j + 1} must be one number, got {pair[j]!r}")
+            vals.append(float(v[0]))
+        out.append((vals[0], vals[1]))
+    return out
+
+
+class DiffDriveRobot:
+    """Differential-drive robot with pose, covariance and kinematics (toolbox ``robotdd``).
+
+    Parameters
+    ----------
+    name : str
+        Robot name.
+    x : array_like, shape (3,), optional
+        Pose ``(x, y, θ)`` [m, m, rad]; default zeros.
+    C : array_like, shape (3, 3), optional
+        Pose covariance; default zeros.
+    rl, rr : float
+        Left and right wheel radius [m] (default 0.08, the original's).
+    b : float
+        Wheelbase [m] (default 0.4, the original's).
+    formtype : int
+        Drawing form type 0–5 of ``drawrobot`` (default 0).
+    time : float
+        Timestamp or discrete time index.
+    id : int
+        Entity identifier (default 0; the robot is the map's first entity).
+
+    Examples
+    --------
+    The manual's constructor example ``robotdd('Piggy',[1;2;pi],eye(3),0.2,0.2,0.5,4,t)``:
+
+    >>> r = DiffDriveRobot('Piggy', [1, 2, np.pi], np.eye(3), 0.2, 0.2, 0.5, 4, 0.0)
+    >>> r.b, r.formtype
+    (0.5, 4)
+    """
+
+    kind: ClassVar[str] = "robotdd"
+    dim: ClassVar[int] = 3
+    typename: ClassVar[str] = "differential drive robot"
+
+    def __init__(self, name: str = "", x: ArrayLike | None = None, C: ArrayLike | None = None,
+                 rl: float = 0.08, rr: float = 0.08, b: float = 0.4, formtype: int = 0,
+                 time: float = 0.0, id: int = 0) -> None:
+        self.name = str(name)
+        self.x = self._pose(x)
+        self.C = self._cov(C)
+        self.rl = self._positive(rl, "rl")
+        self.rr = self._positive(rr, "rr")
+        self.b = self._positive(b, "b")
+        if isinstance(formtype, bool) or int(formtype) != formtype or not 0 <= formtype <= 5:
+            raise ValueError(f"formtype must be an integer 0..5, got {formtype!r}")
+        self.formtype = int(formtype)
+        self.time = float(time)
+        self.id = int(id)
+
+    @staticmethod
+    def _pose(x: ArrayLike | None) -> NDArray[np.float64]:
+        if x is None:
+            return np.zeros(3)
+        a = np.asarray(x, dtype=float)
+        if a.size != 3 or a.ndim > 2:
+            raise ValueError(f"robot pose x must have shape (3,), got {a.shape}")
+        a = a.reshape(3).copy()
+        if not np.isfinite(a).all():
+            raise ValueError(f"robot pose x must be finite, got {a!r}")
+        return a
+
+    @staticmethod
+    def _cov(C: ArrayLike | None) -> NDArray[np.float64]:
+        if C is None:
+            return np.zeros((3, 3))
+        a = np.asarray(C, dtype=float)
+        if a.shape != (3, 3):
+            raise ValueError(f"robot covariance C must have shape (3, 3), got {a.shape}")
+        if not np.isfinite(a).all():
+            raise ValueError("robot covariance C must be finite")
+        return a.copy()
+
+    @staticmethod
+    def _positive(v: float, name: str) -> float:
+        f = float(v)
+        if not f > 0 or not math.isfinite(f):
+            raise ValueError(f"robot {name} must be a positive length in m, got {v!r}")
+        return f
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_settings(cls, settings: Any, time: float = 0.0) -> DiffDriveRobot:
+        """Build the robot of an experiment (toolbox ``robotdd(params)``).
+
+        Parameters
+        ----------
+        settings : navbook.io.RobotSettings or any object with attributes
+            ``name, cls, formtype, b, rl, rr, x, C`` (missing or ``None`` ones take the
+            original's defaults: ``x = 0``, ``C = zeros(3)``, ``rl = rr = 0.08``,
+            ``b = 0.4``, formtype 0).
+        time : float
+            Timestamp of the robot.
+
+        Raises
+        ------
+        ValueError
+            If ``settings.cls`` names a robot class other than ``robotdd``.
+        """
+        def get(field: str, default: Any) -> Any:
+            v = getattr(settings, field, None)
+            return default if v is None else v
+
+        kind = get("cls", cls.kind)
+        if kind not in ("", cls.kind):
+            raise ValueError(f"robot class {kind!r} is not supported (params.robot.class must "
+                             f"be {cls.kind!r})")
+        return cls(name=get("name", ""), x=get("x", None), C=get("C", None),
+                   rl=get("rl", 0.08), rr=get("rr", 0.08), b=get("b", 0.4),
+                   formtype=get("formtype", 0), time=time)
+
+    def copy(self, **changes: Any) -> DiffDriveRobot:
+        """A copy, with attributes replaced by ``changes`` (e.g. ``x=..., C=...``)."""
+        kw: dict[str, Any] = dict(name=self.name, x=self.x, C=self.C, rl=self.rl, rr=self.rr,
+                                  b=self.b, formtype=self.formtype, time=self.time, id=self.id)
+        unknown = set(changes) - set(kw)
+        if unknown:
+            raise TypeError(f"unknown robot attribute(s): {sorted(unknown)}")
+        kw.update(changes)
+        return type(self)(**kw)
+
+    def params(self) -> dict[str, Any]:
+        """The non-state attributes (for map JSON files)."""
+        return dict(name=self.name, rl=self.rl, rr=self.rr, b=self.b,
+                    formtype=self.formtype, time=self.time)
+
+    # ------------------------------------------------------------------ odometry
+    def predict(self, readings: Sequence[Any] | NDArray[np.float64] | Iterable[Any],
+                kl: float, kr: float, compat: bool | Compat = False
+                ) -> tuple[DiffDriveRobot, NDArray[np.float64], Path]:
+        """Dead-reckon over one step's encoder readings (toolbox ``robotdd/predict``).
+
+        Consecutive readings are processed pairwise (spec §4): ``s_l = Δφ_l r_l``,
+        ``s_r = Δφ_r r_r``, ``Δs = (s_r + s_l)/2``, ``Δθ = (s_r − s_l)/b``; pose
+        ``x += Δs cos φ``, ``y += Δs sin φ``, ``θ += Δθ`` folded once into ``[0, 2π)``,
+        ``φ = θ + Δθ/2``; covariance ``C ← F_x C F_xᵀ + F_u U F_uᵀ`` with
+        ``U = diag(k_l|s_l|, k_r|s_r|)`` (see :func:`odometry_jacobians`).
+
+        Parameters
+        ----------
+        readings : list of navbook.io.Reading, or array_like, shape (n, 2)
+            The step's encoder readings: ``data1 = φ_l``, ``data2 = φ_r``, absolute wheel
+            angles [rad]. Pairs ``(φ_l, φ_r)`` are accepted too.
+        kl, kr : float
+            Error growth coefficients of the left and right wheel [1/m]
+            (``sensor1.kl``, ``sensor1.kr``).
+        compat : bool or Compat
+            ``True`` reproduces the original's three quirks (:meth:`Compat.original`);
+            the default ``False`` is the corrected model. In compatibility mode:
+
+            - quirk 1 (``abs_displacements``): ``F_x``, ``F_u`` and their ``φ`` use
+              ``|s_l|``, ``|s_r|`` — so ``F`` and the covariance are wrong when
+              reversing or turning on the spot; the pose is unaffected;
+            - quirk 2 (``cross_sign``): the entries ``Q_13, Q_31, Q_23, Q_32`` of the
+              input noise ``Q = F_u U F_uᵀ`` are added with the wrong sign;
+            - quirk 3 (``min_three_readings``): with fewer than three readings nothing is
+              predicted (``F = I``, the path repeats the start pose).
+
+        Returns
+        -------
+        robot : DiffDriveRobot
+            A copy of this robot with the final pose and covariance (``self`` unchanged).
+        F : ndarray, shape (3, 3)
+            The step's process Jacobian ``F_n ⋯ F_1`` of the per-pair ``F_x``; the SLAM
+            loop propagates the robot–feature cross-covariances with it.
+        path : Path
+            Pose ``(n, 3)`` and covariance ``(n, 3, 3)`` after every reading (row 0: the
+            start pose).
+        """
+        q = Compat.resolve(compat)
+        pairs = _wheel_angles(readings)
+        n = len(pairs)
+        kl = float(kl)
+        kr = float(kr)
+        if not (kl >= 0 and kr >= 0):
+            raise ValueError(f"error growth coefficients kl, kr must be >= 0, got {kl}, {kr}")
+        rl, rr, b = self.rl, self.rr, self.b
+        x, y, th = (float(v) for v in self.x)
+        C = self.C
+        c00, c01, c02 = float(C[0, 0]), float(C[0, 1]), float(C[0, 2])
+        c11, c12, c22 = float(C[1, 1]), float(C[1, 2]), float(C[2, 2])
+        # F = F_n ... F_1 with F_i = I + u_i e_3^T; since e_3^T u_j = 0 it is I + (sum u) e_3^T.
+        f02 = 0.0
+        f12 = 0.0
+        rows: list[tuple[float, ...]] = []
+        if n:
+            rows.append((x, y, th, c00, c01, c02, c11, c12, c22))
+        skip = q.min_three_readings and n < 3
+        absj = q.abs_displacements
+        sgn = -1.0 if q.cross_sign else 1.0
+        inv_b = 1.0 / b
+        for i in range(1, n):
+            if skip:
+                rows.append(rows[0])
+                continue
+            s_l = (pairs[i][0] - pairs[i - 1][0]) * rl
+            s_r = (pairs[i][1] - pairs[i - 1][1]) * rr
+            ds = 0.5 * (s_r + s_l)
+            dth = (s_r - s_l) / b
+            if absj:
+                al, ar = abs(s_l), abs(s_r)
+                dsj = 0.5 * (ar + al)
+                dthj = (ar - al) / b
+            else:
+                dsj, dthj = ds, dth
+            # Jacobians at the pose before the increment
+            phj = th + 0.5 * dthj
+            cj, sj = math.cos(phj), math.sin(phj)
+            a0 = -dsj * sj  # F_x[0, 2]
+            a1 = dsj * cj   # F_x[1, 2]
+            k = dsj * 0.5 * inv_b
+            u00 = 0.5 * cj + k * sj
+            u01 = 0.5 * cj - k * sj
+            u10 = 0.5 * sj - k * cj
+            u11 = 0.5 * sj + k * cj
+            u20 = -inv_b
+            u21 = inv_b
+            ul = kl * abs(s_l)
+            ur = kr * abs(s_r)
+            # C <- F_x C F_x^T  (F_x = I + a e_3^T)
+            n00 = c00 + 2.0 * a0 * c02 + a0 * a0 * c22
+            n01 = c01 + a0 * c12 + a1 * c02 + a0 * a1 * c22
+            n02 = c02 + a0 * c22
+            n11 = c11 + 2.0 * a1 * c12 + a1 * a1 * c22
+            n12 = c12 + a1 * c22
+            # + Q = F_u U F_u^T (quirk 2: the (x,θ), (y,θ) terms negated)
+            c00 = n00 + ul * u00 * u00 + ur * u01 * u01
+            c01 = n01 + ul * u00 * u10 + ur * u01 * u11
+            c02 = n02 + sgn * (ul * u00 * u20 + ur * u01 * u21)
+            c11 = n11 + ul * u10 * u10 + ur * u11 * u11
+            c12 = n12 + sgn * (ul * u10 * u20 + ur * u11 * u21)
+            c22 = c22 + ul * u20 * u20 + ur * u21 * u21
+            f02 += a0
+            f12 += a1
+            # first moment, always with the signed displacements
+            ph = th + 0.5 * dth
+            x += ds * math.cos(ph)
+            y += ds * math.sin(ph)
+            th = _fold(th + dth)
+            rows.append((x, y, th, c00, c01, c02, c11, c12, c22))
+        F = np.array([[1.0, 0.0, f02], [0.0, 1.0, f12], [0.0, 0.0, 1.0]])
+        arr = np.array(rows, dtype=float).reshape(-1, 9)
+        px = arr[:, 0:3].copy()
+        pC = arr[:, [3, 4, 5, 4, 6, 7, 5, 7, 8]].reshape(-1, 3, 3)
+        if n:
+            new = self.copy(x=px[-1], C=pC[-1])
+        else:
+            new = self.copy()
+        return new, F, Path(px, pC)
+
+    # ------------------------------------------------------------------ display
+    def draw(self, ax: Any = None, **kw: Any) -> Any:
+        """Draw the robot (delegates to :func:`navbook.plotting.draw_robot`).
+
+        Returns the matplotlib artists created.
+        """
+        from navbook.plotting import draw_robot
+
+        return draw_robot(self, ax=ax, **kw)
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, DiffDriveRobot):
+            return NotImplemented
+        return (self.params() == other.params() and self.id == other.id
+                and np.array_equal(self.x, other.x) and np.array_equal(self.C, other.C))
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def __repr__(self) -> str:
+        c = np.array2string(self.C, precision=5, prefix="C = ")
+        return "\n".join([
+            f"{self.typename} id = {self.id}",
+            f"name = {self.name}",
+            f"time = {self.time:g}",
+            f"form type = {self.formtype}",
+            f"x = {np.array2string(self.x, precision=5)}",
+            f"C = {c}",
+            f"rl = {self.rl:g}",
+            f"rr = {self.rr:g}",
+            f"b = {self.b:g}",
+        ])
