@@ -79,9 +79,17 @@ class ExtractionInputError(NavbookInputError):
 # --------------------------------------------------------------------------------------
 
 
-def _fit_polar_batch(phi: NDArray, rho: NDArray, sigma: NDArray):
-    """Vectorised ``fitlinepolar`` over the last axis; returns x, C and a degeneracy mask."""
+def _fit_polar_batch(phi: NDArray, rho: NDArray, sigma: NDArray,
+                     valid: NDArray | None = None):
+    """Vectorised ``fitlinepolar`` over the last axis; returns x, C and a degeneracy mask.
+
+    ``valid`` (same shape, bool) marks padding entries that take no part in a fit (weight
+    0), so point sets of different sizes can be fitted in one call.
+    """
     w = 1.0 / sigma**2
+    if valid is not None:
+        w = np.where(valid, w, 0.0)
+        sigma = np.where(valid, sigma, 0.0)
     c, s = np.cos(phi), np.sin(phi)
     x = rho * c
     y = rho * s
@@ -881,11 +889,13 @@ def extract_lines_xy(x: ArrayLike, y: ArrayLike, *, stdrho: float, windowsize: i
     seg_pts = [_seg_indices(b, e, n) for b, e in bounds]
 
     # 4. fit raw segments
-    seg_x = np.zeros((nseg, 2))
-    seg_C = np.zeros((nseg, 2, 2))
+    lmax = max(pts.size for pts in seg_pts)
+    pidx = np.zeros((nseg, lmax), dtype=np.int64)
+    valid = np.zeros((nseg, lmax), dtype=bool)
     for k, pts in enumerate(seg_pts):
-        sx, sC, _ = _fit_polar_batch(phi[pts], rho[pts], np.full(pts.size, sig))
-        seg_x[k], seg_C[k] = sx, sC
+        pidx[k, :pts.size] = pts
+        valid[k, :pts.size] = True
+    seg_x, seg_C, _ = _fit_polar_batch(phi[pidx], rho[pidx], np.full(pidx.shape, sig), valid)
     raw_x, raw_C = seg_x.copy(), seg_C.copy()
 
     # 5. fusion (agglomerative clustering) over cluster ids 0..nseg-1
@@ -905,6 +915,7 @@ def extract_lines_xy(x: ArrayLike, y: ArrayLike, *, stdrho: float, windowsize: i
         segtab[:, 0] = labels
         return is_neighbour(segtab, i, j, overlap=need_overlap, cyclic=cyc)
 
+    everyone = np.arange(nseg)
     mode = 2
     while True:
         cand = upper & (D >= 0)
@@ -931,11 +942,12 @@ def extract_lines_xy(x: ArrayLike, y: ArrayLike, *, stdrho: float, windowsize: i
             pts = np.flatnonzero(mask)
             fx, fC, _ = _fit_polar_batch(phi[pts], rho[pts], np.full(pts.size, sig))
             lx[i], lC[i], lx[j], lC[j] = fx, fC, fx, fC
-            for other in range(nseg):
-                a, b = (other, i) if other < i else (i, other)
-                if a != b and D[a, b] > 0:
-                    D[a, b] = mahalanobis_ar(lx[a], lC[a], lx[b], lC[b])
-                    marks[a, b] = 0
+            ra, rb = np.minimum(everyone, i), np.maximum(everyone, i)
+            sel = (everyone != i) & (D[ra, rb] > 0)
+            ra, rb = ra[sel], rb[sel]
+            if ra.size:
+                D[ra, rb] = mahalanobis_ar(lx[ra], lC[ra], lx[rb], lC[rb])
+                marks[ra, rb] = 0
             D[j, :] = -1.0
             D[:, j] = -1.0
             marks[j, :] = 0
