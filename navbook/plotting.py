@@ -1,0 +1,1134 @@
+"""Drawing: the toolbox's figures in matplotlib.
+
+Toolbox counterparts: ``lib/drawarrow``, ``drawellipse``, ``drawlabel``,
+``drawprobellipse``, ``drawrawdata``, ``drawreference``, ``drawrobot``,
+``drawroundedrect``, ``drawtransform`` (manual 2.1.4-2.1.12), the ``draw`` methods of
+``@pointfeature``, ``@arlinefeature``, ``@map`` and ``@robotdd`` (2.7.4, 2.8.5, 2.9.3,
+2.11.3) and ``@map/drawcorr`` (2.9.4); exact rules in ``spec/ALGORITHMS.md`` section 9.
+
+Conventions shared by every function here:
+
+- ``ax=None`` draws into the current axes (:func:`matplotlib.pyplot.gca`); pass an
+  :class:`~matplotlib.axes.Axes` to stay clear of pyplot's global state.
+- All geometry is in metres and radians, poses are ``(x, y, theta)``.
+- Every function returns the artists it added (one artist or a list), and accepts
+  matplotlib style keywords (``linewidth``, ``linestyle``, ``alpha``, ``zorder``, ...)
+  that are applied to all of them; ``color`` takes a name or an ``(r, g, b)`` triple as
+  the toolbox does.
+- Nothing calls ``plt.show()``; nothing changes the axes limits or aspect unless the
+  docstring says so.
+
+Beyond the toolbox: :func:`draw_map` with ``segments=True`` draws each line feature as
+the finite segments observed on it (from ``extras["segments"]`` of the map entity, a
+``(k, 2, 2)`` array of world-frame endpoints) instead of an infinite line, which turns a
+"dish of uncooked spaghetti" (manual 1.3) into a floor plan.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from pathlib import Path as FilePath
+from typing import Any
+
+import numpy as np
+from matplotlib.artist import Artist
+from matplotlib.axes import Axes
+from matplotlib.font_manager import FontProperties
+from matplotlib.image import AxesImage
+from matplotlib.lines import Line2D
+from matplotlib.patches import PathPatch, Polygon
+from matplotlib.path import Path
+from matplotlib.textpath import TextPath
+from matplotlib.transforms import Affine2D
+from numpy.typing import ArrayLike, NDArray
+
+from navbook.stats import chi2inv
+
+__all__ = [
+    "draw_arrow",
+    "draw_ellipse",
+    "draw_prob_ellipse",
+    "prob_ellipse_axes",
+    "draw_label",
+    "draw_reference",
+    "draw_robot",
+    "draw_rounded_rect",
+    "draw_transform",
+    "draw_feature",
+    "draw_map",
+    "draw_corr",
+    "correlation_coefficients",
+    "draw_raw_data",
+    "clip_line",
+    "register_feature_drawer",
+    "label_path",
+    "rounded_rect_points",
+    "transform_curve",
+]
+
+# drawrobot's constants (toolbox lib/drawrobot.m), in metres.
+ROBOT_DEFAULT_TYPE = 2
+ROBOT_DEFAULT_WIDTH = 0.4  # B: distance of the wheels, along y of {R}
+ROBOT_DEFAULT_LENGTH = 0.6  # L = B + 0.2, along x of {R}
+_WHEEL_THICKNESS = 0.03
+_WHEEL_DIAMETER = 0.2
+_RECT_ROUNDNESS = 0.04
+_ROBOT_ARROW_HEAD = 0.09
+_CROSS_SIZE = 0.1
+
+_LABEL_FONT = FontProperties(family="DejaVu Sans Mono")
+_PATCH_ONLY_BAD = ("marker", "markersize", "markeredgecolor", "markerfacecolor",
+                   "markeredgewidth", "markevery", "ms", "mec", "mfc", "mew",
+                   "drawstyle", "ds", "dash_capstyle", "solid_capstyle",
+                   "dash_joinstyle", "solid_joinstyle")
+
+
+# --------------------------------------------------------------------------- helpers
+def _axes(ax: Axes | None) -> Axes:
+    if ax is not None:
+        return ax
+    import matplotlib.pyplot as plt
+
+    return plt.gca()
+
+
+def _pose(x: ArrayLike, name: str = "x", need_theta: bool = True) -> NDArray[np.float64]:
+    a = np.asarray(x, dtype=float).ravel()
+    n = 3 if need_theta else 2
+    if a.size < n:
+        raise ValueError(f"{name} must have at least {n} elements (x, y{', theta' * need_theta}),"
+                         f" got {a.size}")
+    if not np.isfinite(a[:n]).all():
+        raise ValueError(f"{name} contains NaN or inf: {a.tolist()}")
+    return a[:3] if need_theta else a[:2]
+
+
+def _rot(theta: float) -> NDArray[np.float64]:
+    c, s = np.cos(theta), np.sin(theta)
+    return np.array([[c, -s], [s, c]])
+
+
+def _to_world(pose: NDArray[np.float64], pts: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Points ``(m, 2)`` given in the frame at ``pose`` -> drawing frame."""
+    return pts @ _rot(pose[2]).T + pose[:2]
+
+
+def _patch_kw(kw: dict[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in kw.items() if k not in _PATCH_ONLY_BAD}
+
+
+def _line(ax: Axes, pts: ArrayLike, color: Any, **kw: Any) -> Line2D:
+    p = np.asarray(pts, dtype=float).reshape(-1, 2)
+    (h,) = ax.plot(p[:, 0], p[:, 1], color=color, **kw)
+    return h
+
+
+def _polygon(ax: Axes, pts: NDArray[np.float64], color: Any, filled: bool,
+             **kw: Any) -> Polygon:
+    kw = _patch_kw(kw)
+    kw.setdefault("edgecolor", color)
+    kw.setdefault("facecolor", color if filled else "none")
+    p = Polygon(pts, closed=True, **kw)
+    ax.add_patch(p)
+    return p
+
+
+def _tex(label: str) -> str:
+    """MATLAB TeX subscripts (``'x_W_R'``) -> matplotlib mathtext (``'$x_{WR}$'``)."""
+    if "_" not in label or "$" in label:
+        return label
+    head, *subs = label.split("_")
+    return f"${head}_{{{''.join(subs)}}}$"
+
+
+# ------------------------------------------------------------------------ primitives
+def _head_points(tip: NDArray[np.float64], direction: float, size: float) -> NDArray[np.float64]:
+    """Arrow head triangle ``(3, 2)``: left base corner, tip, right base corner."""
+    half = 0.4 * size
+    local = np.array([[-size, half], [0.0, 0.0], [-size, -half]])
+    return local @ _rot(direction).T + tip
+
+
+def draw_arrow(xs: ArrayLike, xe: ArrayLike, filled: bool = False, head_size: float = 0.1,
+               color: Any = "k", ax: Axes | None = None, **kw: Any) -> list[Artist]:
+    """Draw an arrow from ``xs`` to ``xe``.
+
+    Toolbox name: ``drawarrow(xs, xe, filled, hsize, color)`` (manual 2.1.4).
+
+    Parameters
+    ----------
+    xs, xe : array_like, shape (2,) or (3,)
+        Start and end; only the first two elements (x, y in m) are used.
+    filled : bool
+        Filled (a patch) or open (two strokes) head.
+    head_size : float
+        Length of the head in m (its width is 0.8 times that).
+    color : color
+    ax : Axes, optional
+    **kw
+        Style keywords for the shaft and the head.
+
+    Returns
+    -------
+    list of Artist
+        ``[shaft (Line2D), head (Polygon if filled, else Line2D)]``.
+    """
+    ax = _axes(ax)
+    a = _pose(xs, "xs", need_theta=False)
+    b = _pose(xe, "xe", need_theta=False)
+    if head_size < 0:
+        raise ValueError(f"head_size must be >= 0 m, got {head_size}")
+    d = b - a
+    direction = float(np.arctan2(d[1], d[0])) if np.any(d) else 0.0
+    shaft = _line(ax, np.vstack([a, b]), color, **kw)
+    head_pts = _head_points(b, direction, head_size)
+    if filled:
+        head: Artist = _polygon(ax, head_pts, color, True, **kw)
+    else:
+        head = _line(ax, head_pts, color, **kw)
+    return [shaft, head]
+
+
+def _ellipse_points(x: NDArray[np.float64], a: float, b: float, n: int) -> NDArray[np.float64]:
+    t = np.linspace(0.0, 2.0 * np.pi, n + 1)
+    local = np.column_stack([a * np.cos(t), b * np.sin(t)])
+    return _to_world(x, local)
+
+
+def draw_ellipse(x: ArrayLike, a: float, b: float, color: Any = "k", ax: Axes | None = None,
+                 n: int = 100, **kw: Any) -> Line2D:
+    """Draw an ellipse with half axes ``a`` and ``b`` centred at a pose.
+
+    Toolbox name: ``drawellipse(x, a, b, color)`` (manual 2.1.5).
+
+    Parameters
+    ----------
+    x : array_like, shape (3,)
+        Centre and inclination ``(x, y, theta)``; ``theta`` is the inclination of the
+        half axis ``a`` (whether ``a`` is the larger one or not).
+    a, b : float
+        Half axes in m, ``>= 0``.
+    color : color
+    ax : Axes, optional
+    n : int
+        Number of segments of the closed polyline.
+    **kw
+        Line style keywords.
+
+    Returns
+    -------
+    Line2D
+        The closed contour (``n + 1`` points, first == last).
+    """
+    ax = _axes(ax)
+    p = _pose(x)
+    if a < 0 or b < 0 or not np.isfinite([a, b]).all():
+        raise ValueError(f"half axes must be finite and >= 0 m, got a={a}, b={b}")
+    return _line(ax, _ellipse_points(p, float(a), float(b), int(n)), color, **kw)
+
+
+def prob_ellipse_axes(C: ArrayLike, alpha: float = 0.95) -> tuple[float, float, float]:
+    """Half axes and inclination of the ``alpha`` iso-probability ellipse of ``C``.
+
+    The rule of the toolbox's ``drawprobellipse`` (``spec/ALGORITHMS.md`` section 9):
+    unscaled half axes ``sqrt(1/2 (sxx + syy +- sqrt((sxx - syy)^2 + 4 sxy^2)))`` (a
+    negative radicand gives 0, so an indefinite or negative-definite ``C`` collapses the
+    ellipse to a line or a point), scaled by ``sqrt(chi2inv(alpha, 2))``; inclination
+    ``1/2 atan(2 sxy / (sxx - syy))``, and the axes are swapped when ``sxx < syy``.
+
+    Parameters
+    ----------
+    C : array_like, shape (2, 2) or larger
+        Covariance; only the upper-left 2x2 block is used.
+    alpha : float
+        Probability level in (0, 1).
+
+    Returns
+    -------
+    a, b : float
+        Half axes in m; ``a`` lies along the inclination.
+    angle : float
+        Inclination of ``a`` in rad, in ``[-pi/4, pi/4]``.
+    """
+    M = np.asarray(C, dtype=float)
+    if M.ndim != 2 or M.shape[0] < 2 or M.shape[1] < 2:
+        raise ValueError(f"C must be a 2x2 (or 3x3) covariance matrix, got shape {M.shape}")
+    sxx, syy, sxy = float(M[0, 0]), float(M[1, 1]), float(M[0, 1])
+    if not np.isfinite([sxx, syy, sxy]).all():
+        raise ValueError(f"C contains NaN or inf: {M.tolist()}")
+    root = np.sqrt((sxx - syy) ** 2 + 4.0 * sxy**2)
+    a = np.sqrt(max(0.5 * (sxx + syy + root), 0.0))
+    b = np.sqrt(max(0.5 * (sxx + syy - root), 0.0))
+    k = np.sqrt(chi2inv(alpha, 2))
+    a, b = a * k, b * k
+    if sxx < syy:
+        a, b = b, a
+    if sxx != syy:
+        angle = 0.5 * np.arctan(2.0 * sxy / (sxx - syy))
+    elif sxy == 0:
+        angle = 0.0
+    else:
+        angle = np.pi / 4 if sxy > 0 else -np.pi / 4
+    return float(a), float(b), float(angle)
+
+
+def draw_prob_ellipse(x: ArrayLike, C: ArrayLike, alpha: float = 0.95, color: Any = "k",
+                      ax: Axes | None = None, n: int = 100, **kw: Any) -> Line2D:
+    """Draw the iso-probability ellipse of a bivariate Gaussian.
+
+    Toolbox name: ``drawprobellipse(x, C, alpha, color)`` (manual 2.1.7). The geometry is
+    :func:`prob_ellipse_axes`; when one half axis is 0 (``C`` not positive definite) the
+    ellipse collapses to the line segment of the other axis, which is drawn instead.
+
+    Parameters
+    ----------
+    x : array_like, shape (2,) or (3,)
+        Mean ``(x, y)`` in m; a third element is ignored.
+    C : array_like, shape (2, 2) or (3, 3)
+        Covariance; the upper-left 2x2 block is used.
+    alpha : float
+        Probability level, e.g. 0.95.
+    color : color
+    ax : Axes, optional
+    n : int
+        Number of segments of the ellipse.
+    **kw
+        Line style keywords.
+
+    Returns
+    -------
+    Line2D
+        The closed contour, or a two-point segment for a degenerate ``C``.
+    """
+    ax = _axes(ax)
+    c = _pose(x, "x", need_theta=False)
+    a, b, angle = prob_ellipse_axes(C, alpha)
+    pose = np.array([c[0], c[1], angle])
+    if a == 0.0 or b == 0.0:
+        half = max(a, b)
+        ang = angle if a >= b else angle + np.pi / 2
+        u = half * np.array([np.cos(ang), np.sin(ang)])
+        return _line(ax, np.vstack([c - u, c + u]), color, **kw)
+    return _line(ax, _ellipse_points(pose, a, b, int(n)), color, **kw)
+
+
+_CAP_HEIGHT: float | None = None
+
+
+def _cap_height() -> float:
+    global _CAP_HEIGHT
+    if _CAP_HEIGHT is None:
+        _CAP_HEIGHT = float(TextPath((0, 0), "H", size=1.0, prop=_LABEL_FONT).get_extents().y1)
+    return _CAP_HEIGHT
+
+
+def label_path(x: ArrayLike, text: str, scale: float = 1.0, offset: float = 0.0) -> Path:
+    """The outline of ``text`` placed as :func:`draw_label` places it (data coordinates)."""
+    p = _pose(x)
+    if scale <= 0:
+        raise ValueError(f"scale (letter height in m) must be > 0, got {scale}")
+    tp = TextPath((0, 0), text, size=1.0, prop=_LABEL_FONT)
+    k = scale / _cap_height()
+    tr = Affine2D().scale(k).translate(offset, offset).rotate(p[2]).translate(p[0], p[1])
+    return tr.transform_path(tp)
+
+
+def draw_label(x: ArrayLike, text: str, scale: float = 1.0, offset: float = 0.0,
+               color: Any = "k", ax: Axes | None = None, **kw: Any) -> PathPatch | None:
+    """Draw text that scales with the data, its capital letters ``scale`` m high.
+
+    Toolbox name: ``drawlabel(x, str, scale, offset, color)`` (manual 2.1.6). The original
+    strokes a few OCR-like glyphs (digits and W R S E F M P); here any text is drawn with
+    the outlines of DejaVu Sans Mono (:class:`matplotlib.textpath.TextPath`), scaled so
+    that the cap height is ``scale`` m. The baseline starts at ``offset`` m along the
+    local x and y axes of the pose and runs along ``theta``.
+
+    Parameters
+    ----------
+    x : array_like, shape (3,)
+        Pose ``(x, y, theta)`` of the text.
+    text : str
+    scale : float
+        Letter (cap) height in m.
+    offset : float
+        Shift of the text's lower-left corner in m, in +x and +y of the pose's frame.
+    color : color
+    ax : Axes, optional
+    **kw
+        Patch style keywords (``linewidth`` thickens the letters).
+
+    Returns
+    -------
+    PathPatch or None
+        The text outline in data coordinates; ``None`` for an empty ``text``.
+    """
+    ax = _axes(ax)
+    if not text:
+        _pose(x)
+        return None
+    path = label_path(x, text, scale, offset)
+    kw = _patch_kw(kw)
+    kw.setdefault("facecolor", color)
+    kw.setdefault("edgecolor", color)
+    kw.setdefault("linewidth", 0.0)
+    patch = PathPatch(path, **kw)
+    ax.add_patch(patch)
+    return patch
+
+
+def draw_reference(x: ArrayLike, label: str = "", size: float = 1.0, color: Any = "k",
+                   ax: Axes | None = None, **kw: Any) -> list[Artist]:
+    """Draw a coordinate frame: two arrows of length ``size`` and a label.
+
+    Toolbox name: ``drawreference(x, label, size, color)`` (manual 2.1.9).
+
+    Parameters
+    ----------
+    x : array_like, shape (3,)
+        Pose of the frame ``(x, y, theta)``.
+    label : str
+        Frame name, drawn with :func:`draw_label` (cap height ``size/4``) in the
+        quadrant between the axes; empty for none.
+    size : float
+        Length of the axes in m.
+    color : color
+    ax : Axes, optional
+    **kw
+        Style keywords for all parts.
+
+    Returns
+    -------
+    list of Artist
+        x-axis shaft and head, y-axis shaft and head, then the label if any.
+    """
+    ax = _axes(ax)
+    p = _pose(x)
+    if size <= 0:
+        raise ValueError(f"size must be > 0 m, got {size}")
+    o = p[:2]
+    ex = _to_world(p, np.array([[size, 0.0]]))[0]
+    ey = _to_world(p, np.array([[0.0, size]]))[0]
+    hs = 0.2 * size
+    out: list[Artist] = []
+    out += draw_arrow(o, ex, True, hs, color, ax=ax, **kw)
+    out += draw_arrow(o, ey, True, hs, color, ax=ax, **kw)
+    lab = draw_label(p, label, 0.25 * size, 0.12 * size, color, ax=ax, **kw)
+    if lab is not None:
+        out.append(lab)
+    return out
+
+
+def rounded_rect_points(x: ArrayLike, w: float, h: float, r: float = 0.0,
+                        n_arc: int = 10) -> NDArray[np.float64]:
+    """Outline ``(m, 2)`` of the rounded rectangle of :func:`draw_rounded_rect`."""
+    p = _pose(x)
+    if w < 0 or h < 0 or r < 0:
+        raise ValueError(f"w, h and r must be >= 0 m, got w={w}, h={h}, r={r}")
+    if 2 * r > min(w, h) * (1 + 1e-12):
+        raise ValueError(f"2r = {2 * r} must not exceed the smaller of w = {w} and h = {h}")
+    cx, cy = w / 2 - r, h / 2 - r
+    pts = []
+    for (sx, sy), start in zip([(1, 1), (-1, 1), (-1, -1), (1, -1)],
+                               [0.0, np.pi / 2, np.pi, 1.5 * np.pi], strict=True):
+        if r > 0:
+            t = np.linspace(start, start + np.pi / 2, n_arc + 1)
+            pts.append(np.column_stack([sx * cx + r * np.cos(t), sy * cy + r * np.sin(t)]))
+        else:
+            pts.append(np.array([[sx * cx, sy * cy]]))
+    return _to_world(p, np.vstack(pts))
+
+
+def draw_rounded_rect(x: ArrayLike, w: float, h: float, r: float = 0.0, filled: bool = False,
+                      color: Any = "k", ax: Axes | None = None, **kw: Any) -> Polygon:
+    """Draw a rectangle with rounded corners centred at a pose.
+
+    Toolbox name: ``drawroundedrect(x, w, h, r, filled, color)`` (manual 2.1.11).
+
+    Parameters
+    ----------
+    x : array_like, shape (3,)
+        Centre and orientation; ``w`` runs along ``theta``, ``h`` across it.
+    w, h : float
+        Width and height in m.
+    r : float
+        Corner radius in m; ``2 r <= min(w, h)`` (the manual states the inequality the
+        wrong way round); ``2 r = w = h`` is a circle.
+    filled : bool
+        Fill with ``color`` or draw the contour only.
+    color : color
+    ax : Axes, optional
+    **kw
+        Patch style keywords.
+
+    Returns
+    -------
+    Polygon
+        The closed outline in data coordinates.
+    """
+    ax = _axes(ax)
+    return _polygon(ax, rounded_rect_points(x, w, h, r), color, bool(filled), **kw)
+
+
+def draw_robot(x: Any, formtype: int | None = None, width: float | None = None,
+               length: float | None = None, *, color: Any = "k", ids: bool = False,
+               contour: bool = True, ax: Axes | None = None, **kw: Any) -> list[Artist]:
+    """Draw a robot whose frame {R} sits at the centre of the wheelbase, x forward.
+
+    Toolbox names: ``drawrobot(x, color, type, w, l)`` (manual 2.1.10) and
+    ``robotdd/draw(r, ids, color, contour)`` (2.11.3).
+
+    Form types: 0 a cross; 1 a wheel pair with axle and heading arrow; 2 as 1 in a round
+    contour; 3 a round contour with a heading line; 4 as 1 in a rectangular contour;
+    5 a rectangular contour with a heading line.
+
+    Parameters
+    ----------
+    x : array_like, shape (3,), or a robot
+        The pose ``(x, y, theta)``, or a robot object (e.g.
+        :class:`navbook.robots.DiffDriveRobot`) with attributes ``x`` (its pose) and
+        optionally ``formtype``, ``id`` and ``name``.
+    formtype : int, optional
+        0..5; default the robot's ``formtype``, else 2.
+    width, length : float, optional
+        Robot width (across, wheel distance) and length (along ``theta``) in m; default
+        0.4 and 0.6 (the toolbox's constants).
+    color : color
+    ids : bool
+        Write the robot's id next to it (robots only).
+    contour : bool
+        ``False`` draws the cross of form type 0 (``robotdd/draw``'s flag).
+    ax : Axes, optional
+    **kw
+        Style keywords for all parts.
+
+    Returns
+    -------
+    list of Artist
+        Type 0: the two strokes of the cross; 1: left wheel, right wheel, axle, arrow
+        shaft and head; 2, 4: those plus the contour; 3, 5: contour and heading line;
+        then the id text when ``ids``.
+    """
+    ax = _axes(ax)
+    robot = None
+    if not isinstance(x, np.ndarray | list | tuple) and hasattr(x, "x"):
+        robot = x
+        pose = _pose(robot.x)
+        if formtype is None:
+            formtype = getattr(robot, "formtype", None)
+    else:
+        pose = _pose(x)
+    if formtype is None:
+        formtype = ROBOT_DEFAULT_TYPE
+    if not contour:
+        formtype = 0
+    B = ROBOT_DEFAULT_WIDTH if width is None else float(width)
+    L = ROBOT_DEFAULT_LENGTH if length is None else float(length)
+    if B <= 0 or L <= 0:
+        raise ValueError(f"width and length must be > 0 m, got {B}, {L}")
+    ft = int(formtype)
+    th = pose[2]
+    T = pose[:2]
+    out: list[Artist] = []
+
+    def wheels_axle_arrow(arrow_len: float) -> None:
+        left = np.array([*(T + B / 2 * np.array([-np.sin(th), np.cos(th)])), th])
+        right = np.array([*(T - B / 2 * np.array([-np.sin(th), np.cos(th)])), th])
+        for wp in (left, right):
+            out.append(draw_rounded_rect(wp, _WHEEL_DIAMETER, _WHEEL_THICKNESS,
+                                         _WHEEL_THICKNESS / 2, True, color, ax=ax, **kw))
+        half = B / 2 - _WHEEL_THICKNESS / 2
+        out.append(_line(ax, _to_world(pose, np.array([[0.0, -half], [0.0, half]])), color,
+                         **kw))
+        tip = _to_world(pose, np.array([[arrow_len, 0.0]]))[0]
+        out.extend(draw_arrow(T, tip, True, _ROBOT_ARROW_HEAD, color, ax=ax, **kw))
+
+    radius = (B + _WHEEL_THICKNESS) / 2
+    heading_kw = {"linewidth": 2.0, **kw}
+    if ft == 0:
+        cs = _CROSS_SIZE
+        out.append(_line(ax, _to_world(pose, np.array([[cs, 0.0], [-cs, 0.0]])), color, **kw))
+        out.append(_line(ax, _to_world(pose, np.array([[0.0, -cs], [0.0, cs]])), color, **kw))
+    elif ft == 1:
+        wheels_axle_arrow(L / 2)
+    elif ft == 2:
+        wheels_axle_arrow(radius)
+        out.append(draw_ellipse(pose, radius, radius, color, ax=ax, **kw))
+    elif ft == 3:
+        out.append(draw_ellipse(pose, radius, radius, color, ax=ax, **kw))
+        out.append(_line(ax, _to_world(pose, np.array([[0.0, 0.0], [radius, 0.0]])), color,
+                         **heading_kw))
+    elif ft == 4:
+        wheels_axle_arrow(L / 2)
+        out.append(draw_rounded_rect(pose, L, B, _RECT_ROUNDNESS, False, color, ax=ax, **kw))
+    elif ft == 5:
+        out.append(draw_rounded_rect(pose, L, B, _RECT_ROUNDNESS, False, color, ax=ax, **kw))
+        out.append(_line(ax, _to_world(pose, np.array([[0.0, 0.0], [L / 2, 0.0]])), color,
+                         **heading_kw))
+    else:
+        raise ValueError(f"formtype must be an integer 0..5, got {formtype!r}")
+    if ids and robot is not None:
+        rid = getattr(robot, "id", None)
+        if rid is not None:
+            out.append(ax.text(T[0] + 0.6 * radius, T[1] + 0.6 * radius, str(rid), color=color,
+                               fontsize=8, clip_on=True))
+    return out
+
+
+def transform_curve(xs: ArrayLike, xe: ArrayLike, shape: str = "/",
+                    n: int = 60) -> NDArray[np.float64]:
+    """Points ``(n + 1, 2)`` of :func:`draw_transform`'s curve from ``xs`` to ``xe``.
+
+    With the chord ``d = xe - xs`` and its left normal ``m``, the curve is
+    ``xs + t d + f(t) |d| m`` for ``t`` in [0, 1]: ``'('`` ``f = 0.2 sin(pi t)`` (bulges
+    left), ``')'`` ``f = -0.2 sin(pi t)``, ``'/'`` ``f = -0.1 sin(2 pi t)`` (an S: first
+    right, then left), ``'\\'`` ``f = 0.1 sin(2 pi t)`` (a Z, the mirror image).
+    """
+    a = _pose(xs, "xs", need_theta=False)
+    b = _pose(xe, "xe", need_theta=False)
+    d = b - a
+    m = np.array([-d[1], d[0]])
+    t = np.linspace(0.0, 1.0, n + 1)
+    if shape == "(":
+        f = 0.2 * np.sin(np.pi * t)
+    elif shape == ")":
+        f = -0.2 * np.sin(np.pi * t)
+    elif shape == "/":
+        f = -0.1 * np.sin(2 * np.pi * t)
+    elif shape == "\\":
+        f = 0.1 * np.sin(2 * np.pi * t)
+    else:
+        raise ValueError(f"shape must be one of '/', '\\\\', '(', ')'; got {shape!r}")
+    pts = a + np.outer(t, d) + np.outer(f, m)
+    pts[0], pts[-1] = a, b
+    return pts
+
+
+def draw_transform(xs: ArrayLike, xe: ArrayLike, shape: str = "/", label: str = "",
+                   color: Any = "k", ax: Axes | None = None, head_size: float | None = None,
+                   fontsize: float = 10.0, **kw: Any) -> list[Artist]:
+    """Draw a curved arrow illustrating the spatial relationship from ``xs`` to ``xe``.
+
+    Toolbox name: ``drawtransform(xs, xe, shape, label, color)`` (manual 2.1.12).
+
+    Parameters
+    ----------
+    xs, xe : array_like, shape (2,) or (3,)
+        Start and end locations (only x, y in m are used).
+    shape : {'/', '\\\\', '(', ')'}
+        S-shape, Z-shape, left arc, right arc (see :func:`transform_curve`).
+    label : str
+        Text next to the curve; MATLAB TeX subscripts such as ``'x_W_R'`` are rendered as
+        ``x_{WR}``. Empty for none.
+    color : color
+    ax : Axes, optional
+    head_size : float, optional
+        Arrow head length in m; default a tenth of the chord, at most 0.15 m.
+    fontsize : float
+        Label size in points.
+    **kw
+        Line style keywords for the curve and the head.
+
+    Returns
+    -------
+    list of Artist
+        ``[curve (Line2D), head (Polygon)]`` plus the label ``Text`` if any.
+    """
+    ax = _axes(ax)
+    pts = transform_curve(xs, xe, shape)
+    d = pts[-1] - pts[0]
+    L = float(np.hypot(*d))
+    hs = min(0.1 * L, 0.15) if head_size is None else float(head_size)
+    curve = _line(ax, pts, color, **kw)
+    tang = pts[-1] - pts[-2]
+    direction = float(np.arctan2(tang[1], tang[0])) if np.any(tang) else 0.0
+    head = _polygon(ax, _head_points(pts[-1], direction, hs), color, True, **kw)
+    out: list[Artist] = [curve, head]
+    if label:
+        m = np.array([-d[1], d[0]]) / L if L > 0 else np.zeros(2)
+        if shape in "()":
+            i, side = len(pts) // 2, (1.0 if shape == "(" else -1.0)
+        else:
+            i, side = len(pts) // 4, (-1.0 if shape == "/" else 1.0)
+        pos = pts[i] + side * 0.1 * L * m
+        out.append(ax.text(pos[0], pos[1], _tex(label), color=color, fontsize=fontsize,
+                           ha="center", va="center", clip_on=True))
+    return out
+
+
+# ------------------------------------------------------------------ features and maps
+def clip_line(alpha: float, r: float, box: ArrayLike) -> NDArray[np.float64] | None:
+    """Clip the infinite line ``x cos(alpha) + y sin(alpha) = r`` to a box.
+
+    Parameters
+    ----------
+    alpha, r : float
+        The line in rad and m.
+    box : array_like, shape (4,)
+        ``[xmin, xmax, ymin, ymax]`` in m (the toolbox's ``axisvec`` layout).
+
+    Returns
+    -------
+    ndarray, shape (2, 2), or None
+        The two endpoints of the visible part, or ``None`` when the line misses the box.
+    """
+    xmin, xmax, ymin, ymax = (float(v) for v in np.asarray(box, dtype=float).ravel()[:4])
+    if not (xmin < xmax and ymin < ymax):
+        raise ValueError(f"box must be [xmin, xmax, ymin, ymax] with min < max, got {box!r}")
+    n = np.array([np.cos(alpha), np.sin(alpha)])
+    u = np.array([-n[1], n[0]])
+    p0 = r * n
+    lo, hi = -np.inf, np.inf
+    for k, (bmin, bmax) in enumerate(((xmin, xmax), (ymin, ymax))):
+        if abs(u[k]) < 1e-15:
+            if not bmin <= p0[k] <= bmax:
+                return None
+            continue
+        t1, t2 = (bmin - p0[k]) / u[k], (bmax - p0[k]) / u[k]
+        lo, hi = max(lo, min(t1, t2)), min(hi, max(t1, t2))
+    if lo > hi:
+        return None
+    return np.vstack([p0 + lo * u, p0 + hi * u])
+
+
+def _frame_pose(frame: Any) -> NDArray[np.float64] | None:
+    if frame is None or isinstance(frame, str):
+        return None
+    return _pose(frame, "frame")
+
+
+def _point_in_frame(x: NDArray[np.float64], C: NDArray[np.float64],
+                    pose: NDArray[np.float64] | None):
+    if pose is None:
+        return x, C
+    R = _rot(pose[2])
+    return R @ x + pose[:2], R @ C @ R.T
+
+
+def _line_in_frame(x: NDArray[np.float64], pose: NDArray[np.float64] | None):
+    if pose is None:
+        return float(x[0]), float(x[1])
+    beta = x[0] + pose[2]
+    return float(beta), float(x[1] + pose[0] * np.cos(beta) + pose[1] * np.sin(beta))
+
+
+def _id_text(ax: Axes, xy: ArrayLike, fid: Any, color: Any, fontsize: float = 8.0) -> Artist:
+    p = np.asarray(xy, dtype=float)
+    return ax.annotate(str(fid), (p[0], p[1]), xytext=(3, 3), textcoords="offset points",
+                       color=color, fontsize=fontsize, clip_on=True)
+
+
+def _view_box(ax: Axes) -> NDArray[np.float64]:
+    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+    return np.array([min(x0, x1), max(x0, x1), min(y0, y1), max(y0, y1)])
+
+
+def _draw_point(feature: Any, ax: Axes, pose, ids, ellipse, alpha, color, kw) -> list[Artist]:
+    x = np.asarray(feature.x, dtype=float)[:2]
+    C = np.asarray(feature.C, dtype=float)[:2, :2]
+    x, C = _point_in_frame(x, C, pose)
+    mkw = {"marker": "+", "markersize": 8, "markeredgewidth": 1.5, "linestyle": "none", **kw}
+    out: list[Artist] = [_line(ax, x, color, **mkw)]
+    if ellipse:
+        lkw = {k: v for k, v in kw.items() if not k.startswith("marker")}
+        out.append(draw_prob_ellipse(x, C, alpha, color, ax=ax, **lkw))
+    if ids and getattr(feature, "id", None) is not None:
+        out.append(_id_text(ax, x, feature.id, color))
+    return out
+
+
+def _project_on_line(pts: NDArray[np.float64], alpha: float, r: float) -> NDArray[np.float64]:
+    n = np.array([np.cos(alpha), np.sin(alpha)])
+    return pts - np.outer(pts @ n - r, n)
+
+
+def _draw_arline(feature: Any, ax: Axes, pose, ids, segments, axisvec, color, kw,
+                 seg_world: NDArray[np.float64] | None = None) -> list[Artist]:
+    alpha, r = _line_in_frame(np.asarray(feature.x, dtype=float), pose)
+    lkw = {k: v for k, v in kw.items() if not k.startswith("marker")}
+    out: list[Artist] = []
+    segs = seg_world
+    if segs is None and segments:
+        e = getattr(feature, "endpoints", None)
+        if e is not None and len(e):
+            e = np.asarray(e, dtype=float).reshape(-1, 2, 2)
+            segs = e if pose is None else _to_world(pose, e.reshape(-1, 2)).reshape(-1, 2, 2)
+    if segments and segs is not None and len(segs):
+        proj = _project_on_line(np.asarray(segs, dtype=float).reshape(-1, 2), alpha, r)
+        proj = proj.reshape(-1, 2, 2)
+        xs = np.full((len(proj), 3), np.nan)
+        ys = np.full((len(proj), 3), np.nan)
+        xs[:, :2], ys[:, :2] = proj[:, :, 0], proj[:, :, 1]
+        (h,) = ax.plot(xs.ravel(), ys.ravel(), color=color, **lkw)
+        out.append(h)
+        longest = proj[int(np.argmax(np.linalg.norm(proj[:, 1] - proj[:, 0], axis=1)))]
+        anchor = longest.mean(axis=0)
+    else:
+        n = np.array([np.cos(alpha), np.sin(alpha)])
+        u = np.array([-n[1], n[0]])
+        p0 = r * n
+        if axisvec is not None:
+            seg = clip_line(alpha, r, axisvec)
+            if seg is None:
+                return out
+            out.append(_line(ax, seg, color, **lkw))
+            anchor = seg.mean(axis=0)
+        else:
+            out.append(ax.axline(tuple(p0), tuple(p0 + u), color=color, **lkw))
+            seg = clip_line(alpha, r, _view_box(ax))
+            anchor = seg.mean(axis=0) if seg is not None else p0
+    if ids and getattr(feature, "id", None) is not None:
+        out.append(_id_text(ax, anchor, feature.id, color))
+    return out
+
+
+_DRAWERS: dict[str, Callable[..., list[Artist]]] = {}
+
+
+def register_feature_drawer(kind: str, fn: Callable[..., list[Artist]]) -> None:
+    """Teach :func:`draw_feature` a new feature kind.
+
+    Parameters
+    ----------
+    kind : str
+        The feature class's ``kind``.
+    fn : callable
+        ``fn(feature, ax, frame=None, ids=True, color='k', **kw) -> list[Artist]``.
+    """
+    _DRAWERS[str(kind)] = fn
+
+
+def draw_feature(feature: Any, ax: Axes | None = None, frame: Any = None, ids: bool = True,
+                 ellipse: bool = False, alpha: float = 0.95, color: Any = "k",
+                 segments: bool = False, axisvec: ArrayLike | None = None,
+                 **kw: Any) -> list[Artist]:
+    """Draw one point or (α, r)-line feature.
+
+    Toolbox names: ``pointfeature/draw(p, ids, color)`` and ``arlinefeature/draw(l, ids,
+    color)`` (manual 2.7.4, 2.8.5).
+
+    Parameters
+    ----------
+    feature : navbook.features.Feature
+        A :class:`~navbook.features.PointFeature` (``x = (x, y)``) or an
+        :class:`~navbook.features.ArLineFeature` (``x = (alpha, r)``); other kinds via
+        :func:`register_feature_drawer`.
+    ax : Axes, optional
+    frame : None, str or array_like, shape (3,)
+        ``None`` or a frame name (``'W'``, ``'R'``) draws the feature as it is; a pose
+        ``(x, y, theta)`` is the pose of the feature's frame in the drawing frame (e.g. the
+        robot pose, to show observations of a local map in the world).
+    ids : bool
+        Write the feature id.
+    ellipse : bool
+        Points only: also draw the ``alpha`` probability ellipse of ``C`` (lines never get
+        one).
+    alpha : float
+        Probability level of the ellipse.
+    color : color
+    segments : bool
+        Lines only: draw the observed segments in ``feature.endpoints`` (projected on the
+        line) instead of the infinite line; lines without endpoints stay infinite.
+    axisvec : array_like, shape (4,), optional
+        ``[xmin, xmax, ymin, ymax]``: clip an infinite line to this box. Without it the
+        line is an :meth:`~matplotlib.axes.Axes.axline`, clipped to whatever the axes
+        show (and not counted by autoscaling).
+    **kw
+        Style keywords.
+
+    Returns
+    -------
+    list of Artist
+        Point: marker, ellipse (if asked), id text. Line: the line (or segments), id text.
+    """
+    ax = _axes(ax)
+    pose = _frame_pose(frame)
+    kind = getattr(feature, "kind", None)
+    if kind in _DRAWERS:
+        return _DRAWERS[kind](feature, ax, frame=frame, ids=ids, color=color, **kw)
+    if kind == "point":
+        return _draw_point(feature, ax, pose, ids, ellipse, alpha, color, kw)
+    if kind == "arline":
+        return _draw_arline(feature, ax, pose, ids, segments, axisvec, color, kw)
+    raise TypeError(f"draw_feature: no drawer for feature kind {kind!r} "
+                    f"({type(feature).__name__}); use register_feature_drawer")
+
+
+def _map_items(m: Any) -> Iterator[tuple[Any, dict[str, Any]]]:
+    """``(object, extras)`` for every entity of a map, robot first."""
+    ents = getattr(m, "entities", None)
+    if ents is None:
+        raise TypeError(f"draw_map needs a map with entities, got {type(m).__name__}")
+    if callable(ents):
+        ents = ents()
+    for e in ents:
+        obj = e
+        for name in ("obj", "feature", "entity"):
+            if hasattr(e, name) and not hasattr(e, "kind"):
+                obj = getattr(e, name)
+        extras = getattr(e, "extras", None)
+        if callable(extras):
+            extras = extras()
+        yield obj, dict(extras or {})
+
+
+def draw_map(m: Any, ax: Axes | None = None, frame: str | None = "W", ids: bool = True,
+             ellipses: bool = True, segments: bool = False, axisvec: ArrayLike | None = None,
+             color: Any = "k", alpha: float = 0.95, reference_size: float = 1.0,
+             **kw: Any) -> list[Artist]:
+    """Draw a stochastic map: its frame, the robot and every feature.
+
+    Toolbox name: ``map/draw(m, ids, ellis, newfig, color)`` (manual 2.9.3).
+
+    Parameters
+    ----------
+    m : navbook.map.StochasticMap
+        The map; its entities are drawn as they are (world coordinates for a global
+        map, robot coordinates for a local one).
+    ax : Axes, optional
+    frame : {'W', 'R', None}
+        Name of the map's frame, drawn as a reference frame at the origin (``'W'`` for a
+        global map, ``'R'`` for a local one); ``None`` for none.
+    ids : bool
+        Write entity ids.
+    ellipses : bool
+        ``alpha`` probability ellipses of the robot position and of point features (not
+        of lines).
+    segments : bool
+        Draw each line feature as the finite segments observed on it (the entity's
+        ``extras["segments"]``, shape ``(k, 2, 2)``, world frame; else its ``endpoints``)
+        projected on the line estimate, a floor plan instead of infinite lines; lines
+        without segments fall back to infinite lines.
+    axisvec : array_like, shape (4,), optional
+        ``[xmin, xmax, ymin, ymax]`` in m: infinite lines are clipped to it and the axes
+        limits are set to it. Without it lines span whatever the axes show.
+    color : color
+        Colour of all entities.
+    alpha : float
+        Probability level of the ellipses (default 95 %).
+    reference_size : float
+        Axis length of the frame symbol in m.
+    **kw
+        Style keywords for all entities.
+
+    Returns
+    -------
+    list of Artist
+        Everything drawn, frame symbol first.
+    """
+    ax = _axes(ax)
+    out: list[Artist] = []
+    if frame:
+        out += draw_reference([0.0, 0.0, 0.0], str(frame), reference_size, color, ax=ax, **kw)
+    lines: list[tuple[Any, dict[str, Any]]] = []
+    for obj, extras in _map_items(m):
+        kind = getattr(obj, "kind", None)
+        if kind == "arline":
+            lines.append((obj, extras))
+        elif kind in ("point",) or kind in _DRAWERS:
+            out += draw_feature(obj, ax=ax, ids=ids, ellipse=ellipses, alpha=alpha,
+                                color=color, **kw)
+        elif hasattr(obj, "formtype") or hasattr(obj, "predict") and getattr(obj, "dim", 0) == 3:
+            out += draw_robot(obj, color=color, ids=ids, ax=ax, **kw)
+            if ellipses:
+                out.append(draw_prob_ellipse(obj.x, obj.C, alpha, color, ax=ax, **kw))
+        else:
+            raise TypeError(f"draw_map: cannot draw entity {obj!r}")
+    if axisvec is not None:
+        box = np.asarray(axisvec, dtype=float).ravel()[:4]
+        ax.set_xlim(box[0], box[1])
+        ax.set_ylim(box[2], box[3])
+    else:
+        ax.autoscale_view()
+    for obj, extras in lines:
+        segs = extras.get("segments") if segments else None
+        if segs is not None:
+            segs = np.asarray(segs, dtype=float).reshape(-1, 2, 2)
+            if not len(segs):
+                segs = None
+        out += _draw_arline(obj, ax, None, ids, segments, axisvec, color, kw, seg_world=segs)
+    return out
+
+
+def correlation_coefficients(C: ArrayLike) -> NDArray[np.float64]:
+    """Correlation coefficients ``rho_ij = C_ij / sqrt(C_ii C_jj)`` of a covariance.
+
+    Rows and columns of zero variance get ``rho = 0`` (also on the diagonal).
+
+    Parameters
+    ----------
+    C : array_like, shape (n, n)
+
+    Returns
+    -------
+    ndarray, shape (n, n)
+    """
+    M = np.asarray(C, dtype=float)
+    if M.ndim != 2 or M.shape[0] != M.shape[1]:
+        raise ValueError(f"C must be square, got shape {M.shape}")
+    if not np.isfinite(M).all():
+        raise ValueError("C contains NaN or inf")
+    d = np.sqrt(np.clip(np.diag(M), 0.0, None))
+    den = np.outer(d, d)
+    return np.divide(M, den, out=np.zeros_like(M), where=den > 0)
+
+
+def draw_corr(m: Any, ax: Axes | None = None, color: bool = False, **kw: Any) -> AxesImage:
+    """Show the absolute correlation coefficients ``|rho_ij|`` of a map as an image.
+
+    Toolbox name: ``map/drawcorr(m, colormode)`` (manual 2.9.4). Gray mode (the default)
+    is black for full correlation and white for none; ``color=True`` uses the default
+    colormap. Pixel ``(i, j)`` is centred at state indices ``(j, i)``, 1-based as in the
+    manual's figure.
+
+    Parameters
+    ----------
+    m : navbook.map.StochasticMap or array_like, shape (n, n)
+        The map (its ``C``) or a covariance matrix.
+    ax : Axes, optional
+    color : bool
+        Colour (``True``) or gray values (``False``).
+    **kw
+        Passed to :meth:`~matplotlib.axes.Axes.imshow` (e.g. ``cmap``).
+
+    Returns
+    -------
+    AxesImage
+        Its data (``get_array()``) equals ``|rho|``; the value range is fixed to [0, 1].
+    """
+    ax = _axes(ax)
+    C = getattr(m, "C", m)
+    rho = np.abs(correlation_coefficients(C))
+    n = rho.shape[0]
+    kw.setdefault("cmap", None if color else "gray_r")
+    kw.setdefault("interpolation", "nearest")
+    kw.setdefault("vmin", 0.0)
+    kw.setdefault("vmax", 1.0)
+    return ax.imshow(rho, extent=(0.5, n + 0.5, n + 0.5, 0.5), **kw)
+
+
+# ------------------------------------------------------------------------- raw data
+def _sensor_points(reading: Any) -> NDArray[np.float64] | None:
+    """``(m, 2)`` Cartesian sensor-frame points of a scan or beacon reading (data2, data3)."""
+    data = getattr(reading, "data", None)
+    if data is None or len(data) < 3:
+        return None
+    xs = np.asarray(data[1], dtype=float).ravel()
+    ys = np.asarray(data[2], dtype=float).ravel()
+    if xs.size != ys.size or xs.size == 0:
+        return None
+    return np.column_stack([xs, ys])
+
+
+def _is_beacon_sensor(s: Any) -> bool:
+    name = f"{getattr(s, 'name', '')} {getattr(s, 'extractionfnc', '')}".lower()
+    return "beacon" in name or getattr(s, "label", "") == "B"
+
+
+def _encoder_only(exp: Any) -> Any:
+    """The experiment reduced to its encoder sensor, which becomes the master."""
+    import dataclasses
+
+    sensors = {1: exp.sensors[1]}
+    return dataclasses.replace(exp, sensors=sensors, master=1)
+
+
+def draw_raw_data(experiment: Any, start: int = 1, steps: int | None = None,
+                  ax: Axes | None = None, robot_every: int = 50,
+                  path_color: Any = "k", scan_color: Any = (0.45, 0.45, 0.45),
+                  beacon_color: Any = "r", **kw: Any) -> dict[str, Any]:
+    """Plot an experiment's raw data in the world frame, as dead reckoning sees it.
+
+    Toolbox name: ``drawrawdata(setupfilename, startstep, nsteps)`` (manual 2.1.8). The
+    odometry path from the encoders (sensor 1) with the robot drawn every
+    ``robot_every`` encoder readings (corrected odometry model; the original's quirks
+    change only the covariance, not the path), and every other sensor's points (``data2``,
+    ``data3``: Cartesian, sensor frame) transformed to W by ``pose ⊕ xs ⊕ p``: range scans
+    as small gray dots, beacon readings as red markers. When sensor files other than the
+    encoders are missing (atrium's scan file), the encoders alone become the master and
+    only the path is drawn. Sets equal aspect and labels the axes in metres.
+
+    Parameters
+    ----------
+    experiment : navbook.io.Experiment or path-like
+        The experiment, or the path of its setup file.
+    start : int
+        First step (1-based, ``navbook.io.iter_steps`` semantics).
+    steps : int, optional
+        Number of steps; all by default.
+    ax : Axes, optional
+    robot_every : int
+        Draw the robot every this many encoder readings (and at the end).
+    path_color, scan_color, beacon_color : color
+    **kw
+        Style keywords for the path line.
+
+    Returns
+    -------
+    dict
+        ``"path"`` (Line2D; its data are the poses after every reading), ``"poses"``
+        (ndarray ``(n, 3)``), ``"robots"`` (list of the robot drawings' artist lists),
+        ``"scans"`` and ``"beacons"`` (Line2D or None).
+    """
+    from navbook import io as nio
+    from navbook.geometry import compound
+    from navbook.robots import DiffDriveRobot
+
+    ax = _axes(ax)
+    exp = experiment
+    if isinstance(exp, str | FilePath):
+        exp = nio.read_setup(exp)
+    missing = [i for i, s in exp.sensors.items()
+               if i != 1 and not FilePath(s.datafile).is_file()]
+    if missing:
+        exp = _encoder_only(exp)
+    robot = DiffDriveRobot.from_settings(exp.robot)
+    s1 = exp.sensors[1]
+    kl, kr = getattr(s1, "kl", 0.0) or 0.0, getattr(s1, "kr", 0.0) or 0.0
+    poses: list[NDArray[np.float64]] = [robot.x.copy()]
+    scan_pts: list[NDArray[np.float64]] = []
+    beacon_pts: list[NDArray[np.float64]] = []
+    prev: list[Any] = []
+    for step in nio.iter_steps(exp, start=start, steps=steps):
+        enc = list(step.sensors.get(1, []))
+        if exp.master == 1:
+            # encoder-only stepping gives one reading per step: chain them pairwise
+            enc, prev = prev + enc, enc[-1:] or prev
+        if len(enc) >= 2:
+            robot, _F, path = robot.predict(enc, kl, kr)
+            poses.extend(path.x[1:])
+        for sid, readings in step.sensors.items():
+            if sid == 1 or not readings:
+                continue
+            s = exp.sensors[sid]
+            xs = np.asarray(getattr(s, "xs", np.zeros(3)) if getattr(s, "xs", None) is not None
+                            else np.zeros(3), dtype=float).ravel()
+            xs = np.pad(xs, (0, 3 - xs.size)) if xs.size < 3 else xs[:3]
+            xws = compound(robot.x, xs)
+            for rd in readings:
+                pts = _sensor_points(rd)
+                if pts is None:
+                    continue
+                pw = _to_world(xws, pts)
+                (beacon_pts if _is_beacon_sensor(s) else scan_pts).append(pw)
+    P = np.asarray(poses, dtype=float)
+    out: dict[str, Any] = {"poses": P}
+    out["path"] = _line(ax, P[:, :2], path_color, **kw)
+    idx = list(range(0, len(P), max(int(robot_every), 1)))
+    if idx[-1] != len(P) - 1:
+        idx.append(len(P) - 1)
+    ft = getattr(exp.robot, "formtype", None)
+    out["robots"] = [draw_robot(P[i], ft, color=path_color, ax=ax) for i in idx]
+    out["scans"] = None
+    out["beacons"] = None
+    if scan_pts:
+        S = np.vstack(scan_pts)
+        (out["scans"],) = ax.plot(S[:, 0], S[:, 1], ".", color=scan_color, markersize=1.5,
+                                  linestyle="none")
+    if beacon_pts:
+        Bp = np.vstack(beacon_pts)
+        (out["beacons"],) = ax.plot(Bp[:, 0], Bp[:, 1], "o", color=beacon_color,
+                                    markersize=3, markerfacecolor="none", linestyle="none")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    return out
