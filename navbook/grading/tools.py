@@ -1,0 +1,209 @@
+"""Building blocks for checks: calling student code, comparing, diagnosing.
+
+Every helper raises :class:`~navbook.grading.core.GradingFailure` with a message meant for
+the student: which output, which case, which entry, what was expected, and a hint when
+the wrong value matches a known mistake (see :func:`diagnose`).
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from navbook.grading.core import GradingFailure
+
+__all__ = [
+    "fail",
+    "call",
+    "as_array",
+    "as_float",
+    "fmt",
+    "close",
+    "assert_close",
+    "diagnose",
+    "angle_diff",
+    "num_jacobian",
+    "assert_covariance",
+    "random_pose",
+    "random_cov",
+]
+
+# Set by the worker: called around every call into student code (runtime navbook guard).
+STUDENT_CALL_HOOK: list[Callable[[bool], None]] = []
+
+
+def fail(msg: str) -> None:
+    """Raise :class:`GradingFailure` with ``msg``."""
+    raise GradingFailure(msg)
+
+
+def call(fn: Callable[..., Any], *args: Any, **kw: Any) -> Any:
+    """Call student code with deep copies of the arguments (so it cannot alter ours)."""
+    args = copy.deepcopy(args)
+    kw = copy.deepcopy(kw)
+    for h in STUDENT_CALL_HOOK:
+        h(True)
+    try:
+        return fn(*args, **kw)
+    finally:
+        for h in STUDENT_CALL_HOOK:
+            h(False)
+
+
+def fmt(a: Any, digits: int = 4) -> str:
+    """Compact text for a number or an array."""
+    arr = np.asarray(a, dtype=float)
+    with np.printoptions(precision=digits, suppress=True, linewidth=200):
+        return np.array2string(arr, separator=", ") if arr.ndim else f"{float(arr):.{digits}g}"
+
+
+def as_array(value: Any, shape: tuple[int, ...], what: str) -> np.ndarray:
+    """``value`` as a finite float array of exactly ``shape``; else a clear failure."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        fail(f"{what} should be a numeric array of shape {shape}, got {type(value).__name__}: "
+             f"{value!r:.200}")
+    if arr.shape != shape:
+        hint = ""
+        if arr.size == int(np.prod(shape)):
+            hint = f" (same number of entries: return a 1-D array, e.g. with .reshape({shape}))" \
+                if len(shape) == 1 else " (did you return the transpose or a flat array?)"
+        fail(f"{what} should have shape {shape}, got shape {arr.shape}{hint}")
+    if not np.isfinite(arr).all():
+        fail(f"{what} contains NaN or inf: {fmt(arr)}")
+    return arr
+
+
+def as_float(value: Any, what: str) -> float:
+    """``value`` as a finite float (a 0-d or size-1 array is accepted)."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        fail(f"{what} should be a number, got {type(value).__name__}: {value!r:.200}")
+    if arr.size != 1:
+        fail(f"{what} should be a single number, got shape {arr.shape}")
+    v = float(arr.reshape(()))
+    if not np.isfinite(v):
+        fail(f"{what} is {v}")
+    return v
+
+
+def angle_diff(a: Any, b: Any) -> np.ndarray:
+    """``a - b`` wrapped into ``[-pi, pi)``."""
+    return (np.asarray(a, dtype=float) - np.asarray(b, dtype=float) + np.pi) % (2 * np.pi) - np.pi
+
+
+def _diff(actual: np.ndarray, expected: np.ndarray, angular: Sequence[int] | None) -> np.ndarray:
+    d = np.asarray(actual, dtype=float) - np.asarray(expected, dtype=float)
+    if angular:
+        d = d.copy()
+        idx = list(angular)
+        d[..., idx] = angle_diff(np.asarray(actual)[..., idx], np.asarray(expected)[..., idx])
+    return d
+
+
+def close(actual: Any, expected: Any, *, atol: float = 1e-8, rtol: float = 1e-6,
+          angular: Sequence[int] | None = None) -> bool:
+    """Whether ``actual`` matches ``expected`` (angles in ``angular`` compared modulo 2π)."""
+    a = np.asarray(actual, dtype=float)
+    e = np.asarray(expected, dtype=float)
+    if a.shape != e.shape:
+        return False
+    return bool(np.all(np.abs(_diff(a, e, angular)) <= atol + rtol * np.abs(e)))
+
+
+def assert_close(actual: Any, expected: Any, what: str, *, atol: float = 1e-8,
+                 rtol: float = 1e-6, angular: Sequence[int] | None = None,
+                 labels: Sequence[str] | None = None, context: str = "",
+                 hints: Sequence[tuple[str, Any]] = ()) -> None:
+    """Fail unless ``actual`` matches ``expected`` within ``atol + rtol*|expected|``.
+
+    Parameters
+    ----------
+    what : str
+        Name of the output, e.g. ``"compound(x_ij, x_jk)"``.
+    angular : sequence of int, optional
+        Indices along the last axis that are angles (compared modulo 2π).
+    labels : sequence of str, optional
+        Names of the entries along the last axis (``["x", "y", "θ"]``).
+    context : str
+        The inputs of the failing case, appended to the message.
+    hints : sequence of (str, array)
+        Known wrong answers; if ``actual`` matches one, its text is added to the message.
+    """
+    a = np.asarray(actual, dtype=float)
+    e = np.asarray(expected, dtype=float)
+    if a.shape != e.shape:
+        fail(f"{what} has shape {a.shape}, expected {e.shape}{context}")
+    if close(a, e, atol=atol, rtol=rtol, angular=angular):
+        return
+    err = np.abs(_diff(a, e, angular)) - (atol + rtol * np.abs(e))
+    idx = np.unravel_index(int(np.argmax(err)), err.shape) if err.ndim else ()
+    if a.ndim == 0:
+        where = ""
+    elif a.ndim == 1:
+        where = f" entry {labels[idx[0]] if labels else idx[0]}"
+    else:
+        where = f" entry [{', '.join(str(int(i)) for i in idx)}]"
+    msg = (f"{what}{where} is {fmt(a[idx], 6)}, expected {fmt(e[idx], 6)}.\n"
+           f"  got      {fmt(a)}\n  expected {fmt(e)}{context}")
+    hint = diagnose(a, hints, atol=atol, rtol=rtol, angular=angular)
+    if hint:
+        msg += f"\n  Hint: {hint}"
+    fail(msg)
+
+
+def diagnose(actual: Any, hints: Sequence[tuple[str, Any]], *, atol: float = 1e-8,
+             rtol: float = 1e-6, angular: Sequence[int] | None = None) -> str | None:
+    """The text of the first hint whose wrong answer ``actual`` matches, else ``None``."""
+    for text, wrong in hints:
+        try:
+            w = wrong() if callable(wrong) else wrong
+        except Exception:
+            continue
+        if w is not None and close(actual, w, atol=atol, rtol=rtol, angular=angular):
+            return text
+    return None
+
+
+def num_jacobian(f: Callable[[np.ndarray], np.ndarray], x: Any, eps: float = 1e-6,
+                 angular_out: Sequence[int] | None = None) -> np.ndarray:
+    """Central finite-difference Jacobian of ``f`` at ``x`` (angle outputs unwrapped)."""
+    x = np.asarray(x, dtype=float)
+    f0 = np.asarray(f(x), dtype=float)
+    J = np.zeros((f0.size, x.size))
+    for k in range(x.size):
+        dx = np.zeros_like(x)
+        dx[k] = eps
+        d = _diff(np.asarray(f(x + dx), float), np.asarray(f(x - dx), float), angular_out)
+        J[:, k] = d.ravel() / (2 * eps)
+    return J
+
+
+def assert_covariance(C: np.ndarray, what: str, context: str = "", tol: float = 1e-9) -> None:
+    """Fail unless ``C`` is symmetric and positive semi-definite (relative ``tol``)."""
+    scale = max(float(np.abs(C).max(initial=0.0)), 1e-300)
+    asym = float(np.abs(C - C.T).max(initial=0.0))
+    if asym > tol * scale + 1e-15:
+        i, j = np.unravel_index(int(np.argmax(np.abs(C - C.T))), C.shape)
+        fail(f"{what} is not symmetric: entry [{i}, {j}] is {C[i, j]:.6g} but [{j}, {i}] is "
+             f"{C[j, i]:.6g}{context}")
+    ev = np.linalg.eigvalsh((C + C.T) / 2)
+    if ev.min() < -tol * scale - 1e-15:
+        fail(f"{what} is not positive semi-definite: its smallest eigenvalue is {ev.min():.3g}"
+             f"{context}")
+
+
+def random_pose(rng: np.random.Generator, scale: float = 5.0) -> np.ndarray:
+    """A pose with x, y uniform in [-scale, scale] and θ uniform in [0, 2π)."""
+    return np.array([*rng.uniform(-scale, scale, 2), rng.uniform(0.0, 2 * np.pi)])
+
+
+def random_cov(rng: np.random.Generator, n: int, scale: float = 0.1) -> np.ndarray:
+    """A random symmetric positive-definite ``(n, n)`` matrix with entries ~ ``scale²``."""
+    A = rng.normal(0.0, scale, (n, n))
+    return A @ A.T + (scale**2) * 0.1 * np.eye(n)

@@ -1,0 +1,228 @@
+"""The autograder, graded: stubs score 0, the reference scores full marks, mutants fail.
+
+Layout of ``tests/mutants/``:
+
+- ``reference/exNN_*.py``: navbook's own functions re-exported (graded with the
+  ``allow_navbook`` exemption, which only these tests use);
+- ``solutions/exNN_*.py``: independent correct solutions, written differently from navbook
+  (graded *without* the exemption: the tolerances must accept them);
+- ``exNN_*/<mistake>.py``: one plausible wrong function each, with
+  ``MUTANT = {"function": ..., "expect": ...}``. The graded mutant is the solution with the
+  mutant's code appended, so only that function is wrong; it must lose points on that
+  function only, with a message containing ``expect``.
+"""
+
+from __future__ import annotations
+
+import ast
+import csv
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+from navbook.grading import available_exercises, grade, grade_batch
+from navbook.grading.flagging import find_forbidden_uses
+
+ROOT = Path(__file__).resolve().parent.parent
+EXERCISES_DIR = ROOT / "exercises"
+MUTANTS = Path(__file__).resolve().parent / "mutants"
+
+LOADED, UNAVAILABLE = available_exercises()
+KEYS = [e.key for e in LOADED]
+
+
+def _mutant_meta(path: Path) -> dict[str, str]:
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    for node in tree.body:
+        if isinstance(node, ast.Assign) and any(
+                isinstance(t, ast.Name) and t.id == "MUTANT" for t in node.targets):
+            return ast.literal_eval(node.value)
+    raise AssertionError(f"{path} has no MUTANT = {{...}} declaration")
+
+
+MUTANT_FILES = sorted(p for k in KEYS for p in (MUTANTS / k).glob("*.py"))
+
+
+def _scores(report):
+    return {f: s for (_, f), s in report.by_function().items()}
+
+
+def test_every_registered_exercise_loads():
+    assert not UNAVAILABLE, f"exercises whose checks do not load: {UNAVAILABLE}"
+    assert len(KEYS) >= 6
+
+
+@pytest.mark.parametrize("key", KEYS)
+def test_exercise_files_exist(key):
+    """Each exercise has its student module with stubs and a notebook with a self-check."""
+    ex = next(e for e in LOADED if e.key == key)
+    module = EXERCISES_DIR / f"{key}.py"
+    nb = EXERCISES_DIR / f"{key}.ipynb"
+    assert module.is_file() and nb.is_file()
+    tree = ast.parse(module.read_text(encoding="utf-8"))
+    defs = {n.name: n for n in tree.body if isinstance(n, ast.FunctionDef)}
+    for fn in ex.functions:
+        assert fn in defs, f"{module.name} lacks the stub {fn}()"
+        raises = [n for n in ast.walk(defs[fn]) if isinstance(n, ast.Raise)]
+        assert raises and "NotImplementedError" in ast.unparse(raises[-1])
+    cells = json.loads(nb.read_text(encoding="utf-8"))["cells"]
+    code = "\n".join("".join(c["source"]) for c in cells if c["cell_type"] == "code")
+    assert f'self_check("{key}.py")' in code
+    text = "\n".join("".join(c["source"]) for c in cells if c["cell_type"] == "markdown")
+    assert "Manual" in text and "Book" in text, "statement must cite the manual and the book"
+
+
+def test_stubs_score_zero(tmp_path):
+    out = tmp_path / "results.json"
+    report = grade(EXERCISES_DIR, output=out)
+    assert {t.exercise for t in report.tests} == set(KEYS)
+    assert report.score == 0 and report.max_score > 0
+    for t in report.tests:
+        assert "not implemented" in t.output, (t.name, t.output)
+    data = json.loads(out.read_text(encoding="utf-8"))
+    assert data["score"] == 0 and data["max_score"] == report.max_score
+    assert len(data["tests"]) == len(report.tests)
+    for t in data["tests"]:
+        assert set(t) >= {"name", "score", "max_score", "output"}
+        assert t["score"] == 0 and t["max_score"] > 0
+
+
+def _copy_folder(src: Path, dst: Path) -> Path:
+    dst.mkdir(parents=True, exist_ok=True)
+    for key in KEYS:
+        shutil.copy(src / f"{key}.py", dst / f"{key}.py")
+    return dst
+
+
+def test_reference_scores_full_marks(tmp_path):
+    folder = _copy_folder(MUTANTS / "reference", tmp_path / "ref")
+    report = grade(folder, allow_navbook=True)
+    bad = [(t.name, t.output) for t in report.tests if not t.passed]
+    assert not bad, bad
+    assert report.score == report.max_score
+
+
+def test_reference_is_flagged_without_the_exemption(tmp_path):
+    folder = _copy_folder(MUTANTS / "reference", tmp_path / "ref")
+    report = grade(folder)
+    assert report.score == 0
+    for t in report.tests:
+        assert "flagged" in t.output or "called navbook" in t.output, (t.name, t.output)
+
+
+def test_independent_solutions_score_full_marks(tmp_path):
+    folder = _copy_folder(MUTANTS / "solutions", tmp_path / "sol")
+    report = grade(folder)
+    bad = [(t.name, t.output) for t in report.tests if not t.passed]
+    assert not bad, bad
+
+
+@pytest.mark.parametrize("key", KEYS)
+def test_at_least_three_mutants_per_exercise(key):
+    files = list((MUTANTS / key).glob("*.py"))
+    wrong_math = [f for f in files if "navbook" not in _mutant_meta(f)["expect"]
+                  and "flagged" not in _mutant_meta(f)["expect"]
+                  and "did not finish" not in _mutant_meta(f)["expect"]]
+    assert len(wrong_math) >= 3, f"{key} needs at least three plausible wrong implementations"
+
+
+@pytest.mark.parametrize("mutant", MUTANT_FILES, ids=lambda p: f"{p.parent.name}/{p.stem}")
+def test_mutant_is_rejected_with_a_pointed_message(mutant, tmp_path):
+    key = mutant.parent.name
+    meta = _mutant_meta(mutant)
+    src = (MUTANTS / "solutions" / f"{key}.py").read_text(encoding="utf-8")
+    target = tmp_path / f"{key}.py"
+    target.write_text(src + "\n\n# ---- mutant ----\n" + mutant.read_text(encoding="utf-8"),
+                      encoding="utf-8")
+    report = grade(target)
+    scores = _scores(report)
+    fn = meta["function"]
+    assert fn in scores, f"{fn} is not graded in {key}"
+    got, full = scores[fn]
+    assert got < full, f"mutant {mutant.name} was not rejected: {fn} scored {got}/{full}"
+    for other, (s, m) in scores.items():
+        if other != fn:
+            fails = [t.output for t in report.tests if t.function == other and not t.passed]
+            assert s == m, f"{other} lost points because of the {fn} mutant: {fails}"
+    messages = [t.output for t in report.tests if t.function == fn and not t.passed]
+    assert any(meta["expect"].lower() in m.lower() for m in messages), (
+        f"no message of {fn} contains {meta['expect']!r}: {messages}")
+
+
+def test_single_exercise_option_and_missing_files(tmp_path):
+    sub = tmp_path / "student"
+    sub.mkdir()
+    shutil.copy(MUTANTS / "solutions" / "ex01_geometry.py", sub / "ex01_geometry.py")
+    report = grade(sub)
+    missing = [t for t in report.tests if t.exercise != "ex01_geometry"]
+    assert missing and all("not found" in t.output and t.score == 0 for t in missing)
+    only = grade(sub, exercises=["ex01"])
+    assert only.score == only.max_score > 0
+    assert {t.exercise for t in only.tests} == {"ex01_geometry"}
+
+
+def test_batch_grading_writes_results_and_summary(tmp_path):
+    root = tmp_path / "submissions"
+    (root / "alice").mkdir(parents=True)
+    (root / "bob").mkdir()
+    shutil.copy(MUTANTS / "solutions" / "ex01_geometry.py", root / "alice" / "ex01_geometry.py")
+    shutil.copy(EXERCISES_DIR / "ex01_geometry.py", root / "bob" / "ex01_geometry.py")
+    reports = grade_batch(root, exercises=["ex01"])
+    assert reports["alice"].score == reports["alice"].max_score
+    assert reports["bob"].score == 0
+    for who in ("alice", "bob"):
+        assert json.loads((root / who / "results.json").read_text())["tests"]
+    rows = list(csv.DictReader((root / "summary.csv").open()))
+    assert [r["submission"] for r in rows] == ["alice", "bob"]
+    assert float(rows[0]["score"]) == reports["alice"].max_score
+    assert float(rows[1]["ex01_geometry.compound"]) == 0
+
+
+def test_import_errors_and_crashes_are_reported(tmp_path):
+    bad = tmp_path / "ex01_geometry.py"
+    bad.write_text("def compound(a, b):\n    return (\n", encoding="utf-8")
+    report = grade(bad)
+    assert report.score == 0
+    for t in report.tests:
+        assert "importing your module failed" in t.output and "SyntaxError" in t.output
+    crash = tmp_path / "crash" / "ex01_geometry.py"
+    crash.parent.mkdir()
+    src = (MUTANTS / "solutions" / "ex01_geometry.py").read_text(encoding="utf-8")
+    crash.write_text(src + "\n\ndef j2comp(xij):\n    import os\n    os._exit(3)\n",
+                     encoding="utf-8")
+    report = grade(crash)
+    scores = _scores(report)
+    assert scores["j2comp"][0] == 0 and scores["jinv"] == (scores["jinv"][1],) * 2
+    assert any("exit code 3" in t.output for t in report.tests if t.function == "j2comp")
+
+
+FLAG_CASES = [
+    ("import navbook\ndef compound(a, b):\n    return navbook.compound(a, b)\n", True),
+    ("import navbook.geometry\ndef compound(a, b):\n    return navbook.geometry.compound(a, b)\n",
+     True),
+    ("from navbook.geometry import compound as c\ndef compound(a, b):\n    return c(a, b)\n",
+     True),
+    ("from navbook import geometry\ndef compound(a, b):\n    return geometry.compound(a, b)\n",
+     True),
+    ("from navbook.geometry import compound\n", True),
+    ("from navbook.geometry import *\ndef compound(a, b):\n    return icompound(a)\n", True),
+    ("import navbook.geometry as g\nf = g.compound\ndef compound(a, b):\n    return f(a, b)\n",
+     True),
+    ("import navbook.geometry as g\ndef h(a):\n    return g.compound(a, a)\n"
+     "def compound(a, b):\n    return h(a)\n", True),
+    # allowed: other navbook functions, and own functions of the same name
+    ("from navbook.geometry import wrap_angle\ndef compound(a, b):\n    return wrap_angle(a)\n",
+     False),
+    ("from navbook.geometry import *\ndef icompound(a):\n    return a\n"
+     "def compound(a, b):\n    return icompound(a)\n", False),
+    ("import numpy as np\ndef compound(a, b):\n    return np.add(a, b)\n", False),
+]
+
+
+@pytest.mark.parametrize(("source", "flagged"), FLAG_CASES)
+def test_flagging_follows_aliases_and_helpers(source, flagged):
+    forb = ["navbook.geometry.compound", "navbook.geometry.icompound"]
+    found = find_forbidden_uses(source, ["compound"], forb)
+    assert ("compound" in found) is flagged, found
