@@ -6,12 +6,14 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: book test lint unit notebooks benchmarks clean help
+.PHONY: book test lint unit notebooks browser chromium benchmarks clean help
 
 help:
 	@echo "make book   - build the rendered book into _build/html (creates .venv if needed)"
 	@echo "make test   - run everything CI checks (lint, unit tests, notebooks, exercises)"
 	@echo "make benchmarks - print the speed and memory tables"
+	@echo "make notebooks - check the chapters' committed outputs against the library (nbval)"
+	@echo "make browser - open every built page in headless Chromium (after make book)"
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -27,15 +29,42 @@ lint: $(STAMP)
 unit: $(STAMP)
 	$(BIN)/python -m pytest
 
-test: lint unit
+test: lint unit notebooks book browser
 
-book: $(STAMP)
+# --- the book ---------------------------------------------------------------------------
+# The chapters (exercise and instructor notebooks are checked by their own targets).
+CHAPTERS := $(filter-out chapters/exercises% chapters/instructors%,$(wildcard chapters/*.ipynb))
+# The book's JavaScript (MathJax, the ipywidgets embedder) comes from npm, not from a CDN.
+NPM_STAMP := node_modules/.navbook-installed
+# The venv first on PATH, so that the notebooks' kernels are the venv's Python.
+VENV_PATH := PATH="$(CURDIR)/$(BIN):$$PATH"
+
+$(NPM_STAMP): package.json package-lock.json
+	npm ci --no-audit --no-fund
+	touch $(NPM_STAMP)
+
+# Every chapter runs in a kernel and its outputs must match the committed ones.
+notebooks: $(STAMP)
+	$(VENV_PATH) $(BIN)/python -m pytest -p no:cacheprovider --nbval --nbval-current-env \
+	  --nbval-sanitize-with chapters/nbval_sanitize.cfg --nbval-cell-timeout=600 $(CHAPTERS)
+
+# A clean build that executes every notebook; any warning fails it.
+book: $(STAMP) $(NPM_STAMP)
 	rm -rf _build
-	$(BIN)/jupyter-book build . -W -n --keep-going
+	@start=$$(date +%s); \
+	$(VENV_PATH) NAVBOOK_STATIC=1 $(BIN)/jupyter-book build . -W -n --keep-going || exit 1; \
+	echo "Built (executing every chapter) in $$(( $$(date +%s) - start )) s"
 	@echo "The book is at $(CURDIR)/_build/html/index.html"
+
+chromium:
+	@command -v chromium >/dev/null 2>&1 || (apt-get update && apt-get install -y chromium)
+
+# Every built page in headless Chromium: images, errors, math; screenshots in _build/screenshots.
+browser: $(STAMP) chromium
+	NAVBOOK_REQUIRE_BOOK=1 $(BIN)/python -m pytest -p no:cacheprovider tests/test_book_browser.py
 
 benchmarks: $(STAMP)
 	$(BIN)/python -m benchmarks
 
 clean:
-	rm -rf _build .pytest_cache .ruff_cache
+	rm -rf _build .pytest_cache .ruff_cache node_modules

@@ -1,0 +1,53 @@
+# Jupyter Book 1.x configuration of the navbook book. Build it with `make book`
+# (clean _build, every notebook executed, warnings are errors, offline assets).
+title: "navbook: robot navigation with the CAS toolbox in Python"
+author: "the navbook developers, after Kai O. Arras's CAS Robot Navigation Toolbox (2004)"
+copyright: "2004 (toolbox), navbook developers"
+logo: ""
+only_build_toc_files: true
+exclude_patterns: [_build, ".*", "**/.*", node_modules, data, exercises, tests, benchmarks, navbook,
+                   "**.ipynb_checkpoints", README.md, CONTRIBUTING.md]
+
+execute:
+  execute_notebooks: force        # every build runs every chapter against the library
+  timeout: 600                    # seconds per cell
+  allow_errors: false             # an exception in a chapter fails the build
+  stderr_output: warn             # stderr in a chapter becomes a warning, i.e. an error (-W)
+  run_in_temp: false              # chapters run in chapters/
+
+parse:
+  myst_enable_extensions: [amsmath, colon_fence, deflist, dollarmath, substitution]
+  myst_url_schemes: [mailto, http, https]
+  myst_dmath_double_inline: true
+
+html:
+  use_repository_button: false
+  use_issues_button: false
+  use_edit_page_button: false
+  home_page_in_navbar: true
+  use_multitoc_numbering: true
+
+launch_buttons:
+  thebe: false
+  binderhub_url: ""
+  colab_url: ""
+
+repository:
+  url: ""
+
+latex:
+  latex_documents:
+    targetname: navbook.tex
+
+sphinx:
+  local_extensions:
+    navbook_book: chapters/_ext
+  config:
+    # MathJax 3 from a local copy (copied into _static/mathjax/ by navbook_book.py).
+    mathjax_path: mathjax/tex-chtml.js
+    # The ipywidgets embedder and RequireJS from local copies, not the CDN defaults.
+    nb_ipywidgets_js:
+      widgets/require.js: {}
+      widgets/embed-amd.js: {}
+    nb_merge_streams: true
+    html_show_sourcelink: false

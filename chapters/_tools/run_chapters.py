@@ -1,0 +1,71 @@
+"""Re-execute the book's chapters in place, so the outputs committed with them are current.
+
+Usage (from the repository root)::
+
+    NAVBOOK_DATA=/path/to/cas .venv/bin/python chapters/_tools/run_chapters.py [chapters/02_*.ipynb ...]
+
+Every notebook runs top to bottom in a fresh kernel with ``chapters/`` as working
+directory and live (not static) widgets, exactly as ``pytest --nbval`` will run it. Text
+outputs are kept; figure bitmaps (``image/png``), which nbval does not compare and which
+would bloat every diff, are dropped (the rendered book has the figures), and so is the
+saved widget state. Run it after a library change that changes what a chapter prints,
+then review the diff: it is the change readers will see.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from pathlib import Path
+
+import nbformat
+from nbclient import NotebookClient
+
+CHAPTERS = Path(__file__).resolve().parents[1]
+DROP = ("image/png", "image/jpeg", "image/svg+xml")
+
+
+def strip(nb: nbformat.NotebookNode) -> None:
+    nb.metadata.pop("widgets", None)
+    for cell in nb.cells:
+        if cell.cell_type != "code":
+            continue
+        cell.metadata.pop("execution", None)
+        for out in cell.get("outputs", []):
+            data = out.get("data")
+            if data:
+                for key in DROP:
+                    data.pop(key, None)
+                out.get("metadata", {}).clear()
+
+
+def run(path: Path) -> float:
+    nb = nbformat.read(path, as_version=4)
+    env = dict(os.environ)
+    env.pop("NAVBOOK_STATIC", None)
+    os.environ.pop("NAVBOOK_STATIC", None)
+    t0 = time.perf_counter()
+    NotebookClient(nb, timeout=600, kernel_name="python3",
+                   resources={"metadata": {"path": str(path.parent)}}).execute()
+    dt = time.perf_counter() - t0
+    strip(nb)
+    nbformat.write(nb, path)
+    return dt
+
+
+def main(argv: list[str]) -> int:
+    paths = [Path(a) for a in argv] or sorted(
+        p for p in CHAPTERS.glob("*.ipynb")
+        if not p.name.startswith(("exercises", "instructors")))
+    total = 0.0
+    for p in paths:
+        dt = run(p)
+        total += dt
+        print(f"{p.name}: {dt:.1f} s", flush=True)
+    print(f"total: {total:.1f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main(sys.argv[1:]))
