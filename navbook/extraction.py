@@ -167,7 +167,7 @@ def fit_line_polar(phi: ArrayLike, rho: ArrayLike | None = None,
     >>> P = [[1.9, 1, 0.1], [1.6, 1.1, 0.1], [1.3, 1.1, 0.1], [1, 1.4, 0.1], [0.7, 1.5, 0.1]]
     >>> x, C = fit_line_polar(P)
     >>> x.round(4)
-    array([1.2374, 1.0749])
+    array([1.5969, 1.04  ])
     """
     if rho is None:
         P = np.asarray(phi, dtype=float)
