@@ -1,0 +1,228 @@
+"""The ``navbook`` command.
+
+Subcommands
+-----------
+``navbook datasets``
+    Table of the experiments: setup file, files present/verified, steps.
+``navbook import SETUP|EXPERIMENT [--start N] [--steps M] [--json]``
+    The steps the importer reads (a summary, or with ``--json`` a JSON list with one
+    object ``{"step": k, "sensors": {"1": [reading, ...], ...}}`` per step).
+
+Adding a subcommand
+-------------------
+Write one function ``_add_<name>(subparsers)`` decorated with :func:`subcommand`; it
+registers its parser and sets ``handler`` (a function ``args -> int`` exit status)::
+
+    @subcommand
+    def _add_hello(subparsers):
+        p = subparsers.add_parser("hello", help="say hello")
+        p.add_argument("--name", default="world")
+        p.set_defaults(handler=lambda args: print(f"hello {args.name}") or 0)
+
+:func:`main` turns a :class:`navbook.io.NavbookInputError` (or a missing input file) into
+one line ``navbook: error: ...`` on stderr and exit status 2, without a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import warnings
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from navbook.io.errors import NavbookInputError
+
+__all__ = ["main", "build_parser", "subcommand", "load_experiment"]
+
+_REGISTRY: list[Callable[[argparse._SubParsersAction], None]] = []
+
+
+def subcommand(fn: Callable[[argparse._SubParsersAction], None]):
+    """Register a function that adds one subcommand parser (see the module docstring)."""
+    _REGISTRY.append(fn)
+    return fn
+
+
+def load_experiment(spec: str, *, root: str | None = None):
+    """An :class:`~navbook.io.Experiment` from a setup file path or an experiment name.
+
+    ``spec`` is taken as a file when it exists or ends in ``.m``/``.toml``, else as a
+    name from :data:`navbook.datasets.DATASETS`.
+    """
+    from navbook import datasets
+    from navbook.io import read_setup
+
+    p = Path(spec)
+    if p.exists() or p.suffix.lower() in (".m", ".toml"):
+        return read_setup(p)
+    return datasets.load(spec, root=root)
+
+
+# ---------------------------------------------------------------------------- datasets
+
+
+@subcommand
+def _add_datasets(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "datasets", help="list the CAS experiments and the state of their files",
+        description="List the CAS experiments: setup file, data files present and verified "
+        "(SHA-256), and the number of steps the data provide.",
+    )
+    p.add_argument("--root", help="data folder (default: $NAVBOOK_DATA, else data/cas/)")
+    p.add_argument("--no-steps", action="store_true", help="do not count steps (faster)")
+    p.set_defaults(handler=_cmd_datasets)
+
+
+def _cmd_datasets(args: argparse.Namespace) -> int:
+    from navbook import datasets
+
+    rows = datasets.status(args.root, count=not args.no_steps)
+    try:
+        root = str(datasets.data_root(args.root))
+    except NavbookInputError as e:
+        root = f"(none: {e})"
+    print(f"data folder: {root}")
+    head = ("experiment", "setup file", "files present", "verified", "steps", "notes")
+    table = []
+    for st in rows:
+        ds = st.dataset
+        n = len(ds.all_files)
+        notes = []
+        if st.missing:
+            notes.append("missing: " + ", ".join(st.missing))
+        if st.unverified:
+            notes.append("unknown checksum: " + ", ".join(st.unverified))
+        if st.bad:
+            notes.append("CHECKSUM MISMATCH: " + ", ".join(st.bad))
+        if st.error:
+            notes.append(st.error)
+        ref = ds.reference_steps
+        if ref is not None and st.steps is not None and st.steps != ref:
+            notes.append(f"reference run uses {ds.reference_steps}")
+        table.append((
+            ds.name,
+            f"{ds.folder}/{ds.setup}" if ds.setup else "(built in code)",
+            f"{len(st.present)}/{n}",
+            f"{len(st.verified)}/{n}",
+            "-" if st.steps is None else str(st.steps),
+            "; ".join(notes),
+        ))
+    widths = [max(len(r[i]) for r in (head, *table)) for i in range(len(head))]
+    line = "  ".join(f"{{:<{w}}}" for w in widths)
+    print(line.format(*head).rstrip())
+    print(line.format(*("-" * w for w in widths)).rstrip())
+    for r in table:
+        print(line.format(*r).rstrip())
+    return 0
+
+
+# ------------------------------------------------------------------------------ import
+
+
+@subcommand
+def _add_import(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "import", help="show the steps the data importer reads",
+        description="Read an experiment's data files step by step (master-sensor rule) and "
+        "print the readings: a summary per step, or with --json a JSON list with one object "
+        '{"step": k, "sensors": {"1": [reading, ...], ...}} per step.',
+    )
+    p.add_argument("experiment", help="setup file (.m or .toml) or experiment name")
+    p.add_argument("--start", type=int, default=1, help="first step (skip START-1 steps)")
+    p.add_argument("--steps", type=int, default=None, help="at most this many steps")
+    p.add_argument("--json", action="store_true", help="print the readings as JSON")
+    p.add_argument("--root", help="data folder for experiment names")
+    p.set_defaults(handler=_cmd_import)
+
+
+def _cmd_import(args: argparse.Namespace) -> int:
+    from navbook.io import iter_steps
+
+    if args.start < 1:
+        raise NavbookInputError(f"--start must be >= 1, got {args.start}")
+    if args.steps is not None and args.steps < 0:
+        raise NavbookInputError(f"--steps must be >= 0, got {args.steps}")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        exp = load_experiment(args.experiment, root=args.root)
+    for w in caught:
+        print(f"navbook: note: {w.message}", file=sys.stderr)
+    it = iter_steps(exp, start=args.start, steps=args.steps)
+    if args.json:
+        out = sys.stdout
+        out.write("[")
+        first = True
+        for step in it:
+            out.write("\n" if first else ",\n")
+            out.write(json.dumps(step.as_dict(), separators=(", ", ": ")))
+            first = False
+        out.write("\n]\n" if not first else "]\n")
+    else:
+        print(exp.summary())
+        for step in it:
+            counts = ", ".join(f"sensor {s}: {step.count(s)}" for s in exp.sensors)
+            print(f"step {step.k}: t = {step.time:g}; readings {counts}")
+    if it.eof is not None:
+        k, sid = it.eof
+        print(
+            f"navbook: note: end of file of sensor {sid} ({exp.sensors[sid].datafile.name}) "
+            f"at step {k}; {it.returned} steps returned",
+            file=sys.stderr,
+        )
+    return 0
+
+
+# -------------------------------------------------------------------------------- main
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with every registered subcommand."""
+    from navbook import __version__
+
+    parser = argparse.ArgumentParser(
+        prog="navbook",
+        description="navbook: the CAS Robot Navigation Toolbox re-created in Python.",
+    )
+    parser.add_argument("--version", action="version", version=f"navbook {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for add in _REGISTRY:
+        add(sub)
+    return parser
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split())
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the ``navbook`` command; returns the exit status (2 for bad input)."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as e:  # --help, --version, usage errors
+        return int(e.code) if isinstance(e.code, int) else (0 if e.code is None else 2)
+    handler = getattr(args, "handler", None)
+    if handler is None:
+        parser.print_help(sys.stderr)
+        return 2
+    try:
+        return int(handler(args) or 0)
+    except (NavbookInputError, FileNotFoundError) as e:
+        sys.stdout.flush()
+        print(f"navbook: error: {_one_line(e)}", file=sys.stderr)
+        return 2
+    except BrokenPipeError:  # e.g. `navbook import ... --json | head`
+        import os
+
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # no second error when Python flushes stdout
+        return 0
+    except KeyboardInterrupt:
+        print("navbook: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,136 @@
+"""Data import: setup files, index strings, data files and master-sensor stepping.
+
+The toolbox's data-generating layer (manual sections 1.4 and 2.2; exact rules in
+``spec/ALGORITHMS.md`` section 3)::
+
+    exp = navbook.io.read_setup("bakery1setup.m")      # or a .toml file -> Experiment
+    for step in navbook.io.iter_steps(exp, start=1, steps=None):
+        step.k, step.time                  # step number (1-based), master timestamp
+        step.sensors[2]                    # list[Reading] of sensor 2 in this step
+        r = step.sensors[1][0]
+        r.label, r.time, r["data1"], r.data
+        step.array(1)                      # fast path: (n_readings, n_fields) of sensor 1
+
+Setup files: the MATLAB form
+----------------------------
+The toolbox's setup files (``*setup.m``) are read **without executing them**: only
+assignments ``params.<a>[.<b>...] = <value>;`` are accepted, with ``%`` comments and any
+line endings; values are numbers, strings, matrices ``[a b; c d]``, ``eye/zeros/ones``,
+``pi`` and arithmetic (full list in :mod:`navbook.io.matlab`). Anything else is an error
+``setup file X, line N: cannot read '<text>'``.
+
+Setup files: the TOML form
+--------------------------
+The same fields in TOML (file name ending in ``.toml``); top-level keys are the top-level
+``params`` fields, tables ``[sensorN]`` and ``[robot]`` the structures, arrays the
+vectors and matrices (a matrix is an array of rows). A single top-level table
+``[params]`` wrapping everything is also accepted. Example (``sjursflatlinesetup.m``)::
+
+    mastersensid = 2
+    windowsize = 11
+    alpha = 0.99
+    axisvec = [-3, 7, -8, 1.2]
+
+    [sensor1]
+    name = "Wheel encoders"
+    datafile = "sjursflat.enc"
+    label = "E"
+    isrelative = 1
+    indexstr = "1,2,4,3"
+    kl = 0.00005
+    kr = 0.00005
+
+    [sensor2]
+    datafile = "sjursflat.scn"
+    label = "S"
+    indexstr = "1,2,3,4:2:end,5:2:end"
+    extractionfnc = "extractlines"
+    rs = 8.0
+    anglereso = 0.008726646259971648   # TOML has no pi: write the number
+    stdrho = 0.03
+    xs = [0.2945, 0, 0]
+
+    [robot]
+    class = "robotdd"
+    b = 0.396
+    rl = 0.038
+    rr = 0.038
+    C = [[1e-4, 0, 0], [0, 1e-4, 0], [0, 0, 1e-4]]
+
+Fields, defaults and validation
+-------------------------------
+Typed into :class:`SensorSettings`, :class:`RobotSettings` and :class:`AlgorithmParams`
+(unknown fields are kept in their ``extra`` dicts). Defaults: sensor ``name ''``,
+``isrelative 0`` (the manual's name ``isabsolute`` is accepted as an alias),
+``tdownsample 1``, ``sdownsample 1``, ``extractionfnc ''``, ``xs`` zeros; robot ``x``
+zeros, ``C`` zeros, ``rl = rr = 0.08``, ``b = 0.4``; algorithm parameters ``None``.
+Checked on load, each failure naming the file, line and field: ``alpha``/``fusealpha``
+in (0, 1); ``rs``, ``stdrho``, ``anglereso``, ``minlength``, ``beaconthreshdist``,
+``threshfidel``, ``b``, ``rl``, ``rr``, ``tdownsample``, ``sdownsample``, ``minnpoints``
+positive (``ignoredist``, ``compensa``, ``compensr``, ``kl``, ``kr`` >= 0); ``windowsize``
+odd and >= 3; ``x``/``xs`` of length 3; ``C`` 3x3 and ``Cb`` 2x2, symmetric and PSD; the
+master sensor exists; sensors numbered 1..n; the extraction function is known; index
+strings parse and map a timestamp; data files exist (resolved relative to the setup file).
+
+Data files and index strings
+----------------------------
+See :mod:`navbook.io.data` (stepping rules) and :mod:`navbook.io.indexstr` (the safe
+index-expression evaluator). All errors are :class:`NavbookInputError` subclasses.
+"""
+
+from __future__ import annotations
+
+from navbook.io.data import (
+    Reading,
+    SensorData,
+    Step,
+    StepIterator,
+    count_steps,
+    iter_steps,
+    load_sensor_data,
+    read_steps,
+)
+from navbook.io.errors import (
+    DataFileError,
+    DatasetChecksumError,
+    DatasetNotFoundError,
+    IndexStringError,
+    NavbookInputError,
+    SetupFileError,
+)
+from navbook.io.indexstr import IndexString, parse_index_string
+from navbook.io.matlab import parse_matlab_setup
+from navbook.io.setup import (
+    KNOWN_EXTRACTORS,
+    AlgorithmParams,
+    Experiment,
+    RobotSettings,
+    SensorSettings,
+    read_setup,
+)
+
+__all__ = [
+    "read_setup",
+    "iter_steps",
+    "read_steps",
+    "count_steps",
+    "load_sensor_data",
+    "Experiment",
+    "SensorSettings",
+    "RobotSettings",
+    "AlgorithmParams",
+    "Step",
+    "StepIterator",
+    "Reading",
+    "SensorData",
+    "IndexString",
+    "parse_index_string",
+    "parse_matlab_setup",
+    "KNOWN_EXTRACTORS",
+    "NavbookInputError",
+    "SetupFileError",
+    "IndexStringError",
+    "DataFileError",
+    "DatasetNotFoundError",
+    "DatasetChecksumError",
+]

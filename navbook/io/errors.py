@@ -1,0 +1,108 @@
+"""Errors raised for bad user input: setup files, index strings, data files, datasets.
+
+Every error is a :class:`NavbookInputError` (itself a :class:`ValueError`), carries the
+attributes ``file``, ``line`` (1-based, or ``None``) and ``field`` (or ``None``), and has a
+one-line message that starts with where the problem is, e.g.::
+
+    setup file bakery1setup.m, line 66, field params.alpha: must be in (0, 1), got 1.5
+"""
+
+from __future__ import annotations
+
+from os import PathLike
+
+__all__ = [
+    "NavbookInputError",
+    "SetupFileError",
+    "IndexStringError",
+    "DataFileError",
+    "DatasetNotFoundError",
+    "DatasetChecksumError",
+]
+
+
+def where(kind: str, file: str | PathLike | None, line: int | None, field: str | None) -> str:
+    """Return the location prefix ``"<kind> <file>, line <n>, field <f>"`` of a message."""
+    parts = []
+    if file is not None:
+        parts.append(f"{kind} {file}" if kind else str(file))
+    elif kind:
+        parts.append(kind)
+    if line is not None:
+        parts.append(f"line {line}")
+    if field is not None:
+        parts.append(f"field {field}")
+    return ", ".join(parts)
+
+
+class NavbookInputError(ValueError):
+    """Bad user input (a setup file, an index string, a data file, a dataset).
+
+    Parameters
+    ----------
+    message : str
+        What is wrong (without the location).
+    file : str or path-like, optional
+        The file the problem is in.
+    line : int, optional
+        1-based line number in ``file``.
+    field : str, optional
+        The setup field concerned, e.g. ``"params.sensor2.indexstr"``.
+    kind : str, optional
+        Overrides the class's word for the file (``"setup file"``, ``"data file"``).
+    """
+
+    kind = ""
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        file: str | PathLike | None = None,
+        line: int | None = None,
+        field: str | None = None,
+        kind: str | None = None,
+    ) -> None:
+        if kind is not None:
+            self.kind = kind
+        self.file = None if file is None else str(file)
+        self.line = line
+        self.field = field
+        self.reason = message
+        prefix = where(self.kind, self.file, line, field)
+        text = f"{prefix}: {message}" if prefix else message
+        super().__init__(" ".join(text.split("\n")))
+
+
+class SetupFileError(NavbookInputError):
+    """A setup file (``*.m`` or ``*.toml``) that cannot be read or fails validation."""
+
+    kind = "setup file"
+
+
+class IndexStringError(SetupFileError):
+    """An index string (``params.sensorN.indexstr``) that cannot be parsed or applied.
+
+    Raised with ``kind="data file"`` when the string is fine but does not fit a line of
+    a data file (an index beyond the end of the line, say).
+    """
+
+    kind = "setup file"
+
+
+class DataFileError(NavbookInputError):
+    """A sensor data file that is missing or malformed."""
+
+    kind = "data file"
+
+
+class DatasetNotFoundError(NavbookInputError):
+    """A named dataset, or one of its files, is not available."""
+
+    kind = "dataset"
+
+
+class DatasetChecksumError(NavbookInputError):
+    """A dataset file whose SHA-256 differs from the recorded checksum."""
+
+    kind = "dataset file"

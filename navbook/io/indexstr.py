@@ -1,0 +1,410 @@
+"""Index strings: the comma-separated MATLAB index expressions of ``params.sensorN.indexstr``.
+
+An index string such as ``'1,2,3,4:2:floor(end/2),5:2:end'`` says which tokens of a data
+line go into which field of a reading (toolbox functions ``segmentstr`` and
+``readoneline``; ``spec/ALGORITHMS.md`` section 3). Tokens are numbered from 1; ``end`` is
+the number of tokens on the line (label included).
+
+Grammar of one element (no Python ``eval``; a hand-written recursive-descent parser)::
+
+    element := expr [ ":" expr [ ":" expr ] ]          a, a:b or a:s:b (s may be negative)
+    expr    := term { ("+" | "-") term }
+    term    := unary { ("*" | "/") unary }
+    unary   := ("+" | "-") unary | primary
+    primary := NUMBER | "end" | FUNC "(" expr ")" | "(" expr ")"
+    FUNC    := "floor" | "ceil" | "round" | "fix"
+
+``round`` rounds halves away from zero and ``fix`` towards zero, as in MATLAB. An element
+with a colon yields a vector field (possibly empty), any other element a scalar field.
+
+Which element is what: on a *labelled* line (the sensor's ``label`` is not empty) an
+element whose text is exactly ``1`` yields the reading's ``label`` and exactly ``2`` its
+``time``; on an *unlabelled* line exactly ``1`` yields ``time``. Every other element yields
+``data1, data2, ...`` in order of appearance. Surrounding blanks of an element are
+ignored (``'1, 2, 3'`` works like ``'1,2,3'``).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from navbook.io.errors import IndexStringError
+
+__all__ = ["IndexString", "IndexPlan", "parse_index_string"]
+
+_TOKEN = re.compile(
+    r"\s*(?:(\d+\.?\d*(?:[eE][+-]?\d+)?|\.\d+(?:[eE][+-]?\d+)?)|([A-Za-z_]\w*)|(.))"
+)
+_FUNCS = {
+    "floor": math.floor,
+    "ceil": math.ceil,
+    "fix": math.trunc,
+    "round": lambda v: math.copysign(math.floor(abs(v) + 0.5), v),
+}
+_MAX_RANGE = 10_000_000
+
+
+class _Syntax(Exception):
+    pass
+
+
+# --- expression trees: tuples ("num", v) | ("end",) | ("neg", a) | (op, a, b) | ("fn", f, a)
+
+
+def _tokenize(text: str) -> list[tuple[str, object]]:
+    out: list[tuple[str, object]] = []
+    pos = 0
+    text = text.rstrip()
+    while pos < len(text):
+        m = _TOKEN.match(text, pos)
+        if m is None:  # pragma: no cover - the pattern always matches a character
+            raise _Syntax(f"cannot read {text[pos:]!r}")
+        pos = m.end()
+        num, ident, ch = m.groups()
+        if num is not None:
+            out.append(("num", float(num)))
+        elif ident is not None:
+            if ident == "end":
+                out.append(("end", None))
+            elif ident in _FUNCS:
+                out.append(("fn", ident))
+            else:
+                raise _Syntax(f"unknown name {ident!r} (allowed: end, floor, ceil, round, fix)")
+        elif ch in "+-*/():":
+            out.append((ch, None))
+        else:
+            raise _Syntax(f"unexpected character {ch!r}")
+    return out
+
+
+class _Parser:
+    def __init__(self, tokens: list[tuple[str, object]]) -> None:
+        self.toks = tokens
+        self.i = 0
+
+    def peek(self) -> str | None:
+        return self.toks[self.i][0] if self.i < len(self.toks) else None
+
+    def take(self, kind: str | None = None) -> tuple[str, object]:
+        if self.i >= len(self.toks):
+            raise _Syntax("unexpected end of expression")
+        tok = self.toks[self.i]
+        if kind is not None and tok[0] != kind:
+            raise _Syntax(f"expected {kind!r}, found {tok[0]!r}")
+        self.i += 1
+        return tok
+
+    def element(self) -> tuple:
+        parts = [self.expr()]
+        while self.peek() == ":":
+            self.take()
+            parts.append(self.expr())
+        if self.peek() is not None:
+            raise _Syntax(f"unexpected {self.peek()!r}")
+        if len(parts) > 3:
+            raise _Syntax("a range has at most two colons (a:s:b)")
+        return tuple(parts)
+
+    def expr(self) -> tuple:
+        node = self.term()
+        while self.peek() in ("+", "-"):
+            op = self.take()[0]
+            node = (op, node, self.term())
+        return node
+
+    def term(self) -> tuple:
+        node = self.unary()
+        while self.peek() in ("*", "/"):
+            op = self.take()[0]
+            node = (op, node, self.unary())
+        return node
+
+    def unary(self) -> tuple:
+        if self.peek() == "-":
+            self.take()
+            return ("neg", self.unary())
+        if self.peek() == "+":
+            self.take()
+            return self.unary()
+        return self.primary()
+
+    def primary(self) -> tuple:
+        kind, value = self.take()
+        if kind == "num":
+            return ("num", value)
+        if kind == "end":
+            return ("end",)
+        if kind == "fn":
+            self.take("(")
+            inner = self.expr()
+            self.take(")")
+            return ("fn", value, inner)
+        if kind == "(":
+            inner = self.expr()
+            self.take(")")
+            return inner
+        raise _Syntax(f"unexpected {kind!r}")
+
+
+def _eval(node: tuple, end: int) -> float:
+    kind = node[0]
+    if kind == "num":
+        return node[1]
+    if kind == "end":
+        return float(end)
+    if kind == "neg":
+        return -_eval(node[1], end)
+    if kind == "fn":
+        return float(_FUNCS[node[1]](_eval(node[2], end)))
+    a, b = _eval(node[1], end), _eval(node[2], end)
+    if kind == "+":
+        return a + b
+    if kind == "-":
+        return a - b
+    if kind == "*":
+        return a * b
+    if b == 0:
+        raise ZeroDivisionError("division by zero")
+    return a / b
+
+
+def _uses_end(node: tuple) -> bool:
+    if node[0] == "end":
+        return True
+    return any(isinstance(c, tuple) and _uses_end(c) for c in node[1:])
+
+
+def _colon(a: float, s: float, b: float) -> NDArray[np.float64]:
+    """MATLAB's ``a:s:b`` as a float array (empty when the range is empty)."""
+    if s == 0 or (s > 0 and a > b) or (s < 0 and a < b):
+        return np.empty(0)
+    n = math.floor((b - a) / s * (1 + 1e-15) + 1e-10) + 1
+    if n > _MAX_RANGE:
+        raise _Syntax(f"range of {n} elements is too long")
+    return a + s * np.arange(n, dtype=float)
+
+
+@dataclass(frozen=True)
+class _Element:
+    text: str
+    kind: str  # "label" | "time" | "data"
+    parts: tuple  # 1 expression (scalar) or 2-3 (range a:b or a:s:b)
+
+    @property
+    def is_range(self) -> bool:
+        return len(self.parts) > 1
+
+
+@dataclass(frozen=True)
+class IndexPlan:
+    """An index string resolved for lines of one token count.
+
+    Attributes
+    ----------
+    ntok : int
+        Number of tokens on the line (label included), the value of ``end``.
+    label : bool
+        Whether the reading gets a ``label``.
+    time : int
+        0-based position of the timestamp among the line's *numeric* tokens.
+    data : tuple of (int or ndarray)
+        For each data field, the 0-based position (scalar field) or the array of
+        positions (vector field, spatial downsampling applied) among the numeric tokens.
+    """
+
+    ntok: int
+    label: bool
+    time: int
+    data: tuple
+
+
+class IndexString:
+    """A parsed index string (toolbox ``segmentstr`` + the index part of ``readoneline``).
+
+    Parameters
+    ----------
+    text : str
+        The index string, e.g. ``'1,2,4,3'``.
+    labelled : bool
+        Whether the sensor's lines start with a label (its ``label`` is not empty).
+    source : str, optional
+        Where the string comes from, for error messages, e.g. ``"setup file x.m"``.
+    line : int, optional
+        Line of the setup file it was read from.
+    field : str, optional
+        Setup field name, e.g. ``"params.sensor2.indexstr"``.
+
+    Raises
+    ------
+    IndexStringError
+        When an element does not parse, an index is not a positive integer, or there is
+        no timestamp element (``2`` on labelled lines, ``1`` on unlabelled ones).
+    """
+
+    def __init__(
+        self,
+        text: str,
+        labelled: bool = True,
+        *,
+        source: str | None = None,
+        line: int | None = None,
+        field: str | None = None,
+    ) -> None:
+        self.text = text
+        self.labelled = bool(labelled)
+        self._where = {"file": source, "line": line, "field": field}
+        elements: list[_Element] = []
+        if not isinstance(text, str) or not text.strip():
+            self._fail("the index string is empty")
+        for raw in text.split(","):
+            t = raw.strip()
+            if not t:
+                self._fail(f"empty element in index string {text!r}")
+            try:
+                parts = _Parser(_tokenize(t)).element()
+            except _Syntax as e:
+                self._fail(f"index string {text!r}, element {t!r}: {e}")
+            if self.labelled and t == "1":
+                kind = "label"
+            elif (self.labelled and t == "2") or (not self.labelled and t == "1"):
+                kind = "time"
+            else:
+                kind = "data"
+            elements.append(_Element(t, kind, parts))
+        if not any(e.kind == "time" for e in elements):
+            need = "2" if self.labelled else "1"
+            what = "labelled" if self.labelled else "unlabelled"
+            self._fail(
+                f"index string {text!r} has no timestamp element: on {what} lines the "
+                f"element {need!r} maps the timestamp"
+            )
+        for e in elements:
+            if sum(1 for x in elements if x.kind == e.kind and e.kind != "data") > 1:
+                self._fail(f"index string {text!r} maps the {e.kind} twice")
+        self.elements = tuple(elements)
+        # constant indices can be checked now, whatever the line length
+        for e in self.elements:
+            if e.kind == "data" and not any(_uses_end(p) for p in e.parts):
+                try:
+                    self._positions(e, 10**9)
+                except (_Syntax, ZeroDivisionError) as err:
+                    self._fail(f"index string {text!r}, element {e.text!r}: {err}")
+
+    def _fail(self, message: str):
+        raise IndexStringError(message, **self._where)
+
+    @property
+    def n_data(self) -> int:
+        """Number of data fields (``data1 .. dataN``)."""
+        return sum(1 for e in self.elements if e.kind == "data")
+
+    @property
+    def has_label(self) -> bool:
+        """Whether readings get a ``label``."""
+        return any(e.kind == "label" for e in self.elements)
+
+    @property
+    def scalar_fields(self) -> tuple[bool, ...]:
+        """For each data field, whether it is a scalar (``True``) or a vector (``False``)."""
+        return tuple(not e.is_range for e in self.elements if e.kind == "data")
+
+    def _positions(self, e: _Element, ntok: int) -> NDArray[np.float64] | float:
+        vals = [_eval(p, ntok) for p in e.parts]
+        if len(vals) == 1:
+            idx = vals[0]
+            _check_index(idx, ntok)
+            return idx
+        a, s, b = (vals[0], 1.0, vals[1]) if len(vals) == 2 else vals
+        arr = _colon(a, s, b)
+        for v in arr:
+            _check_index(float(v), ntok)
+        return arr
+
+    def plan(self, ntok: int, sdownsample: int = 1) -> IndexPlan:
+        """Resolve the index string for a line of ``ntok`` tokens.
+
+        Parameters
+        ----------
+        ntok : int
+            Number of tokens on the line, label included.
+        sdownsample : int
+            Spatial downsampling: keep every ``sdownsample``-th element of vector fields.
+
+        Returns
+        -------
+        IndexPlan
+            Positions among the line's numeric tokens (the label token excluded).
+
+        Raises
+        ------
+        _IndexFit
+            (internal) when an index falls outside the line; callers turn it into an
+            :class:`IndexStringError` naming the data file and line.
+        """
+        return _plan(self, ntok, sdownsample)
+
+    def __repr__(self) -> str:
+        return f"IndexString({self.text!r}, labelled={self.labelled})"
+
+
+class _IndexFit(Exception):
+    """An index that does not fit a given line (raised by :meth:`IndexString.plan`)."""
+
+
+def _check_index(v: float, ntok: int) -> None:
+    if v != math.floor(v) or v < 1:
+        raise _IndexFit(f"index {_fmt(v)} is not a positive integer")
+    if v > ntok:
+        raise _IndexFit(f"index {_fmt(v)} is beyond the end of the line ({ntok} tokens)")
+
+
+def _fmt(v: float) -> str:
+    return str(int(v)) if v == math.floor(v) and abs(v) < 1e15 else repr(v)
+
+
+def _plan(ix: IndexString, ntok: int, sdownsample: int) -> IndexPlan:
+    cache = ix.__dict__.setdefault("_plans", {})
+    key = (ntok, sdownsample)
+    got = cache.get(key)
+    if got is not None:
+        return got
+    shift = 2 if ix.labelled else 1  # token p (1-based) -> numeric position p - shift
+    time_pos = -1
+    label = False
+    data: list = []
+    for e in ix.elements:
+        if e.kind == "label":
+            label = True
+            continue
+        if e.kind == "time":
+            if ntok < int(e.text):
+                raise _IndexFit(f"element {e.text!r}: the line has no timestamp")
+            time_pos = int(e.text) - shift
+            continue
+        try:
+            pos = ix._positions(e, ntok)
+        except _IndexFit as err:
+            raise _IndexFit(f"element {e.text!r}: {err}") from None
+        except (_Syntax, ZeroDivisionError) as err:
+            raise _IndexFit(f"element {e.text!r}: {err}") from None
+        if isinstance(pos, np.ndarray):
+            if ix.labelled and np.any(pos == 1):
+                raise _IndexFit(f"element {e.text!r} includes token 1, the label (not a number)")
+            data.append(pos[::sdownsample].astype(np.intp) - shift)
+        else:
+            if ix.labelled and pos == 1:
+                raise _IndexFit(f"element {e.text!r} is token 1, the label (not a number)")
+            data.append(int(pos) - shift)
+    plan = IndexPlan(ntok=ntok, label=label, time=time_pos, data=tuple(data))
+    cache[key] = plan
+    return plan
+
+
+def parse_index_string(text: str, labelled: bool = True) -> IndexString:
+    """Parse an index string; see :class:`IndexString`."""
+    return IndexString(text, labelled)
