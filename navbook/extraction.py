@@ -1008,44 +1008,36 @@ def extract_lines_xy(x: ArrayLike, y: ArrayLike, *, stdrho: float, windowsize: i
 # --------------------------------------------------------------------------------------
 
 
-def _reading_where(reading: Any) -> str:
-    parts = []
-    for attr in ("file", "path", "datafile", "source"):
-        v = getattr(reading, attr, None)
-        if v is not None:
-            parts.append(f"file {v}")
-            break
-    for attr in ("line", "lineno", "line_number"):
-        v = getattr(reading, attr, None)
-        if v is not None:
-            parts.append(f"line {v}")
-            break
+def _reading_error(msg: str, reading: Any, sensor: Any, field: str) -> ExtractionInputError:
+    """An input error located at the reading's data file and line."""
+    file = getattr(sensor, "datafile", None)
+    line = getattr(reading, "line", None) or None
     t = getattr(reading, "time", None)
     if t is not None:
-        parts.append(f"time {t}")
-    return ", ".join(parts) or "reading"
+        msg = f"{msg} (reading at time {t})"
+    return ExtractionInputError(msg, file=file, line=line, field=field, kind="data file")
 
 
-def _last_xy(readings: Sequence[Any], what: str) -> tuple[NDArray, NDArray, Any] | None:
+def _last_xy(readings: Sequence[Any], sensor: Any, what: str
+             ) -> tuple[NDArray, NDArray, Any] | None:
     if readings is None or len(readings) == 0:
         return None
     r = readings[-1]
     try:
         xv, yv = r["data2"], r["data3"]
     except (KeyError, IndexError, TypeError) as exc:
-        raise ExtractionInputError(
-            f"{_reading_where(r)}: {what} needs fields data2 (x) and data3 (y) "
-            f"(index string like '1,2,3,4:2:end,5:2:end'): {exc}") from None
+        raise _reading_error(
+            f"{what} needs fields data2 (x) and data3 (y) in the sensor frame (an index "
+            f"string like '1,2,3,4:2:end,5:2:end'): {exc}", r, sensor, "data2, data3") from None
     xa = np.atleast_1d(np.asarray(xv, dtype=float))
     ya = np.atleast_1d(np.asarray(yv, dtype=float))
     if xa.shape != ya.shape:
-        raise ExtractionInputError(f"{_reading_where(r)}: fields data2 and data3 differ in "
-                                   f"length ({xa.size} and {ya.size})")
+        raise _reading_error(f"data2 and data3 differ in length ({xa.size} and {ya.size})",
+                             r, sensor, "data2, data3")
     bad = ~(np.isfinite(xa) & np.isfinite(ya))
     if bad.any():
-        raise ExtractionInputError(
-            f"{_reading_where(r)}: fields data2/data3 hold NaN or inf at point indices "
-            f"{np.flatnonzero(bad)[:10].tolist()}")
+        raise _reading_error(f"NaN or inf coordinates at point indices "
+                             f"{np.flatnonzero(bad)[:10].tolist()}", r, sensor, "data2, data3")
     return xa, ya, r
 
 
@@ -1055,8 +1047,8 @@ def _param(params: Any, name: str) -> Any:
         extra = getattr(params, "extra", None) or {}
         v = extra.get(name) if isinstance(extra, dict) else None
     if v is None:
-        raise ExtractionInputError(f"the setup file does not define params.{name}, "
-                                   f"which the extraction needs")
+        raise ExtractionInputError("not defined in the setup file, but the extraction "
+                                   "needs it", field=f"params.{name}")
     return v
 
 
@@ -1096,7 +1088,7 @@ def extract_beacons(readings: Sequence[Any], sensor: Any, params: Any) -> list:
     thr = _param(params, "beaconthreshdist")
     nmin = _param(params, "minnpoints")
     Cb = _param(params, "Cb")
-    got = _last_xy(readings, "extractbeacons")
+    got = _last_xy(readings, sensor, "extractbeacons")
     if got is None:
         return []
     xa, ya, _ = got
@@ -1153,9 +1145,9 @@ def extract_lines(readings: Sequence[Any], sensor: Any, params: Any, *,
         cyclic=bool(_param(params, "cyclic")),
     )
     if kw["stdrho"] is None:
-        raise ExtractionInputError(f"sensor {getattr(sensor, 'name', '')!r} has no stdrho "
-                                   f"(params.sensor<i>.stdrho), which extractlines needs")
-    got = _last_xy(readings, "extractlines")
+        raise ExtractionInputError(f"sensor {getattr(sensor, 'name', '')!r} has no stdrho, "
+                                   "which extractlines needs", field="params.sensor<i>.stdrho")
+    got = _last_xy(readings, sensor, "extractlines")
     if got is None:
         xa = ya = np.zeros(0)
     else:

@@ -537,3 +537,19 @@ def test_mode_zero_fuses_collinear_lines_that_are_not_neighbours(rng):
     res0 = extract_lines_xy(x, y, cyclic=False, **{**LINE_KW, "fusealpha": 1e-12})
     assert chi2inv(1e-12, 2) < 1e-11
     assert [s.cluster for s in res0.raw_segments] == [1, 2, 3]
+
+
+def test_nonfinite_reading_error_names_file_line_and_field():
+    from navbook.io import Reading
+
+    P = _room_scan(60, half=True)
+    P[5, 1] = np.nan
+    r = Reading("S", 12.5, (60.0, P[:, 0], P[:, 1]), line=42)
+    sensor = SimpleNamespace(name="laser", xs=np.zeros(3), stdrho=0.01, datafile="scan.scn")
+    with pytest.raises(ExtractionInputError) as err:
+        extract_lines([r], sensor, _params())
+    msg = str(err.value)
+    assert "scan.scn" in msg and "line 42" in msg and "data2" in msg and "[5]" in msg
+    assert err.value.file == "scan.scn" and err.value.line == 42
+    with pytest.raises(ExtractionInputError, match="line 42"):
+        extract_beacons([r], sensor, _params())
