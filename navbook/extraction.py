@@ -28,6 +28,7 @@ a cyclic scan.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -79,6 +80,18 @@ class ExtractionInputError(NavbookInputError):
 # --------------------------------------------------------------------------------------
 
 
+class _Points:
+    """Per-point trigonometry of a scan, computed once and gathered by index for each fit."""
+
+    __slots__ = ("phi", "rho", "c", "s", "s2", "c2", "x", "y")
+
+    def __init__(self, phi: NDArray, rho: NDArray) -> None:
+        self.phi, self.rho = phi, rho
+        self.c, self.s = np.cos(phi), np.sin(phi)
+        self.s2, self.c2 = np.sin(2.0 * phi), np.cos(2.0 * phi)
+        self.x, self.y = rho * self.c, rho * self.s
+
+
 def _fit_polar_batch(phi: NDArray, rho: NDArray, sigma: NDArray,
                      valid: NDArray | None = None):
     """Vectorised ``fitlinepolar`` over the last axis; returns x, C and a degeneracy mask.
@@ -86,18 +99,31 @@ def _fit_polar_batch(phi: NDArray, rho: NDArray, sigma: NDArray,
     ``valid`` (same shape, bool) marks padding entries that take no part in a fit (weight
     0), so point sets of different sizes can be fitted in one call.
     """
-    w = 1.0 / sigma**2
+    pts = _Points(phi, rho)
+    return _fit_core(pts, None, sigma, valid)
+
+
+def _fit_core(pts: _Points, idx: NDArray | None, sigma: NDArray | float,
+              valid: NDArray | None = None):
+    """``fitlinepolar`` on ``pts`` gathered by ``idx`` (all points if None), last axis."""
+    if idx is None:
+        phi, rho, c, s, s2p, c2p, x, y = (pts.phi, pts.rho, pts.c, pts.s, pts.s2, pts.c2,
+                                          pts.x, pts.y)
+    else:
+        phi, rho, c, s, s2p, c2p, x, y = (pts.phi[idx], pts.rho[idx], pts.c[idx],
+                                          pts.s[idx], pts.s2[idx], pts.c2[idx], pts.x[idx],
+                                          pts.y[idx])
+    sig2 = np.broadcast_to(np.asarray(sigma, dtype=float) ** 2, phi.shape)
+    w = 1.0 / sig2
     if valid is not None:
         w = np.where(valid, w, 0.0)
-        sigma = np.where(valid, sigma, 0.0)
-    c, s = np.cos(phi), np.sin(phi)
-    x = rho * c
-    y = rho * s
+        sig2 = np.where(valid, sig2, 0.0)
     W = w.sum(axis=-1)
     xm = (w * x).sum(axis=-1) / W
     ym = (w * y).sum(axis=-1) / W
-    dx = x - xm[..., None]
-    dy = y - ym[..., None]
+    xme, yme = xm[..., None], ym[..., None]
+    dx = x - xme
+    dy = y - yme
     N = -2.0 * (w * dx * dy).sum(axis=-1)
     D = (w * (dy * dy - dx * dx)).sum(axis=-1)
     spread = (w * (dx * dx + dy * dy)).sum(axis=-1)
@@ -110,18 +136,19 @@ def _fit_polar_batch(phi: NDArray, rho: NDArray, sigma: NDArray,
         neg = r < 0
         alpha = np.where(neg, alpha + np.pi, alpha)
         r = np.where(neg, -r, r)
-        dN = 2.0 * w * (xm[..., None] * s + ym[..., None] * c - rho * np.sin(2.0 * phi))
-        dD = 2.0 * w * (xm[..., None] * c - ym[..., None] * s - rho * np.cos(2.0 * phi))
+        dN = 2.0 * w * (xme * s + yme * c - rho * s2p)
+        dD = 2.0 * w * (xme * c - yme * s - rho * c2p)
         da = (D[..., None] * dN - N[..., None] * dD) / (2.0 * (N * N + D * D))[..., None]
         ca, sa = np.cos(alpha), np.sin(alpha)
         dr = (da * (ym * ca - xm * sa)[..., None]
               + w * np.cos(phi - alpha[..., None]) / W[..., None])
-    s2 = sigma**2
-    saa = (da * da * s2).sum(axis=-1)
-    srr = (dr * dr * s2).sum(axis=-1)
-    sar = (da * dr * s2).sum(axis=-1)
-    xo = np.stack([alpha, r], axis=-1)
-    C = np.stack([np.stack([saa, sar], axis=-1), np.stack([sar, srr], axis=-1)], axis=-2)
+    saa = (da * da * sig2).sum(axis=-1)
+    srr = (dr * dr * sig2).sum(axis=-1)
+    sar = (da * dr * sig2).sum(axis=-1)
+    xo = np.empty(alpha.shape + (2,))
+    xo[..., 0], xo[..., 1] = alpha, r
+    C = np.empty(alpha.shape + (2, 2))
+    C[..., 0, 0], C[..., 0, 1], C[..., 1, 0], C[..., 1, 1] = saa, sar, sar, srr
     return xo, C, degenerate
 
 
@@ -203,8 +230,13 @@ def fit_line_polar(phi: ArrayLike, rho: ArrayLike | None = None,
 
 
 def _inv2(C: NDArray) -> NDArray:
-    """Inverses of a stack of 2x2 matrices (..., 2, 2)."""
-    return np.linalg.inv(C)
+    """Inverses of a stack of 2x2 matrices (..., 2, 2), by the adjugate."""
+    a, b, c, d = C[..., 0, 0], C[..., 0, 1], C[..., 1, 0], C[..., 1, 1]
+    det = a * d - b * c
+    out = np.empty(C.shape)
+    out[..., 0, 0], out[..., 0, 1] = d / det, -b / det
+    out[..., 1, 0], out[..., 1, 1] = -c / det, a / det
+    return out
 
 
 def _ar_nu(x1: NDArray, x2: NDArray) -> NDArray:
@@ -718,6 +750,11 @@ class LineExtraction:
     endpoints: list[NDArray[np.float64]] = field(default_factory=list)
 
 
+@functools.lru_cache(maxsize=64)
+def _gate(p: float) -> float:
+    return chi2inv(p, 2)
+
+
 def _seg_indices(b: int, e: int, n: int) -> NDArray[np.int64]:
     if b <= e:
         return np.arange(b, e + 1)
@@ -852,8 +889,8 @@ def extract_lines_xy(x: ArrayLike, y: ArrayLike, *, stdrho: float, windowsize: i
     # 1. sliding window fits, all windows at once
     centres = np.arange(n) if cyc else np.arange(h, n - h)
     idx = (centres[:, None] + np.arange(-h, h + 1)[None, :]) % n
-    sigv = np.full(idx.shape, sig)
-    wx, wC, wdeg = _fit_polar_batch(phi[idx], rho[idx], sigv)
+    pts_all = _Points(phi, rho)
+    wx, wC, wdeg = _fit_core(pts_all, idx, sig)
 
     # 2. compactness of three consecutive window lines
     if cyc:
@@ -895,11 +932,11 @@ def extract_lines_xy(x: ArrayLike, y: ArrayLike, *, stdrho: float, windowsize: i
     for k, pts in enumerate(seg_pts):
         pidx[k, :pts.size] = pts
         valid[k, :pts.size] = True
-    seg_x, seg_C, _ = _fit_polar_batch(phi[pidx], rho[pidx], np.full(pidx.shape, sig), valid)
+    seg_x, seg_C, _ = _fit_core(pts_all, pidx, sig, valid)
     raw_x, raw_C = seg_x.copy(), seg_C.copy()
 
     # 5. fusion (agglomerative clustering) over cluster ids 0..nseg-1
-    thresh = chi2inv(fa, 2)
+    thresh = _gate(fa)
     labels = np.arange(nseg)
     lx, lC = seg_x.copy(), seg_C.copy()  # current line of every cluster id
     D = np.full((nseg, nseg), -1.0)
@@ -940,7 +977,7 @@ def extract_lines_xy(x: ArrayLike, y: ArrayLike, *, stdrho: float, windowsize: i
             for k in np.flatnonzero(labels == i):
                 mask[seg_pts[k]] = True
             pts = np.flatnonzero(mask)
-            fx, fC, _ = _fit_polar_batch(phi[pts], rho[pts], np.full(pts.size, sig))
+            fx, fC, _ = _fit_core(pts_all, pts, sig)
             lx[i], lC[i], lx[j], lC[j] = fx, fC, fx, fC
             ra, rb = np.minimum(everyone, i), np.maximum(everyone, i)
             sel = (everyone != i) & (D[ra, rb] > 0)
