@@ -15,12 +15,7 @@ from navbook.robots import Compat, DiffDriveRobot
 
 pytestmark = [pytest.mark.data, pytest.mark.reference]
 
-EXPERIMENTS = {
-    "sjursflat-beacons": "sjursflat/sjursflatbeaconsetup.m",
-    "sjursflat-lines": "sjursflat/sjursflatlinesetup.m",
-    "bakery1": "bakery/bakery1setup.m",
-    "bakery3": "bakery/bakery3setup.m",
-}
+EXPERIMENTS = ["bakery1", "bakery3", "sjursflat-beacons", "sjursflat-lines"]
 RTOL, ATOL = 1e-9, 1e-12
 
 
@@ -30,8 +25,10 @@ def _cov(c):
 
 
 def _run(data_dir, reference_dir, exp_name, compat):
-    io = pytest.importorskip("navbook.io")
-    exp = io.read_setup(data_dir / EXPERIMENTS[exp_name])
+    import navbook.datasets
+    import navbook.io as io
+
+    exp = navbook.datasets.load(exp_name, root=data_dir)
     pred = np.loadtxt(reference_dir / f"{exp_name}_predicted.txt", ndmin=2)
     upd = np.loadtxt(reference_dir / f"{exp_name}_steps.txt", ndmin=2)
     enc = exp.sensors[1]
@@ -51,7 +48,7 @@ def _run(data_dir, reference_dir, exp_name, compat):
     return out
 
 
-@pytest.mark.parametrize("exp_name", sorted(EXPERIMENTS))
+@pytest.mark.parametrize("exp_name", EXPERIMENTS)
 def test_compat_prediction_matches_original(exp_name, data_dir, reference_dir):
     rows = _run(data_dir, reference_dir, exp_name, compat=True)
     bad = [(k, float(np.max(np.abs(got - want))))
