@@ -491,7 +491,8 @@ def draw_robot(x: Any, formtype: int | None = None, width: float | None = None,
         0..5; default the robot's ``formtype``, else 2.
     width, length : float, optional
         Robot width (across, wheel distance) and length (along ``theta``) in m; default
-        0.4 and 0.6 (the toolbox's constants).
+        0.4 and 0.6 (the toolbox's constants), for a robot object its wheelbase ``b``
+        and ``b + 0.2``.
     color : color
     ids : bool
         Write the robot's id next to it (robots only).
@@ -515,6 +516,11 @@ def draw_robot(x: Any, formtype: int | None = None, width: float | None = None,
         pose = _pose(robot.x)
         if formtype is None:
             formtype = getattr(robot, "formtype", None)
+        b = getattr(robot, "b", None)
+        if width is None and b is not None:
+            width = float(b)
+            if length is None:
+                length = width + 0.2
     else:
         pose = _pose(x)
     if formtype is None:
@@ -569,8 +575,9 @@ def draw_robot(x: Any, formtype: int | None = None, width: float | None = None,
     if ids and robot is not None:
         rid = getattr(robot, "id", None)
         if rid is not None:
-            out.append(ax.text(T[0] + 0.6 * radius, T[1] + 0.6 * radius, str(rid), color=color,
-                               fontsize=8, clip_on=True))
+            d = 0.5 * max(B, L)
+            out.append(ax.text(T[0] + d, T[1] + d, str(rid), color=color, fontsize=8,
+                               clip_on=True))
     return out
 
 
@@ -617,8 +624,8 @@ def draw_transform(xs: ArrayLike, xe: ArrayLike, shape: str = "/", label: str = 
     shape : {'/', '\\\\', '(', ')'}
         S-shape, Z-shape, left arc, right arc (see :func:`transform_curve`).
     label : str
-        Text next to the curve; MATLAB TeX subscripts such as ``'x_W_R'`` are rendered as
-        ``x_{WR}``. Empty for none.
+        Text next to the curve, at its largest bulge, on the outer side; MATLAB TeX
+        subscripts such as ``'x_W_R'`` are rendered as ``x_{WR}``. Empty for none.
     color : color
     ax : Axes, optional
     head_size : float, optional
@@ -649,9 +656,10 @@ def draw_transform(xs: ArrayLike, xe: ArrayLike, shape: str = "/", label: str = 
             i, side = len(pts) // 2, (1.0 if shape == "(" else -1.0)
         else:
             i, side = len(pts) // 4, (-1.0 if shape == "/" else 1.0)
-        pos = pts[i] + side * 0.1 * L * m
-        out.append(ax.text(pos[0], pos[1], _tex(label), color=color, fontsize=fontsize,
-                           ha="center", va="center", clip_on=True))
+        off = side * m * 1.1 * fontsize  # points, away from the bulge
+        out.append(ax.annotate(_tex(label), tuple(pts[i]), xytext=tuple(off),
+                               textcoords="offset points", color=color, fontsize=fontsize,
+                               ha="center", va="center", clip_on=True))
     return out
 
 
@@ -854,21 +862,32 @@ def draw_feature(feature: Any, ax: Axes | None = None, frame: Any = None, ids: b
 
 
 def _map_items(m: Any) -> Iterator[tuple[Any, dict[str, Any]]]:
-    """``(object, extras)`` for every entity of a map, robot first."""
+    """``(object, extras)`` for every entity of a map in state order, robot first.
+
+    Features come as stand-alone feature objects (``MapEntry.feature()``), the robot as
+    the map's :class:`~navbook.robots.DiffDriveRobot` (``map.robot``).
+    """
+    from navbook.features import Feature
+
     ents = getattr(m, "entities", None)
     if ents is None:
-        raise TypeError(f"draw_map needs a map with entities, got {type(m).__name__}")
+        raise TypeError(f"draw_map needs a map with entities(), got {type(m).__name__}")
     if callable(ents):
         ents = ents()
     for e in ents:
-        obj = e
-        for name in ("obj", "feature", "entity"):
-            if hasattr(e, name) and not hasattr(e, "kind"):
-                obj = getattr(e, name)
-        extras = getattr(e, "extras", None)
-        if callable(extras):
-            extras = extras()
-        yield obj, dict(extras or {})
+        extras = dict(getattr(e, "extras", None) or {})
+        cls = getattr(e, "cls", type(e))
+        if isinstance(cls, type) and issubclass(cls, Feature):
+            try:
+                obj = e.feature() if callable(getattr(e, "feature", None)) else e
+            except TypeError:
+                # drawing-only extras (``segments``) are no constructor arguments
+                rest = {k: v for k, v in extras.items() if k != "segments"}
+                obj = cls.from_state(e.id, e.x, e.C, rest)
+        else:
+            robot = getattr(m, "robot", None)
+            obj = robot if robot is not None else e
+        yield obj, extras
 
 
 def draw_map(m: Any, ax: Axes | None = None, frame: str | None = "W", ids: bool = True,
@@ -895,8 +914,8 @@ def draw_map(m: Any, ax: Axes | None = None, frame: str | None = "W", ids: bool 
         of lines).
     segments : bool
         Draw each line feature as the finite segments observed on it (the entity's
-        ``extras["segments"]``, shape ``(k, 2, 2)``, world frame; else its ``endpoints``)
-        projected on the line estimate, a floor plan instead of infinite lines; lines
+        ``extras["segments"]``, shape ``(k, 2, 2)``, world frame, maintained by the SLAM
+        code) projected on the line estimate, a floor plan instead of infinite lines; lines
         without segments fall back to infinite lines.
     axisvec : array_like, shape (4,), optional
         ``[xmin, xmax, ymin, ymax]`` in m: infinite lines are clipped to it and the axes
@@ -927,7 +946,7 @@ def draw_map(m: Any, ax: Axes | None = None, frame: str | None = "W", ids: bool 
         elif kind in ("point",) or kind in _DRAWERS:
             out += draw_feature(obj, ax=ax, ids=ids, ellipse=ellipses, alpha=alpha,
                                 color=color, **kw)
-        elif hasattr(obj, "formtype") or hasattr(obj, "predict") and getattr(obj, "dim", 0) == 3:
+        elif hasattr(obj, "formtype"):
             out += draw_robot(obj, color=color, ids=ids, ax=ax, **kw)
             if ellipses:
                 out.append(draw_prob_ellipse(obj.x, obj.C, alpha, color, ax=ax, **kw))
@@ -940,12 +959,13 @@ def draw_map(m: Any, ax: Axes | None = None, frame: str | None = "W", ids: bool 
     else:
         ax.autoscale_view()
     for obj, extras in lines:
-        segs = extras.get("segments") if segments else None
+        segs = extras.get("endpoints", extras.get("segments")) if segments else None
         if segs is not None:
             segs = np.asarray(segs, dtype=float).reshape(-1, 2, 2)
             if not len(segs):
                 segs = None
-        out += _draw_arline(obj, ax, None, ids, segments, axisvec, color, kw, seg_world=segs)
+        out += _draw_arline(obj, ax, None, ids, segs is not None, axisvec, color, kw,
+                            seg_world=segs)
     return out
 
 
@@ -1034,8 +1054,9 @@ def _encoder_only(exp: Any) -> Any:
 
 def draw_raw_data(experiment: Any, start: int = 1, steps: int | None = None,
                   ax: Axes | None = None, robot_every: int = 50,
-                  path_color: Any = "k", scan_color: Any = (0.45, 0.45, 0.45),
-                  beacon_color: Any = "r", **kw: Any) -> dict[str, Any]:
+                  path_color: Any = "k", robot_color: Any = (0.15, 0.35, 0.75),
+                  scan_color: Any = (0.45, 0.45, 0.45), beacon_color: Any = "r",
+                  **kw: Any) -> dict[str, Any]:
     """Plot an experiment's raw data in the world frame, as dead reckoning sees it.
 
     Toolbox name: ``drawrawdata(setupfilename, startstep, nsteps)`` (manual 2.1.8). The
@@ -1057,8 +1078,10 @@ def draw_raw_data(experiment: Any, start: int = 1, steps: int | None = None,
         Number of steps; all by default.
     ax : Axes, optional
     robot_every : int
-        Draw the robot every this many encoder readings (and at the end).
-    path_color, scan_color, beacon_color : color
+        Draw the robot every this many encoder readings (and at the end). The toolbox
+        draws one every 50; with sjursflat's ~80 readings a step that is a robot every
+        step, so pick a larger value for a readable plot.
+    path_color, robot_color, scan_color, beacon_color : color
     **kw
         Style keywords for the path line.
 
@@ -1076,7 +1099,7 @@ def draw_raw_data(experiment: Any, start: int = 1, steps: int | None = None,
     ax = _axes(ax)
     exp = experiment
     if isinstance(exp, str | FilePath):
-        exp = nio.read_setup(exp)
+        exp = nio.read_setup(exp, check_files=False)
     missing = [i for i, s in exp.sensors.items()
                if i != 1 and not FilePath(s.datafile).is_file()]
     if missing:
@@ -1112,12 +1135,14 @@ def draw_raw_data(experiment: Any, start: int = 1, steps: int | None = None,
                 (beacon_pts if _is_beacon_sensor(s) else scan_pts).append(pw)
     P = np.asarray(poses, dtype=float)
     out: dict[str, Any] = {"poses": P}
+    kw.setdefault("zorder", 3)  # over the scan points
     out["path"] = _line(ax, P[:, :2], path_color, **kw)
     idx = list(range(0, len(P), max(int(robot_every), 1)))
     if idx[-1] != len(P) - 1:
         idx.append(len(P) - 1)
     ft = getattr(exp.robot, "formtype", None)
-    out["robots"] = [draw_robot(P[i], ft, color=path_color, ax=ax) for i in idx]
+    out["robots"] = [draw_robot(P[i], ft, color=robot_color, ax=ax, linewidth=0.8, zorder=4)
+                     for i in idx]
     out["scans"] = None
     out["beacons"] = None
     if scan_pts:

@@ -1,0 +1,762 @@
+"""EKF-SLAM with nearest-neighbour (NNSF) data association.
+
+Toolbox counterparts: the ``slam`` folder (manual 1.3 and 2.5): ``robotdisplacement``,
+``predictmeasurements``, ``matchnnsf``, ``estimatemap``, ``integratenewobs`` and ``slam``.
+One step is exactly ``spec/ALGORITHMS.md`` section 8:
+
+1. :func:`robot_displacement` — dead-reckon the robot with the step's encoder readings
+   and propagate the robot–feature cross-covariances with the process Jacobian ``F``;
+2. :func:`observe` — run the extraction function of every sensor that has one;
+3. :func:`predict_measurements` — every map feature seen from the predicted robot;
+4. :func:`match_nnsf` — gate with ``chi2inv(alpha, dim)`` and keep only unambiguous pairs;
+5. :func:`estimate` — one stacked EKF update over all accepted pairings;
+6. :func:`integrate_new` — add the unmatched observations with the *updated* robot.
+
+Every function changes the map it is given **in place** and returns what it computed,
+so a chapter can run a step one piece at a time; :func:`run_slam` loops over a whole
+experiment. The functions are generic in the feature type: they only use a feature
+class's ``dim``, ``predict``/``predict_many``, ``integrate`` and ``innovation``
+(:mod:`navbook.features`), so a new feature type needs no change here.
+
+Cost per step with ``n`` state elements and ``p`` stacked measurement rows: the
+prediction is ``O(n)``, the measurement prediction ``O(m)`` vectorised per feature class,
+the update ``O(n² p)`` — the covariance is one dense array, and nothing is ``O(n³)``.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import time as _time
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import scipy.linalg
+from numpy.typing import NDArray
+
+from navbook.features import ArLineFeature, Feature
+from navbook.map import StochasticMap
+from navbook.robots import Compat, DiffDriveRobot
+from navbook.stats import chi2inv
+
+__all__ = [
+    "MeasurementPrediction",
+    "Pairing",
+    "Matching",
+    "StepResult",
+    "SlamResult",
+    "CovarianceError",
+    "robot_displacement",
+    "observe",
+    "predict_measurements",
+    "match_nnsf",
+    "estimate",
+    "integrate_new",
+    "slam_step",
+    "run_slam",
+    "resolve_experiment",
+    "initial_map",
+    "HISTORY_HEADER",
+]
+
+#: Column names of :meth:`SlamResult.write_history_csv` (the quantities of the original's
+#: ``<exp>_steps.txt``).
+HISTORY_HEADER = ("step", "n_obs", "n_matched", "n_new", "x", "y", "theta",
+                  "Cxx", "Cxy", "Cxtheta", "Cyy", "Cytheta", "Cthetatheta")
+
+
+class CovarianceError(ArithmeticError):
+    """The map covariance stopped being symmetric positive semi-definite (debug mode)."""
+
+
+# ---------------------------------------------------------------------------- step 1
+def robot_displacement(m: StochasticMap, robot: DiffDriveRobot,
+                       F: NDArray[np.float64]) -> None:
+    """Put the predicted robot into the map and propagate its cross-covariances.
+
+    Toolbox name: ``robotdisplacement``. ``x_R, C_RR`` are replaced by the prediction;
+    every robot–feature cross-covariance becomes ``F C_Rf`` (the first three rows and
+    columns of the map covariance), which is ``O(n)``.
+
+    Parameters
+    ----------
+    m : StochasticMap
+        Changed in place.
+    robot : DiffDriveRobot
+        The predicted robot (pose ``(3,)`` and covariance ``(3, 3)``).
+    F : ndarray, shape (3, 3)
+        Process Jacobian of the prediction.
+    """
+    C = m.C
+    if C.shape[0] > 3:
+        cross = np.asarray(F, dtype=float) @ C[0:3, 3:]
+        C[0:3, 3:] = cross
+        C[3:, 0:3] = cross.T
+    m.set_robot(robot)
+
+
+# ---------------------------------------------------------------------------- step 2
+def observe(experiment: Any, step: Any) -> list[Feature]:
+    """The step's local map: the observations of every sensor with an extraction function.
+
+    Parameters
+    ----------
+    experiment : navbook.io.Experiment
+    step : navbook.io.Step
+
+    Returns
+    -------
+    list of Feature
+        In the robot frame (sensor offset applied), sensors in increasing id order, each
+        sensor's features in extraction order.
+    """
+    from navbook.extraction import get_extractor
+
+    local: list[Feature] = []
+    for sid in sorted(experiment.sensors):
+        sensor = experiment.sensors[sid]
+        if not sensor.extractionfnc:
+            continue
+        readings = step.sensors.get(sid, [])
+        if not readings:
+            continue
+        local.extend(get_extractor(sensor.extractionfnc)(readings, sensor, experiment.params))
+    return local
+
+
+# ---------------------------------------------------------------------------- step 3
+@dataclass
+class MeasurementPrediction:
+    """Every map feature predicted into the robot frame (toolbox ``predictmeasurements``).
+
+    Features are grouped by class for vectorised work; ``index`` maps a map feature (its
+    position ``j`` in map order) to ``(group, row)``.
+
+    Attributes
+    ----------
+    ids : list of int
+        Map feature ids, in map order.
+    classes : list of type
+        Their classes.
+    groups : dict
+        ``{cls: _Group}`` with, for the ``m`` features of that class: ``features`` (their
+        positions in map order), ``idx`` ``(m, dim)`` state positions, ``z`` ``(m, dim)``,
+        ``C`` ``(m, dim, dim)`` predicted covariances ``[H_r H_m] C_joint [H_r H_m]ᵀ``,
+        ``H_r`` ``(m, dim, 3)`` and ``H_m`` ``(m, dim, dim)``.
+    """
+
+    ids: list[int]
+    classes: list[type]
+    groups: dict[type, _Group]
+    index: list[tuple[type, int]]
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+    def feature(self, j: int) -> tuple[NDArray[np.float64], ...]:
+        """``(z, C, H_r, H_m, idx)`` of map feature ``j`` (position in map order)."""
+        cls, row = self.index[j]
+        g = self.groups[cls]
+        return g.z[row], g.C[row], g.H_r[row], g.H_m[row], g.idx[row]
+
+
+@dataclass
+class _Group:
+    features: NDArray[np.intp]
+    idx: NDArray[np.intp]
+    z: NDArray[np.float64]
+    C: NDArray[np.float64]
+    H_r: NDArray[np.float64]
+    H_m: NDArray[np.float64]
+
+
+def predict_measurements(m: StochasticMap) -> MeasurementPrediction:
+    """Predict every map feature into the frame of the map's robot.
+
+    Toolbox name: ``predictmeasurements``. For feature ``f`` with Jacobians ``H_r``,
+    ``H_m``: ``z = h(x_R, x_f)`` and
+    ``C = H_r C_RR H_rᵀ + H_r C_Rf H_mᵀ + H_m C_fR H_rᵀ + H_m C_ff H_mᵀ``.
+
+    Parameters
+    ----------
+    m : StochasticMap
+
+    Returns
+    -------
+    MeasurementPrediction
+    """
+    x, C = m.x, m.C
+    x_r = x[0:3]
+    C_rr = C[0:3, 0:3]
+    order = [e.id for e in m]
+    pos = {fid: j for j, fid in enumerate(order)}
+    classes: list[type] = [type] * len(order)
+    index: list[tuple[type, int]] = [(type, 0)] * len(order)
+    groups: dict[type, _Group] = {}
+    for cls, (ids, idx) in m.groups().items():
+        Z, Hr, Hm = cls.predict_many(x[idx], x_r)
+        C_rf = C[0:3][:, idx]                                  # (3, k, d)
+        C_ff = C[idx[:, :, None], idx[:, None, :]]              # (k, d, d)
+        HrC = np.einsum("kia,ab->kib", Hr, C_rr)
+        S = np.einsum("kib,kjb->kij", HrC, Hr)
+        cross = np.einsum("kia,akb,kjb->kij", Hr, C_rf, Hm)
+        S += cross + np.swapaxes(cross, 1, 2)
+        S += np.einsum("kia,kab,kjb->kij", Hm, C_ff, Hm)
+        feats = np.array([pos[i] for i in ids], dtype=np.intp)
+        groups[cls] = _Group(feats, idx, Z, S, Hr, Hm)
+        for row, j in enumerate(feats):
+            classes[j] = cls
+            index[j] = (cls, row)
+    return MeasurementPrediction(order, classes, groups, index)
+
+
+# ---------------------------------------------------------------------------- step 4
+@dataclass(frozen=True)
+class Pairing:
+    """One accepted association of an observation with a map feature.
+
+    Attributes
+    ----------
+    observation : int
+        Position of the observation in the local map (0-based).
+    feature : int
+        Position of the feature in map order (0-based).
+    feature_id : int
+        The map feature's id.
+    distance : float
+        Squared Mahalanobis distance ``νᵀ S⁻¹ ν`` of the pairing.
+    """
+
+    observation: int
+    feature: int
+    feature_id: int
+    distance: float
+
+
+@dataclass
+class Matching:
+    """Result of :func:`match_nnsf`.
+
+    Attributes
+    ----------
+    pairings : list of Pairing
+        Accepted pairings, in observation order.
+    new : list of int
+        Observations with no candidate: new features.
+    ambiguous : list of int
+        Observations with candidates but no unambiguous pairing: dropped.
+    distances : ndarray, shape (n_obs, n_features)
+        ``d_ij``; ``inf`` where observation and feature are of different types.
+    candidates : ndarray of bool, shape (n_obs, n_features)
+        ``d_ij`` below the gate ``chi2inv(alpha, dim)`` of its feature class.
+    gates : dict
+        ``{cls: chi2inv(alpha, cls.dim)}`` per observed feature class.
+    """
+
+    pairings: list[Pairing]
+    new: list[int]
+    ambiguous: list[int]
+    distances: NDArray[np.float64]
+    candidates: NDArray[np.bool_]
+    gates: dict[type, float] = field(default_factory=dict)
+
+
+def match_nnsf(prediction: MeasurementPrediction, observations: Sequence[Feature],
+               alpha: float) -> Matching:
+    """Conservative nearest-neighbour standard filter (toolbox ``matchnnsf``).
+
+    For observation ``i`` and predicted feature ``j`` of the same type,
+    ``S_ij = C_pred,j + C_obs,i`` and ``d_ij = ν_ijᵀ S_ij⁻¹ ν_ij`` with the type's
+    innovation ``ν_ij``. The pair is a candidate when ``d_ij < chi2inv(alpha, dim)``; it
+    is accepted only if observation ``i`` has exactly one candidate *and* feature ``j``
+    has exactly one candidate. Observations without any candidate are new; the others
+    that were not accepted are ambiguous and dropped.
+
+    Parameters
+    ----------
+    prediction : MeasurementPrediction
+    observations : sequence of Feature
+        The local map (robot frame).
+    alpha : float
+        Significance level in (0, 1) (``params.alpha``).
+
+    Returns
+    -------
+    Matching
+    """
+    n_obs, n_f = len(observations), len(prediction)
+    D = np.full((n_obs, n_f), np.inf)
+    gates: dict[type, float] = {}
+    by_cls: dict[type, list[int]] = {}
+    for i, o in enumerate(observations):
+        by_cls.setdefault(type(o), []).append(i)
+    for cls, obs_idx in by_cls.items():
+        gates[cls] = chi2inv(alpha, cls.dim)
+        g = prediction.groups.get(cls)
+        if g is None or len(g.features) == 0:
+            continue
+        zo = np.array([observations[i].x for i in obs_idx])          # (a, d)
+        Co = np.array([observations[i].C for i in obs_idx])          # (a, d, d)
+        nu = cls.innovation(zo[:, None, :], g.z[None, :, :])        # (a, k, d)
+        S = Co[:, None] + g.C[None, :]                               # (a, k, d, d)
+        sol = np.linalg.solve(S, nu[..., None])[..., 0]
+        d = np.einsum("akd,akd->ak", nu, sol)
+        D[np.ix_(obs_idx, g.features)] = d
+    gate = np.full(n_f, -np.inf)
+    for j, cls in enumerate(prediction.classes):
+        gate[j] = gates.get(cls, -np.inf)
+    cand = D < gate[None, :]
+    per_obs = cand.sum(axis=1)
+    per_feat = cand.sum(axis=0)
+    pairings: list[Pairing] = []
+    new: list[int] = []
+    ambiguous: list[int] = []
+    for i in range(n_obs):
+        if per_obs[i] == 0:
+            new.append(i)
+            continue
+        j = int(np.flatnonzero(cand[i])[0])
+        if per_obs[i] == 1 and per_feat[j] == 1:
+            pairings.append(Pairing(i, j, prediction.ids[j], float(D[i, j])))
+        else:
+            ambiguous.append(i)
+    return Matching(pairings, new, ambiguous, D, cand, gates)
+
+
+# ---------------------------------------------------------------------------- step 5
+def _stack(m: StochasticMap, prediction: MeasurementPrediction,
+           observations: Sequence[Feature], pairings: Sequence[Pairing]
+           ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
+                      NDArray[np.intp], NDArray[np.float64]]:
+    """Stacked innovation ``ν (p,)``, observation covariance ``R (p, p)``, the non-zero
+    columns ``cols`` of the stacked Jacobian and those columns ``Hc (p, len(cols))``, and
+    the stacked predictions ``z_pred (p,)``."""
+    nus, Rs, zp = [], [], []
+    cols = [0, 1, 2]
+    blocks = []
+    for pr in pairings:
+        obs = observations[pr.observation]
+        z, _, Hr, Hm, idx = prediction.feature(pr.feature)
+        cls = type(obs)
+        nus.append(cls.innovation(obs.x, z))
+        Rs.append(obs.C)
+        zp.append(z)
+        blocks.append((Hr, Hm, len(cols)))
+        cols.extend(int(i) for i in idx)
+    p = sum(len(v) for v in nus)
+    Hc = np.zeros((p, len(cols)))
+    row = 0
+    for Hr, Hm, c0 in blocks:
+        d = Hr.shape[0]
+        Hc[row:row + d, 0:3] = Hr
+        Hc[row:row + d, c0:c0 + Hm.shape[1]] = Hm
+        row += d
+    return (np.concatenate(nus), scipy.linalg.block_diag(*Rs), Hc,
+            np.array(cols, dtype=np.intp), np.concatenate(zp))
+
+
+def estimate(m: StochasticMap, prediction: MeasurementPrediction,
+             observations: Sequence[Feature], matching: Matching | Sequence[Pairing],
+             *, method: Literal["navbook", "filterpy"] = "navbook") -> NDArray[np.float64]:
+    """Stacked EKF update over all accepted pairings (toolbox ``estimatemap``).
+
+    ``S = H C Hᵀ + R``, ``K = C Hᵀ S⁻¹``, ``x ← x + K ν``, ``C ← C − K H C``, with the
+    pairings stacked in observation order, ``R`` block-diagonal of the observations'
+    covariances and ``H`` holding ``H_r`` at the robot and ``H_m`` at the feature. Only
+    the non-zero columns of ``H`` are formed, so the cost is ``O(n² p)``. Like the
+    original, no angle is re-wrapped afterwards (a map may hold α < 0 or ≥ 2π).
+
+    Parameters
+    ----------
+    m : StochasticMap
+        Changed in place.
+    prediction : MeasurementPrediction
+        The prediction the pairings were made with.
+    observations : sequence of Feature
+        The local map.
+    matching : Matching or sequence of Pairing
+    method : {"navbook", "filterpy"}
+        ``"filterpy"`` performs the same update through
+        :meth:`filterpy.kalman.ExtendedKalmanFilter.update` (Joseph form, full ``H``,
+        an angle-aware residual) — a cross-check, ``O(n³)``.
+
+    Returns
+    -------
+    ndarray, shape (p,)
+        The stacked innovation ``ν`` (empty when nothing was matched).
+    """
+    pairings = matching.pairings if isinstance(matching, Matching) else list(matching)
+    if not pairings:
+        return np.zeros(0)
+    nu, R, Hc, cols, zp = _stack(m, prediction, observations, pairings)
+    x, C = m.x, m.C
+    if method == "filterpy":
+        _update_filterpy(m, observations, pairings, zp, R, Hc, cols)
+        return nu
+    if method != "navbook":
+        raise ValueError(f"method must be 'navbook' or 'filterpy', got {method!r}")
+    PHt = C[:, cols] @ Hc.T                     # C Hᵀ, (n, p)
+    S = Hc @ PHt[cols, :] + R                   # (p, p)
+    K = scipy.linalg.solve(S, PHt.T, assume_a="sym").T  # C Hᵀ S⁻¹, (n, p)
+    HC = Hc @ C[cols, :]                        # H C, (p, n)
+    x += K @ nu
+    C -= K @ HC
+    return nu
+
+
+def _update_filterpy(m: StochasticMap, observations: Sequence[Feature],
+                     pairings: Sequence[Pairing], zp: NDArray[np.float64],
+                     R: NDArray[np.float64], Hc: NDArray[np.float64],
+                     cols: NDArray[np.intp]) -> None:
+    from filterpy.kalman import ExtendedKalmanFilter
+
+    n = m.size
+    p = R.shape[0]
+    H = np.zeros((p, n))
+    H[:, cols] = Hc
+    z = np.concatenate([observations[pr.observation].x for pr in pairings])
+    slices, row = [], 0
+    for pr in pairings:
+        cls = type(observations[pr.observation])
+        slices.append((cls, slice(row, row + cls.dim)))
+        row += cls.dim
+
+    def residual(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+        out = np.empty(p)
+        for cls, sl in slices:
+            out[sl] = cls.innovation(a[sl], b[sl])
+        return out
+
+    ekf = ExtendedKalmanFilter(dim_x=n, dim_z=p)
+    ekf.x = m.x.copy()
+    ekf.P = m.C.copy()
+    ekf.update(z, HJacobian=lambda _x: H, Hx=lambda _x: zp, R=R, residual=residual)
+    m.set_state(ekf.x, ekf.P)
+
+
+# ---------------------------------------------------------------------------- step 6
+def integrate_new(m: StochasticMap, observations: Sequence[Feature],
+                  new: Iterable[int]) -> list[int]:
+    """Add unmatched observations to the map with the current (updated) robot.
+
+    Toolbox name: ``integratenewobs``. For each new observation, in order,
+    ``integrate`` gives ``x_f``, ``C_ff`` and ``G_r``; the cross-covariance with every
+    entity ``j`` already in the map (robot included, and the features added before it
+    in this step) is ``G_r C_Rj``. The new feature's id is the number of entities before
+    it (spec §8).
+
+    Parameters
+    ----------
+    m : StochasticMap
+        Changed in place.
+    observations : sequence of Feature
+        The local map (robot frame).
+    new : iterable of int
+        Positions of the observations to add.
+
+    Returns
+    -------
+    list of int
+        The ids of the added features.
+    """
+    ids: list[int] = []
+    for i in new:
+        obs = observations[i]
+        cls = type(obs)
+        x_r, C = m.x[0:3].copy(), m.C
+        x_f, C_f, G_r = cls.integrate(obs.x, obs.C, x_r, C[0:3, 0:3])
+        cross = G_r @ C[0:3, :]
+        extras = _world_extras(obs, x_r)
+        f = cls.from_state(None, x_f, C_f, extras)
+        ids.append(m.add(f, cross=cross, id=m.next_id()))
+    return ids
+
+
+def _to_world(points: NDArray[np.float64], x_r: NDArray[np.float64]) -> NDArray[np.float64]:
+    c, s = np.cos(x_r[2]), np.sin(x_r[2])
+    Rm = np.array([[c, -s], [s, c]])
+    return points @ Rm.T + x_r[:2]
+
+
+def _world_extras(obs: Feature, x_r: NDArray[np.float64]) -> dict[str, Any]:
+    """A new map feature's extras: for lines, the observed segment in the world frame."""
+    if isinstance(obs, ArLineFeature) and obs.endpoints is not None:
+        seg = _to_world(obs.endpoints, x_r)
+        return {"endpoints": seg}
+    return {}
+
+
+def _track_segments(m: StochasticMap, observations: Sequence[Feature],
+                    pairings: Sequence[Pairing]) -> None:
+    """Append the observed segments of matched lines (world frame) to their map entry."""
+    x_r = m.x[0:3].copy()
+    for pr in pairings:
+        obs = observations[pr.observation]
+        if isinstance(obs, ArLineFeature) and obs.endpoints is not None:
+            e = m.entity(pr.feature_id)
+            seg = _to_world(obs.endpoints, x_r)
+            old = e.extras.get("endpoints")
+            e.extras["endpoints"] = seg if old is None else np.concatenate([old, seg])
+
+
+# ---------------------------------------------------------------------------- one step
+@dataclass
+class StepResult:
+    """What one SLAM step did.
+
+    Attributes
+    ----------
+    k : int
+        Step number (1-based, as the original counts).
+    time : float
+        Timestamp of the master sensor's reading.
+    n_readings : int
+        Encoder readings used for the prediction.
+    predicted : tuple of ndarray
+        Robot pose ``(3,)`` and covariance ``(3, 3)`` after the prediction.
+    updated : tuple of ndarray
+        Robot pose and covariance after the update and the augmentation.
+    observations : list of Feature
+        The local map (robot frame).
+    matching : Matching
+    new_ids : list of int
+        Ids of the features added in this step.
+    """
+
+    k: int
+    time: float
+    n_readings: int
+    predicted: tuple[NDArray[np.float64], NDArray[np.float64]]
+    updated: tuple[NDArray[np.float64], NDArray[np.float64]]
+    observations: list[Feature]
+    matching: Matching
+    new_ids: list[int]
+
+    @property
+    def n_obs(self) -> int:
+        return len(self.observations)
+
+    @property
+    def n_matched(self) -> int:
+        return len(self.matching.pairings)
+
+    @property
+    def n_new(self) -> int:
+        return len(self.new_ids)
+
+    @property
+    def pairings(self) -> list[Pairing]:
+        return self.matching.pairings
+
+    def row(self) -> tuple[float, ...]:
+        """The step as one row of :data:`HISTORY_HEADER`."""
+        x, C = self.updated
+        return (self.k, self.n_obs, self.n_matched, self.n_new, *x,
+                C[0, 0], C[0, 1], C[0, 2], C[1, 1], C[1, 2], C[2, 2])
+
+
+def slam_step(m: StochasticMap, experiment: Any, step: Any, *, compat: bool | Compat = False,
+              update: Literal["navbook", "filterpy"] = "navbook",
+              check: bool = False) -> StepResult:
+    """Run one SLAM step (spec §8) on map ``m`` in place.
+
+    Parameters
+    ----------
+    m : StochasticMap
+        Holds the robot first; changed in place.
+    experiment : navbook.io.Experiment
+    step : navbook.io.Step
+    compat : bool or navbook.robots.Compat
+        Reproduce the original's odometry quirks (the only difference between modes).
+    update : {"navbook", "filterpy"}
+        Which EKF update to use (see :func:`estimate`).
+    check : bool
+        Debug mode: raise :class:`CovarianceError` naming the step when the covariance
+        is no longer symmetric positive semi-definite.
+
+    Returns
+    -------
+    StepResult
+    """
+    enc = experiment.sensors[1]
+    readings = step.sensors.get(1, [])
+    robot = m.robot
+    assert robot is not None, "the map holds no robot"
+    pred, F, _ = robot.predict(readings, enc.kl, enc.kr, compat=compat)
+    robot_displacement(m, pred, F)
+    predicted = (m.x[0:3].copy(), m.C[0:3, 0:3].copy())
+    local = observe(experiment, step)
+    prediction = predict_measurements(m)
+    matching = match_nnsf(prediction, local, experiment.params.alpha)
+    estimate(m, prediction, local, matching, method=update)
+    _track_segments(m, local, matching.pairings)
+    new_ids = integrate_new(m, local, matching.new)
+    if check:
+        check_map_covariance(m, step.k)
+    return StepResult(step.k, _step_time(step, experiment), len(readings), predicted,
+                      (m.x[0:3].copy(), m.C[0:3, 0:3].copy()), local, matching, new_ids)
+
+
+def _step_time(step: Any, experiment: Any) -> float:
+    rs = step.sensors.get(experiment.master, [])
+    return float(rs[-1].time) if rs else float("nan")
+
+
+def check_map_covariance(m: StochasticMap, k: int | None = None, *, tol: float = 1e-9) -> None:
+    """Raise :class:`CovarianceError` if the map covariance is not symmetric PSD.
+
+    Symmetry is checked relative to the largest entry; definiteness through the smallest
+    eigenvalue (``O(n³)``, so only in debug mode).
+    """
+    C = m.C
+    where = f" after step {k}" if k is not None else ""
+    scale = max(float(np.abs(C).max(initial=0.0)), 1e-300)
+    asym = float(np.abs(C - C.T).max(initial=0.0))
+    if asym > tol * scale:
+        raise CovarianceError(f"map covariance is not symmetric{where}: "
+                              f"max |C - C^T| = {asym:.3g}")
+    lam = float(np.linalg.eigvalsh((C + C.T) / 2).min()) if C.size else 0.0
+    if lam < -tol * scale:
+        raise CovarianceError(f"map covariance is not positive semi-definite{where}: "
+                              f"smallest eigenvalue {lam:.3g}")
+
+
+# ---------------------------------------------------------------------------- the loop
+@dataclass
+class SlamResult:
+    """The outcome of :func:`run_slam`.
+
+    Attributes
+    ----------
+    map : StochasticMap
+        The final map.
+    history : list of StepResult
+        One entry per step run.
+    experiment : navbook.io.Experiment
+        The experiment as run (overrides applied).
+    compat : Compat
+    seconds : float
+        Wall-clock time of the run, file reading included.
+    """
+
+    map: StochasticMap
+    history: list[StepResult]
+    experiment: Any
+    compat: Compat
+    seconds: float
+
+    @property
+    def n_steps(self) -> int:
+        return len(self.history)
+
+    @property
+    def n_pairings(self) -> int:
+        return sum(s.n_matched for s in self.history)
+
+    def history_array(self) -> NDArray[np.float64]:
+        """The history as an array of shape ``(steps, 13)``, columns :data:`HISTORY_HEADER`."""
+        return np.array([s.row() for s in self.history], dtype=float).reshape(-1, 13)
+
+    def write_history_csv(self, path: str | os.PathLike[str]) -> None:
+        """Write one row per step with the header :data:`HISTORY_HEADER`."""
+        rows = [s.row() for s in self.history]
+        tmp = Path(f"{os.fspath(path)}.part")
+        with open(tmp, "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(HISTORY_HEADER)
+            for r in rows:
+                w.writerow([int(v) for v in r[:4]] + [repr(float(v)) for v in r[4:]])
+        os.replace(tmp, path)
+
+    def summary(self) -> str:
+        """A one-paragraph summary: steps, features, pairings, final pose, seconds."""
+        x = self.map.x[0:3]
+        mode = "compatibility" if self.compat.any else "default"
+        return (f"{self.n_steps} steps of {self.experiment.path.name} in {mode} mode: "
+                f"{len(self.map)} features, {self.n_pairings} accepted pairings; final "
+                f"robot pose x = {x[0]:.4f} m, y = {x[1]:.4f} m, theta = {x[2]:.4f} rad; "
+                f"{self.seconds:.2f} s.")
+
+
+def resolve_experiment(experiment: Any, overrides: dict[str, Any] | None = None) -> Any:
+    """An :class:`navbook.io.Experiment` from an experiment, a setup file or a dataset name.
+
+    Parameters
+    ----------
+    experiment : Experiment, str or path-like
+        An experiment object, the path of a setup file (``.m`` or ``.toml``), or the name
+        of one of the CAS datasets (see :func:`navbook.datasets.names`).
+    overrides : dict, optional
+        Setup parameters to replace, e.g. ``{"alpha": 0.99, "windowsize": 9}``.
+    """
+    from navbook import datasets, io
+
+    if isinstance(experiment, io.Experiment):
+        exp = experiment
+    else:
+        p = Path(os.fspath(experiment))
+        if p.suffix in (".m", ".toml") or p.is_file():
+            exp = io.read_setup(p)
+        else:
+            exp = datasets.load(str(experiment))
+    return exp.with_overrides(overrides) if overrides else exp
+
+
+def initial_map(experiment: Any) -> StochasticMap:
+    """A map holding only the robot at the experiment's initial pose (toolbox ``initmap``)."""
+    m = StochasticMap("global map", 0.0)
+    m.add(DiffDriveRobot.from_settings(experiment.robot))
+    return m
+
+
+def run_slam(experiment: Any, start: int = 1, steps: int | None = None,
+             compat: bool | Compat = False, overrides: dict[str, Any] | None = None,
+             on_step: Callable[[StepResult, StochasticMap], Any] | None = None, *,
+             update: Literal["navbook", "filterpy"] = "navbook",
+             check: bool = False) -> SlamResult:
+    """Build a stochastic map from an experiment's data (toolbox ``slam``).
+
+    Parameters
+    ----------
+    experiment : Experiment, str or path-like
+        An :class:`navbook.io.Experiment`, a setup-file path or a dataset name
+        (``"sjursflat-beacons"``, ``"bakery1"``, ...).
+    start : int
+        First step to process; ``start − 1`` steps are skipped. (The original's
+        ``slam(setup, s, ...)`` skips ``s − 2``: its ``s = 1`` and ``s = 2`` are both
+        navbook's ``start = 1``.)
+    steps : int, optional
+        How many steps to run; default: until a sensor's file ends.
+    compat : bool or navbook.robots.Compat
+        ``True`` reproduces the original's odometry quirks, so that results match the
+        original to rounding; the default uses the corrected odometry model.
+    overrides : dict, optional
+        Setup parameters to replace, e.g. ``{"alpha": 0.99, "windowsize": 9}``.
+    on_step : callable, optional
+        Called as ``on_step(step_result, map)`` after every step (progress bars,
+        animations). The map is the live map: copy it to keep a snapshot.
+    update : {"navbook", "filterpy"}
+        ``"filterpy"`` runs every EKF update through filterpy (a cross-check).
+    check : bool
+        Debug mode: check the covariance after every step (see :func:`slam_step`).
+
+    Returns
+    -------
+    SlamResult
+    """
+    from navbook import io
+
+    t0 = _time.perf_counter()
+    exp = resolve_experiment(experiment, overrides)
+    q = Compat.resolve(compat)
+    m = initial_map(exp)
+    history: list[StepResult] = []
+    for step in io.iter_steps(exp, start=start, steps=steps):
+        res = slam_step(m, exp, step, compat=q, update=update, check=check)
+        history.append(res)
+        if on_step is not None:
+            on_step(res, m)
+    return SlamResult(m, history, exp, q, _time.perf_counter() - t0)
