@@ -287,7 +287,7 @@ def test_draw_robot_from_a_robot_object(ax):
     r = DiffDriveRobot("Donald Duck", [0.5, 1, np.pi / 6], 0.001 * np.eye(3), 0.2, 0.2, 0.5,
                        4, 0.0, id=7)
     arts = r.draw(ax=ax, ids=True, color="k")
-    ref = P.draw_robot([0.5, 1, np.pi / 6], 4, ax=ax)
+    ref = P.draw_robot([0.5, 1, np.pi / 6], 4, 0.5, 0.7, ax=ax)  # width b, length b + 0.2
     assert len(arts) == len(ref) + 1
     for a, b in zip(arts[:-1], ref, strict=True):
         np.testing.assert_allclose(_xy(a), _xy(b))
@@ -472,3 +472,147 @@ def test_draw_corr_values_are_abs_rho(ax, rng):
     assert im2.get_cmap().name != "gray_r"
     with pytest.raises(ValueError):
         P.draw_corr(np.ones((2, 3)), ax=ax)
+
+
+# ------------------------------------------------------------------------------ maps
+def _mini_map():
+    from navbook.features import ArLineFeature, PointFeature
+    from navbook.map import StochasticMap
+    from navbook.robots import DiffDriveRobot
+
+    G = StochasticMap("global map", 0)
+    G.add(DiffDriveRobot("Piggy", [1, 2, np.pi / 6], 0.001 * np.eye(3), 0.2, 0.2, 0.5, 4, 0))
+    G.add(PointFeature(101, [-2, 2], [[0.01, 0.002], [0.002, 0.03]]))
+    G.add(ArLineFeature(201, [-np.pi / 3, 2], 0.001 * np.eye(2)))
+    return G
+
+
+def test_draw_map_mini_tutorial(ax):
+    G = _mini_map()
+    box = [-3, 3, -3, 3]
+    arts = G.draw(ax=ax, ids=True, ellipses=True, color="b", axisvec=box)
+    assert all(a.axes is ax for a in arts)
+    assert ax.get_xlim() == (-3, 3) and ax.get_ylim() == (-3, 3)
+    texts = sorted(a.get_text() for a in arts if hasattr(a, "get_text"))
+    assert texts == ["0", "101", "201"]
+    lines = [a for a in arts if isinstance(a, Line2D)]
+    # the point's 95 % ellipse and the robot's
+    k2 = chi2inv(0.95, 2)
+    Cp = np.array([[0.01, 0.002], [0.002, 0.03]])
+
+    def is_ellipse(h, x, C):
+        d = _xy(h) - x
+        return len(d) > 10 and np.allclose(np.einsum("ij,jk,ik->i", d, np.linalg.inv(C), d), k2)
+
+    assert sum(is_ellipse(h, [-2, 2], Cp) for h in lines) == 1
+    assert sum(is_ellipse(h, [1, 2], 0.001 * np.eye(2)) for h in lines) == 1
+    # the line clipped to the axisvec
+    seg = P.clip_line(-np.pi / 3, 2, box)
+    assert sum(np.allclose(_xy(h), seg) for h in lines if len(_xy(h)) == 2) == 1
+    # the robot: its wheels sit at +-b/2 of Piggy's wheelbase 0.5 m
+    pose = np.array([1, 2, np.pi / 6])
+    wheels = [a for a in arts if isinstance(a, Polygon)
+              and np.ptp(_in_frame(pose, _xy(a))[:, 1]) == pytest.approx(WT)]
+    centres = sorted(round(float(np.mean(_in_frame(pose, _xy(w))[:, 1])), 9) for w in wheels)
+    assert centres == pytest.approx([-0.25, 0.25], abs=1e-3)
+    # and the W frame at the origin
+    assert any(isinstance(a, PathPatch) for a in arts)
+
+
+def test_draw_map_flags_and_frames(ax):
+    G = _mini_map()
+    arts = P.draw_map(G, ax=ax, ids=False, ellipses=False, frame=None)
+    assert not any(hasattr(a, "get_text") for a in arts)
+    assert not any(isinstance(a, PathPatch) for a in arts)
+    lines = [a for a in arts if isinstance(a, Line2D)]
+    assert not any(len(_xy(h)) > 50 for h in lines if not hasattr(h, "get_xy1"))
+    # no axisvec: the line is an axline through two points of it
+    ax_lines = [a for a in arts if hasattr(a, "get_xy1")]
+    assert len(ax_lines) == 1
+    n = np.array([np.cos(-np.pi / 3), np.sin(-np.pi / 3)])
+    np.testing.assert_allclose(_xy(ax_lines[0]) @ n, 2.0)
+    r = P.draw_map(G, ax=ax, frame="R")
+    lab = [a for a in r if isinstance(a, PathPatch)]
+    assert len(lab) == 1
+
+
+def test_draw_map_segments(ax):
+    G = _mini_map()
+    from navbook.features import ArLineFeature
+
+    G.add(ArLineFeature(202, [0.0, 1.0], 0.001 * np.eye(2)))  # no segments: stays infinite
+    # segments observed on line 201 (world frame, slightly off the line estimate)
+    n = np.array([np.cos(-np.pi / 3), np.sin(-np.pi / 3)])
+    u = np.array([-n[1], n[0]])
+    on = [2 * n + t * u for t in (-1.0, 0.5, 1.0, 2.5)]
+    segs = np.array([[on[0] + 0.01 * n, on[1]], [on[2], on[3] - 0.02 * n]])
+    G.entity(201).extras["segments"] = segs
+    arts = P.draw_map(G, ax=ax, segments=True, frame=None, ids=True)
+    seg_lines = [a for a in arts if isinstance(a, Line2D) and np.isnan(_xy(a)).any()]
+    assert len(seg_lines) == 1
+    q = _xy(seg_lines[0])
+    q = q[~np.isnan(q).any(axis=1)]
+    np.testing.assert_allclose(q, np.array(on), atol=1e-12)  # projected on the line
+    assert sum(hasattr(a, "get_xy1") for a in arts) == 1  # line 202
+    # without segments=True the stored segments are ignored
+    arts = P.draw_map(G, ax=ax, frame=None)
+    assert sum(hasattr(a, "get_xy1") for a in arts) == 2
+
+
+def test_draw_corr_of_a_map(ax):
+    G = _mini_map()
+    C = G.C.copy()
+    C[0, 3] = C[3, 0] = 0.5 * np.sqrt(C[0, 0] * C[3, 3])
+    G.set_state(G.x, C)
+    im = P.draw_corr(G, ax=ax)
+    rho = C / np.sqrt(np.outer(np.diag(C), np.diag(C)))
+    np.testing.assert_allclose(im.get_array(), np.abs(rho), rtol=1e-14)
+    assert im.get_array()[0, 3] == pytest.approx(0.5)
+
+
+# -------------------------------------------------------------------------- raw data
+def test_draw_raw_data_sjursflat_beacons(ax, data_dir, reference_dir):
+    from navbook import io as nio
+    from navbook.robots import DiffDriveRobot
+
+    setup = data_dir / "sjursflat" / "sjursflatbeaconsetup.m"
+    out = P.draw_raw_data(setup, 1, 3, ax=ax, robot_every=50)
+    poses = out["poses"]
+    np.testing.assert_allclose(_xy(out["path"]), poses[:, :2])
+    # independent: predict step by step with the robot class, keep every pose
+    exp = nio.read_setup(setup)
+    r = DiffDriveRobot.from_settings(exp.robot)
+    rows = [r.x]
+    beacons = []
+    for k, step in enumerate(nio.iter_steps(exp, 1, 3)):
+        r, _, path = r.predict(step.sensors[1], exp.sensors[1].kl, exp.sensors[1].kr)
+        rows.extend(path.x[1:])
+        if k == 0:
+            # step 1 is pure odometry in the original too
+            ref = np.loadtxt(reference_dir / "sjursflat-beacons_predicted.txt")[0]
+            np.testing.assert_allclose(r.x, ref[2:5], rtol=1e-9, atol=1e-12)
+        for rd in step.sensors[3]:
+            xws = compound(r.x, exp.sensors[3].xs)
+            pts = np.column_stack([rd["data2"], rd["data3"]])
+            beacons.append(np.array([compound(xws, [*p, 0])[:2] for p in pts]).reshape(-1, 2))
+    np.testing.assert_allclose(poses, np.array(rows), atol=1e-12)
+    np.testing.assert_allclose(_xy(out["beacons"]), np.vstack(beacons), atol=1e-12)
+    assert out["scans"] is not None and len(_xy(out["scans"])) > 0
+    n = len(poses)
+    assert len(out["robots"]) == len(range(0, n, 50)) + (0 if (n - 1) % 50 == 0 else 1)
+    assert ax.get_xlabel() == "x [m]" and ax.get_aspect() == 1.0
+
+
+def test_draw_raw_data_atrium_encoders_only(ax, data_dir):
+    from navbook.robots import DiffDriveRobot
+
+    setup = data_dir / "atrium" / "atriumsetup.m"
+    assert not (data_dir / "atrium" / "atrium.scn").exists()
+    out = P.draw_raw_data(setup, 1, 400, ax=ax)
+    assert out["scans"] is None and out["beacons"] is None
+    # the readings chained step by step equal one prediction over the first 400 readings
+    raw = np.loadtxt(data_dir / "atrium" / "atrium.cnt", usecols=(2, 3))[:400]
+    r = DiffDriveRobot("Scout", np.zeros(3), 1e-4 * np.eye(3), 0.1, 0.1, 0.5, 2)
+    _, _, path = r.predict(raw, 1e-5, 1e-5)
+    np.testing.assert_allclose(out["poses"], path.x, atol=1e-9)
+    assert np.ptp(out["poses"][:, 0]) > 1.0  # it moved
