@@ -23,7 +23,23 @@ Two layers:
 Index conventions: point indices, begin and end indices of segments and regions are
 **0-based** (Python); segment, cluster and line *identifiers* are 1-based like the
 toolbox's. A segment whose end index is smaller than its begin index wraps around the end of
-a cyclic scan.
+a cyclic scan. :func:`segments_matrix` and :func:`lines_matrix` give the tables in the
+manual's matrix layout (``[L, segs, lines] = extractlines(...)``).
+
+Degenerate input, as a user would expect it:
+
+- no reading in the step, an empty scan, or too few points for one window (non-cyclic
+  ``n < windowsize + 1``, cyclic ``n < windowsize``): an empty local map;
+- windows whose points are all identical (the line direction is undefined): never
+  homogeneous, so a scan of identical points gives an empty local map;
+- NaN or inf coordinates, x and y of different lengths: :class:`ExtractionInputError`
+  naming the data file, line and fields (remove invalid ranges before extraction; dropping
+  them silently would change which points are neighbours);
+- an even ``windowsize`` or one below 3, a ``fusealpha`` outside (0, 1), a negative
+  ``stdrho`` / ``minlength`` / ``beaconthreshdist``, a ``Cb`` that is not positive
+  definite, a missing parameter: :class:`ExtractionInputError` naming the setup field;
+- :func:`fit_line_polar` itself raises ``ValueError`` for fewer than 3 points, identical
+  points, NaN/inf or a non-positive σ.
 """
 
 from __future__ import annotations
@@ -54,6 +70,8 @@ __all__ = [
     "LineRecord",
     "BeaconExtraction",
     "LineExtraction",
+    "segments_matrix",
+    "lines_matrix",
     "extract_beacons_xy",
     "extract_lines_xy",
     "extract_beacons",
@@ -753,6 +771,41 @@ class LineExtraction:
 @functools.lru_cache(maxsize=64)
 def _gate(p: float) -> float:
     return chi2inv(p, 2)
+
+
+def segments_matrix(segments: Sequence[LineSegment]) -> NDArray[np.float64]:
+    """The segment table in the manual's layout: one column per segment, 16 rows.
+
+    Rows: 1 segment id, 2 line id, 3 number of raw segments, 4 number of points,
+    5–6 α, r, 7–9 σ_αα, σ_rr, σ_αr, 10 trace, 11–12 begin and end index (0-based here),
+    13–14 start point x, y, 15–16 end point x, y (robot frame).
+
+    Returns
+    -------
+    ndarray, shape (16, k)
+    """
+    cols = [[s.id, s.line, s.nraw, s.npoints, s.x[0], s.x[1], s.C[0, 0], s.C[1, 1], s.C[0, 1],
+             s.trace, s.begin, s.end, s.start[0], s.start[1], s.stop[0], s.stop[1]]
+            for s in segments]
+    return np.array(cols, dtype=float).reshape(len(cols), 16).T
+
+
+def lines_matrix(lines: Sequence[LineRecord]) -> NDArray[np.float64]:
+    """The line table in the manual's layout: one column per line.
+
+    Rows: 1 line id, 2 number of segments, 3 number of raw segments, 4 number of points,
+    5–6 α, r, 7–9 σ_αα, σ_rr, σ_αr (compensation terms included), 10 trace, 11… ids of
+    its segments (padded with 0 up to the longest list).
+
+    Returns
+    -------
+    ndarray, shape (10 + max segments, k)
+    """
+    width = max((len(rec.segments) for rec in lines), default=0)
+    cols = [[rec.id, rec.nsegments, rec.nraw, rec.npoints, rec.x[0], rec.x[1], rec.C[0, 0],
+             rec.C[1, 1], rec.C[0, 1], rec.trace]
+            + list(rec.segments) + [0] * (width - len(rec.segments)) for rec in lines]
+    return np.array(cols, dtype=float).reshape(len(cols), 10 + width).T
 
 
 def _seg_indices(b: int, e: int, n: int) -> NDArray[np.int64]:

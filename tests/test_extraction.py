@@ -553,3 +553,22 @@ def test_nonfinite_reading_error_names_file_line_and_field():
     assert err.value.file == "scan.scn" and err.value.line == 42
     with pytest.raises(ExtractionInputError, match="line 42"):
         extract_beacons([r], sensor, _params())
+
+
+def test_manual_table_layouts():
+    from navbook.extraction import lines_matrix, segments_matrix
+
+    ya = np.linspace(-3, -1, 40)
+    yb = np.linspace(-0.8, 0.8, 30)
+    yc = np.linspace(1, 3, 40)
+    x = np.concatenate([np.full(40, 3.0), np.full(30, 2.0), np.full(40, 3.0)])
+    y = np.concatenate([ya, yb, yc])
+    res = extract_lines_xy(x, y, cyclic=False, **LINE_KW)
+    S = segments_matrix(res.segments)
+    L = lines_matrix(res.lines)
+    assert S.shape == (16, len(res.segments)) and L.shape == (12, len(res.lines))
+    assert S[0].tolist() == [1, 2, 3] and S[1].tolist() == [1, 1, 2]
+    np.testing.assert_allclose(S[9], S[6] + S[7])
+    assert L[1].tolist() == [2, 1] and L[10:, 0].tolist() == [1, 2] and L[10:, 1].tolist() == [3, 0]
+    assert L[3, 0] == S[3, 0] + S[3, 1]
+    assert segments_matrix([]).shape == (16, 0) and lines_matrix([]).shape == (10, 0)
