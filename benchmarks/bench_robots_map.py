@@ -13,6 +13,8 @@ landmarks (state size ~2000); its EKF step should stay under 50 ms there. Rows:
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from benchmarks import row, timeit
@@ -79,20 +81,27 @@ def run() -> list[dict]:
                                                             m.x[:3]), 10) * 1e3,
                    "ms", 10.0))
 
-    n = m.size
-    k = 20
+    # a map grown one add at a time, so that C is a strided view of a larger buffer
+    g = StochasticMap()
+    g.add(DiffDriveRobot("r", [0, 0, 0.1], 1e-2 * np.eye(3)))
+    for f in feats:
+        g.add(f, cross=1e-3 * np.ones((2, 3)) @ g.C[0:3, :], id=g.next_id())
+    n, k = g.size, 20
     H = np.zeros((2 * k, n))
     H[:, 0:3] = rng.normal(size=(2 * k, 3))
     for j in range(k):
         H[2 * j:2 * j + 2, 3 + 2 * j * 40:5 + 2 * j * 40] = np.eye(2)
-
-    def ekf():
-        C = m.C
+    C0 = g.C.copy()
+    best = float("inf")
+    for _ in range(5):
+        g.C[...] = C0  # every repetition updates the same covariance
+        t0 = time.perf_counter()
+        C = g.C
         HC = H @ C
         S = HC @ H.T + 0.01 * np.eye(2 * k)
         K = np.linalg.solve(S, HC).T
         C -= K @ HC
-
-    out.append(row("map 1000 lm: EKF cov update, 20 obs", timeit(ekf, 5) * 1e3, "ms", 50.0,
-                   "dense H, live view"))
+        best = min(best, time.perf_counter() - t0)
+    out.append(row("map 1000 lm: EKF cov update, 20 obs", best * 1e3, "ms", 50.0,
+                   f"live strided view (capacity {g.capacity})"))
     return out
