@@ -283,12 +283,20 @@ def mahalanobis_ar(x1: ArrayLike, C1: ArrayLike, x2: ArrayLike, C2: ArrayLike
     Returns
     -------
     float or ndarray, shape (...)
+
+    Raises
+    ------
+    ValueError
+        On bad shapes or a ``C1 + C2`` that is not positive definite.
     """
     a1 = np.asarray(x1, dtype=float)
     a2 = np.asarray(x2, dtype=float)
     S = np.asarray(C1, dtype=float) + np.asarray(C2, dtype=float)
     if a1.shape[-1:] != (2,) or a2.shape[-1:] != (2,) or S.shape[-2:] != (2, 2):
         raise ValueError("x1, x2 must have shape (..., 2) and C1, C2 shape (..., 2, 2)")
+    det = S[..., 0, 0] * S[..., 1, 1] - S[..., 0, 1] * S[..., 1, 0]
+    if not np.all((det > 0) & (S[..., 0, 0] > 0)):
+        raise ValueError("C1 + C2 must be positive definite")
     d = _quad(_ar_nu(a1, a2), _inv2(S))
     return float(d) if np.ndim(d) == 0 else d
 

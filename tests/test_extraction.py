@@ -572,3 +572,8 @@ def test_manual_table_layouts():
     assert L[1].tolist() == [2, 1] and L[10:, 0].tolist() == [1, 2] and L[10:, 1].tolist() == [3, 0]
     assert L[3, 0] == S[3, 0] + S[3, 1]
     assert segments_matrix([]).shape == (16, 0) and lines_matrix([]).shape == (10, 0)
+
+
+def test_mahalanobis_ar_rejects_singular_covariance():
+    with pytest.raises(ValueError, match="positive definite"):
+        mahalanobis_ar([0.0, 1.0], np.zeros((2, 2)), [0.1, 1.0], np.zeros((2, 2)))
