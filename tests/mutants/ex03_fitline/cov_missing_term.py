@@ -1,0 +1,26 @@
+"""Wrong covariance term: ∂r/∂ρ_i without its direct term w_i cos(φ_i − α)/Σw."""
+import numpy as np
+
+MUTANT = {"function": "fit_line_polar", "expect": "direct term"}
+
+
+def fit_line_polar(phi, rho, sigma):
+    w = sigma**-2
+    x, y = rho * np.cos(phi), rho * np.sin(phi)
+    xm, ym = w @ x / w.sum(), w @ y / w.sum()
+    N = -2 * np.sum(w * (x - xm) * (y - ym))
+    D = np.sum(w * ((y - ym) ** 2 - (x - xm) ** 2))
+    a = 0.5 * np.arctan2(N, D)
+    r = xm * np.cos(a) + ym * np.sin(a)
+    flip = r < 0
+    if flip:
+        a, r = a + np.pi, -r
+    a0 = a - np.pi if flip else a
+    dN = 2 * w * (xm * np.sin(phi) + ym * np.cos(phi) - rho * np.sin(2 * phi))
+    dD = 2 * w * (xm * np.cos(phi) - ym * np.sin(phi) - rho * np.cos(2 * phi))
+    da = (D * dN - N * dD) / (2 * (N**2 + D**2))
+    dr = da * (ym * np.cos(a0) - xm * np.sin(a0))
+    if flip:
+        dr = -dr
+    J = np.vstack([da, dr])
+    return np.array([a, r]), J @ np.diag(sigma**2) @ J.T
