@@ -6,7 +6,9 @@ function below reproduces the MATLAB commands of one manual example, quoted in i
 docstring, with axes in metres, equal aspect and a title.
 
 With ``NAVBOOK_DATA`` pointing at the CAS datasets, the raw-data plots of section 1.3
-(``drawrawdata``) are available too (``rawdata_*``; not in the default set).
+(``drawrawdata``, ``rawdata_*``) and two line maps built by :mod:`navbook.slam` and drawn
+as floor plans of their observed segments (``slam_*``) are available too (``--rawdata``;
+not in the default set).
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ from navbook import plotting as P
 from navbook.geometry import compound, icompound
 from navbook.stats import meanwm
 
-__all__ = ["FIGURES", "RAWDATA", "make_figure", "make_gallery", "main"]
+__all__ = ["FIGURES", "RAWDATA", "SLAMMAPS", "make_figure", "make_gallery", "main"]
 
 pi = np.pi
 
@@ -376,6 +378,44 @@ def _rawdata_figure(name: str, data_dir: Path) -> Callable[[Axes], None]:
     return fig
 
 
+# Line maps built by navbook.slam, drawn the toolbox's way (infinite lines, light) and as
+# the finite segments observed on every line (beyond the toolbox).
+SLAMMAPS: dict[str, tuple[str, int]] = {
+    "slam_sjursflatline": ("sjursflat/sjursflatlinesetup.m", 280),
+    "slam_bakery3": ("bakery/bakery3setup.m", 72),
+}
+
+
+def _slam_figure(name: str, data_dir: Path) -> Callable[[Axes], None]:
+    setup, nsteps = SLAMMAPS[name]
+
+    def fig(ax: Axes) -> None:
+        from navbook.io import read_setup
+        from navbook.slam import run_slam
+
+        exp = read_setup(data_dir / setup)
+        res = run_slam(exp, 1, nsteps)
+        box = exp.params.axisvec
+        box = None if box is None else np.asarray(box, dtype=float).ravel()
+        if box is None:
+            from navbook.plotting import _map_items
+
+            pts = [np.asarray(extras["endpoints"]).reshape(-1, 2)
+                   for _, extras in _map_items(res.map) if "endpoints" in extras]
+            pts.append(res.map.x[None, 0:2])
+            allp = np.vstack(pts)
+            lo, hi = allp.min(axis=0) - 1.0, allp.max(axis=0) + 1.0
+            box = np.array([lo[0], hi[0], lo[1], hi[1]])
+        P.draw_map(res.map, ax=ax, ids=False, ellipses=False, frame=None, axisvec=box,
+                   color="0.8", linewidth=0.8)
+        P.draw_map(res.map, ax=ax, ids=True, ellipses=True, segments=True, axisvec=box,
+                   color="b", linewidth=2)
+        _finish(ax, f"slam('{Path(setup).stem}', 1, {nsteps}): {len(res.map)} lines\n"
+                "observed segments (blue) on the toolbox's infinite lines (gray)", box)
+
+    return fig
+
+
 def make_figure(name: str, data_dir: str | os.PathLike[str] | None = None) -> Figure:
     """Build one gallery figure (a pyplot-free :class:`~matplotlib.figure.Figure`).
 
@@ -388,13 +428,13 @@ def make_figure(name: str, data_dir: str | os.PathLike[str] | None = None) -> Fi
     """
     if name in FIGURES:
         fn = FIGURES[name]
-    elif name in RAWDATA:
+    elif name in RAWDATA or name in SLAMMAPS:
         d = data_dir or os.environ.get("NAVBOOK_DATA")
         if not d:
             raise ValueError(f"figure {name!r} needs the CAS datasets: set NAVBOOK_DATA")
-        fn = _rawdata_figure(name, Path(d))
+        fn = (_rawdata_figure if name in RAWDATA else _slam_figure)(name, Path(d))
     else:
-        known = ", ".join([*FIGURES, *RAWDATA])
+        known = ", ".join([*FIGURES, *RAWDATA, *SLAMMAPS])
         raise ValueError(f"unknown figure {name!r}; known: {known}")
     fig = Figure(figsize=(7.0, 6.0), layout="constrained")
     fn(fig.add_subplot())
@@ -439,12 +479,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("outdir", help="folder for the PNG files")
     ap.add_argument("names", nargs="*", help="figures to make (default: all manual examples)")
     ap.add_argument("--rawdata", action="store_true",
-                    help="also the drawrawdata plots of section 1.3 (needs NAVBOOK_DATA)")
+                    help="also the drawrawdata plots of section 1.3 and two SLAM line maps "
+                         "(needs NAVBOOK_DATA)")
     ap.add_argument("--dpi", type=int, default=110)
     args = ap.parse_args(argv)
     names = list(args.names) or list(FIGURES)
     if args.rawdata:
-        names += [n for n in RAWDATA if n not in names]
+        names += [n for n in [*RAWDATA, *SLAMMAPS] if n not in names]
     try:
         for p in make_gallery(args.outdir, names, dpi=args.dpi):
             print(p)

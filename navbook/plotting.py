@@ -19,8 +19,9 @@ Conventions shared by every function here:
   docstring says so.
 
 Beyond the toolbox: :func:`draw_map` with ``segments=True`` draws each line feature as
-the finite segments observed on it (from ``extras["segments"]`` of the map entity, a
-``(k, 2, 2)`` array of world-frame endpoints) instead of an infinite line, which turns a
+the finite segments observed on it (from ``extras["segments"]`` of the map entity, or
+``extras["endpoints"]`` as :mod:`navbook.slam` keeps them, a ``(k, 2, 2)`` array of
+world-frame endpoints) instead of an infinite line, which turns a
 "dish of uncooked spaghetti" (manual 1.3) into a floor plan.
 """
 
@@ -914,9 +915,9 @@ def draw_map(m: Any, ax: Axes | None = None, frame: str | None = "W", ids: bool 
         of lines).
     segments : bool
         Draw each line feature as the finite segments observed on it (the entity's
-        ``extras["segments"]``, shape ``(k, 2, 2)``, world frame, maintained by the SLAM
-        code) projected on the line estimate, a floor plan instead of infinite lines; lines
-        without segments fall back to infinite lines.
+        ``extras["segments"]``, or else ``extras["endpoints"]`` as :mod:`navbook.slam`
+        keeps them; shape ``(k, 2, 2)``, world frame) projected on the line estimate, a
+        floor plan instead of infinite lines; lines without them stay infinite.
     axisvec : array_like, shape (4,), optional
         ``[xmin, xmax, ymin, ymax]`` in m: infinite lines are clipped to it and the axes
         limits are set to it. Without it lines span whatever the axes show.
@@ -927,7 +928,7 @@ def draw_map(m: Any, ax: Axes | None = None, frame: str | None = "W", ids: bool 
     reference_size : float
         Axis length of the frame symbol in m.
     **kw
-        Style keywords for all entities.
+        Style keywords for all entities (not for the frame symbol).
 
     Returns
     -------
@@ -937,7 +938,7 @@ def draw_map(m: Any, ax: Axes | None = None, frame: str | None = "W", ids: bool 
     ax = _axes(ax)
     out: list[Artist] = []
     if frame:
-        out += draw_reference([0.0, 0.0, 0.0], str(frame), reference_size, color, ax=ax, **kw)
+        out += draw_reference([0.0, 0.0, 0.0], str(frame), reference_size, color, ax=ax)
     lines: list[tuple[Any, dict[str, Any]]] = []
     for obj, extras in _map_items(m):
         kind = getattr(obj, "kind", None)
@@ -959,7 +960,11 @@ def draw_map(m: Any, ax: Axes | None = None, frame: str | None = "W", ids: bool 
     else:
         ax.autoscale_view()
     for obj, extras in lines:
-        segs = extras.get("endpoints", extras.get("segments")) if segments else None
+        segs = None
+        if segments:
+            segs = extras.get("segments")
+            if segs is None:
+                segs = extras.get("endpoints")  # navbook.slam's key; map lines are world-frame
         if segs is not None:
             segs = np.asarray(segs, dtype=float).reshape(-1, 2, 2)
             if not len(segs):

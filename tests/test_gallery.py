@@ -66,3 +66,15 @@ def test_rawdata_needs_the_data(monkeypatch):
     monkeypatch.delenv("NAVBOOK_DATA", raising=False)
     with pytest.raises(ValueError, match="NAVBOOK_DATA"):
         gallery.make_figure("rawdata_atrium")
+
+
+def test_slam_floor_plan_figure(data_dir):
+    from matplotlib.lines import Line2D
+
+    fig = gallery.make_figure("slam_bakery3", data_dir)
+    (ax,) = fig.axes
+    # finite segments: NaN-separated polylines, one per line feature that was observed
+    seg_lines = [h for h in ax.lines if isinstance(h, Line2D)
+                 and any(x != x for x in h.get_xdata())]
+    assert len(seg_lines) >= 10
+    assert "lines" in ax.get_title()
