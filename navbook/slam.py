@@ -582,7 +582,7 @@ def slam_step(m: StochasticMap, experiment: Any, step: Any, *, compat: bool | Co
     StepResult
     """
     enc = experiment.sensors[1]
-    readings = step.sensors.get(1, [])
+    readings = _encoder_readings(step)
     robot = m.robot
     assert robot is not None, "the map holds no robot"
     pred, F, _ = robot.predict(readings, enc.kl, enc.kr, compat=compat)
@@ -598,6 +598,15 @@ def slam_step(m: StochasticMap, experiment: Any, step: Any, *, compat: bool | Co
         check_map_covariance(m, step.k)
     return StepResult(step.k, _step_time(step, experiment), len(readings), predicted,
                       (m.x[0:3].copy(), m.C[0:3, 0:3].copy()), local, matching, new_ids)
+
+
+def _encoder_readings(step: Any) -> Any:
+    """Sensor 1's readings: the fast ``(n, 2)`` array of (φ_l, φ_r) when the step offers
+    one (:meth:`navbook.io.Step.array`), else the list of readings."""
+    try:
+        return step.array(1)[:, :2]
+    except (AttributeError, ValueError, KeyError):
+        return step.sensors.get(1, [])
 
 
 def _step_time(step: Any, experiment: Any) -> float:
