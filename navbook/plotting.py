@@ -183,8 +183,8 @@ def draw_arrow(xs: ArrayLike, xe: ArrayLike, filled: bool = False, head_size: fl
     direction = float(np.arctan2(d[1], d[0])) if np.any(d) else 0.0
     shaft = _line(ax, np.vstack([a, b]), color, **kw)
     head_pts = _head_points(b, direction, head_size)
-    if filled:
-        head: Artist = _polygon(ax, head_pts, color, True, **kw)
+    if filled:  # a dashed outline would fray the filled head
+        head: Artist = _polygon(ax, head_pts, color, True, **{**kw, "linestyle": "-"})
     else:
         head = _line(ax, head_pts, color, **kw)
     return [shaft, head]
@@ -649,7 +649,8 @@ def draw_transform(xs: ArrayLike, xe: ArrayLike, shape: str = "/", label: str = 
     curve = _line(ax, pts, color, **kw)
     tang = pts[-1] - pts[-2]
     direction = float(np.arctan2(tang[1], tang[0])) if np.any(tang) else 0.0
-    head = _polygon(ax, _head_points(pts[-1], direction, hs), color, True, **kw)
+    head = _polygon(ax, _head_points(pts[-1], direction, hs), color, True,
+                    **{**kw, "linestyle": "-"})
     out: list[Artist] = [curve, head]
     if label:
         m = np.array([-d[1], d[0]]) / L if L > 0 else np.zeros(2)
