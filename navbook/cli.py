@@ -7,6 +7,12 @@ Subcommands
 ``navbook import SETUP|EXPERIMENT [--start N] [--steps M] [--json]``
     The steps the importer reads (a summary, or with ``--json`` a JSON list with one
     object ``{"step": k, "sensors": {"1": [reading, ...], ...}}`` per step).
+``navbook slam SETUP|EXPERIMENT [--start N] [--steps M] [--compat] [--set KEY=VALUE]...``
+``[--save-map MAP.json] [--history STEPS.csv] [--plot MAP.png] [--quiet]``
+    EKF-SLAM with NNSF (:func:`navbook.slam.run_slam`), a progress bar on stderr and a
+    summary.
+``navbook rawdata SETUP|EXPERIMENT [--start N] [--steps M] --plot RAW.png``
+    The raw data as the toolbox's ``drawrawdata`` draws them; needs only the encoders.
 
 Adding a subcommand
 -------------------
@@ -171,6 +177,196 @@ def _cmd_import(args: argparse.Namespace) -> int:
             f"at step {k}; {it.returned} steps returned",
             file=sys.stderr,
         )
+    return 0
+
+
+# ------------------------------------------------------------------------ slam, rawdata
+
+
+def _experiment_unchecked(spec: str, root: str | None = None):
+    """The experiment's settings without requiring its data files (for rawdata and for
+    naming a missing file before a SLAM run)."""
+    from navbook import datasets
+    from navbook.io import read_setup
+
+    p = Path(spec)
+    if p.exists() or p.suffix.lower() in (".m", ".toml"):
+        return read_setup(p, check_files=False)
+    ds = datasets.DATASETS.get(spec) or datasets.DATASETS.get(spec.lower())
+    if ds is None or ds.setup is None:
+        return datasets.load(spec, root=root)
+    exp = read_setup(datasets.data_root(root) / ds.folder / ds.setup, check_files=False)
+    exp.name = ds.name
+    return exp
+
+
+def _missing_observation_files(exp) -> list[Path]:
+    """Data files of sensors other than the encoders (sensor 1) that do not exist."""
+    return [Path(s.datafile) for i, s in sorted(exp.sensors.items())
+            if i != 1 and not Path(s.datafile).is_file()]
+
+
+def _parse_set(items: Sequence[str]) -> dict:
+    """``KEY=VALUE`` pairs; values in the setup files' syntax (``0.99``, ``[0;0;0]``,
+    ``'extractlines'``), a bare word is a string."""
+    from navbook.io.matlab import parse_matlab_setup
+
+    out: dict = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise NavbookInputError(f"--set {item!r}: expected KEY=VALUE, e.g. alpha=0.99")
+        try:
+            value = parse_matlab_setup(f"params.v = {text};", "--set").fields["v"]
+        except NavbookInputError:
+            value = text.strip()
+        out[key] = value
+    return out
+
+
+def _write_atomically(path: Path, write) -> None:
+    """Call ``write(tmp_path)`` and move the result to ``path``: nothing half-written."""
+    tmp = path.with_name(path.name + ".part")
+    try:
+        write(tmp)
+        tmp.replace(path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def _save_figure(fig, path: Path) -> None:
+    fmt = path.suffix.lstrip(".").lower() or "png"
+    _write_atomically(path, lambda tmp: fig.savefig(tmp, format=fmt, dpi=150))
+
+
+@subcommand
+def _add_slam(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "slam", help="build a stochastic map (EKF-SLAM with NNSF)",
+        description="Run EKF-SLAM with nearest-neighbour matching on an experiment (the "
+        "toolbox's slam): prints a progress bar on stderr and a summary; optionally saves "
+        "the map, the per-step history and a figure of the map.",
+    )
+    p.add_argument("experiment", help="setup file (.m or .toml) or experiment name")
+    p.add_argument("--start", type=int, default=1, help="first step (skip START-1 steps)")
+    p.add_argument("--steps", type=int, default=None, help="at most this many steps")
+    p.add_argument("--compat", action="store_true",
+                   help="reproduce the original's odometry quirks (matches its results)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="replace a setup parameter, e.g. --set alpha=0.99 (repeatable)")
+    p.add_argument("--save-map", type=Path, metavar="MAP.json", help="write the final map")
+    p.add_argument("--history", type=Path, metavar="STEPS.csv",
+                   help="write one row per step (counts, updated robot pose and covariance)")
+    p.add_argument("--plot", type=Path, metavar="MAP.png", help="draw the final map")
+    p.add_argument("--filterpy", action="store_true",
+                   help="perform every EKF update through filterpy (a cross-check)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
+    p.add_argument("--root", help="data folder for experiment names")
+    p.set_defaults(handler=_cmd_slam)
+
+
+def _cmd_slam(args: argparse.Namespace) -> int:
+    from navbook.slam import run_slam
+
+    if args.start < 1:
+        raise NavbookInputError(f"--start must be >= 1, got {args.start}")
+    if args.steps is not None and args.steps < 0:
+        raise NavbookInputError(f"--steps must be >= 0, got {args.steps}")
+    overrides = _parse_set(args.set)
+    unchecked = _experiment_unchecked(args.experiment, args.root)
+    missing = _missing_observation_files(unchecked)
+    if missing:
+        f = missing[0]
+        raise NavbookInputError(
+            f"{f.name} is missing: SLAM needs it; put it at {f} (it is not in every copy of "
+            "the CAS toolbox data, see the README); "
+            f"'navbook rawdata {args.experiment}' replays the odometry from the encoder "
+            "file alone")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        exp = load_experiment(args.experiment, root=args.root)
+    for w in caught:
+        print(f"navbook: note: {w.message}", file=sys.stderr)
+    if overrides:
+        exp = exp.with_overrides(overrides)  # validated before anything runs
+    bar = None
+    on_step = None
+    if not args.quiet:
+        from tqdm import tqdm
+
+        bar = tqdm(total=args.steps, unit="step", file=sys.stderr, desc="slam",
+                   dynamic_ncols=True, leave=False)
+
+        def on_step(res, m):
+            bar.update(1)
+            bar.set_postfix(features=len(m), refresh=False)
+    try:
+        res = run_slam(exp, start=args.start, steps=args.steps, compat=args.compat,
+                       on_step=on_step,
+                       update="filterpy" if args.filterpy else "navbook")
+    finally:
+        if bar is not None:
+            bar.close()
+    if args.save_map:
+        _write_atomically(args.save_map, res.map.save)
+    if args.history:
+        _write_atomically(args.history, res.write_history_csv)
+    if args.plot:
+        from matplotlib.figure import Figure
+
+        from navbook.plotting import draw_map
+
+        fig = Figure(figsize=(8, 7))
+        ax = fig.add_subplot()
+        axisvec = getattr(res.experiment.params, "axisvec", None)
+        draw_map(res.map, ax=ax, axisvec=axisvec)
+        ax.set_title(f"{res.experiment.path.name}: {len(res.map)} features "
+                     f"after {res.n_steps} steps")
+        _save_figure(fig, args.plot)
+    if not args.quiet:
+        print(res.summary())
+    return 0
+
+
+@subcommand
+def _add_rawdata(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "rawdata", help="draw an experiment's raw data (odometry path, scans, beacons)",
+        description="Draw the raw data as the toolbox's drawrawdata does: the odometry "
+        "path with the robot every 50 readings, scans and beacons in the world frame. "
+        "Works with the encoder file alone (e.g. atrium without atrium.scn).",
+    )
+    p.add_argument("experiment", help="setup file (.m or .toml) or experiment name")
+    p.add_argument("--start", type=int, default=1, help="first step (skip START-1 steps)")
+    p.add_argument("--steps", type=int, default=None, help="at most this many steps")
+    p.add_argument("--plot", type=Path, required=True, metavar="RAW.png",
+                   help="where to write the figure")
+    p.add_argument("--root", help="data folder for experiment names")
+    p.set_defaults(handler=_cmd_rawdata)
+
+
+def _cmd_rawdata(args: argparse.Namespace) -> int:
+    from matplotlib.figure import Figure
+
+    from navbook.plotting import draw_raw_data
+
+    if args.start < 1:
+        raise NavbookInputError(f"--start must be >= 1, got {args.start}")
+    exp = _experiment_unchecked(args.experiment, args.root)
+    if not Path(exp.sensors[1].datafile).is_file():
+        raise NavbookInputError(f"encoder file {exp.sensors[1].datafile} not found")
+    missing = _missing_observation_files(exp)
+    fig = Figure(figsize=(8, 7))
+    ax = fig.add_subplot()
+    out = draw_raw_data(exp, start=args.start, steps=args.steps, ax=ax)
+    what = "odometry only: " + ", ".join(f.name for f in missing) + " missing" if missing \
+        else "odometry, scans and beacons"
+    ax.set_title(f"{exp.path.name}: raw data ({what})")
+    _save_figure(fig, args.plot)
+    n = len(out["poses"]) if isinstance(out, dict) and "poses" in out else "?"
+    print(f"{exp.path.name}: {n} odometry poses drawn ({what}); figure written to {args.plot}")
     return 0
 
 

@@ -34,6 +34,7 @@ __all__ = [
     "DatasetStatus",
     "DatasetNoteWarning",
     "load",
+    "names",
     "data_root",
     "checksums",
     "status",
@@ -108,6 +109,11 @@ DATASETS: dict[str, Dataset] = {
                 "the toolbox's import test data (labels ENC, LASER, BEACON, IMU)"),
     )
 }
+
+
+def names() -> list[str]:
+    """The experiment names :func:`load` accepts."""
+    return list(DATASETS)
 
 
 def _canonical(name: str) -> str:

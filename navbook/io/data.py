@@ -224,8 +224,11 @@ class SensorData:
         n_data = ix.n_data
         pos_mat = np.empty((len(rows), n_data), dtype=np.intp) if scalar_ok else None
         if len(rows):
-            uniq, inverse = np.unique(self.ntok, return_inverse=True)
-            for u, nt in enumerate(uniq.tolist()):
+            uniq, first_at, inverse = np.unique(
+                self.ntok, return_index=True, return_inverse=True
+            )
+            for u in np.argsort(first_at).tolist():  # in file order: report the first line
+                nt = int(uniq[u])
                 members = inverse == u
                 try:
                     plan = ix.plan(nt, sensor.sdownsample)

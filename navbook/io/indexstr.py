@@ -292,7 +292,7 @@ class IndexString:
             if e.kind == "data" and not any(_uses_end(p) for p in e.parts):
                 try:
                     self._positions(e, 10**9)
-                except (_Syntax, ZeroDivisionError) as err:
+                except (_Syntax, ZeroDivisionError, _IndexFit) as err:
                     self._fail(f"index string {text!r}, element {e.text!r}: {err}")
 
     def _fail(self, message: str):

@@ -793,6 +793,6 @@ def read_setup(path: str | PathLike, *, check_files: bool = True) -> Experiment:
         parsed = parse_matlab_setup(text, str(p))
         raw, lines = parsed.fields, parsed.lines
     return Experiment.from_dict(
-        raw, base_dir=p.resolve().parent, name=p.stem, source=p, lines=lines,
+        raw, base_dir=p.absolute().parent, name=p.stem, source=p, lines=lines,
         check_files=check_files,
     )

@@ -1,0 +1,103 @@
+"""The ``navbook datasets`` and ``navbook import`` commands, and error handling of main."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+from test_io_data import CORPUS, make_case  # tests/ is on sys.path (rootdir mode)
+
+from navbook import cli, datasets
+from navbook.io import iter_steps
+
+
+@pytest.mark.data
+def test_datasets_table(data_dir, capsys):
+    assert cli.main(["datasets", "--root", str(data_dir)]) == 0
+    out = capsys.readouterr().out
+    for name in datasets.names():
+        assert name in out
+    rows = {line.split()[0]: line for line in out.splitlines()[3:]}
+    assert rows["bakery1"].split()[2:5] == ["3/3", "3/3", "156"]
+    assert "sjursflat/sjursflatbeaconsetup.m" in rows["sjursflat-beacons"]
+    if not (data_dir / "atrium" / "atrium.scn").exists():
+        assert "missing: atrium.scn" in rows["atrium"]
+        assert rows["atrium"].split()[2:5] == ["2/3", "2/3", "-"]
+
+
+@pytest.mark.data
+def test_import_json_is_the_steps(data_dir, capsys):
+    assert cli.main(["import", "testdata", "--root", str(data_dir), "--json"]) == 0
+    cap = capsys.readouterr()
+    got = json.loads(cap.out)
+    exp = datasets.load("testdata", root=data_dir)
+    assert got == [s.as_dict() for s in iter_steps(exp)]
+    assert [s["step"] for s in got] == [1, 2, 3, 4]
+    assert list(got[1]["sensors"]) == ["1", "2", "3"]
+    r = got[0]["sensors"]["2"][0]
+    assert r == {"label": "LASER", "time": 1, "data1": 10, "data2": [1, 2, 3, 4],
+                 "data3": [9] * 10}
+    assert "end of file of sensor 2" in cap.err
+
+
+@pytest.mark.data
+def test_import_start_steps_and_setup_path(data_dir, capsys):
+    setup = data_dir / "bakery" / "bakery3setup.m"
+    assert cli.main(["import", str(setup), "--start", "3", "--steps", "2", "--json"]) == 0
+    got = json.loads(capsys.readouterr().out)
+    assert [s["step"] for s in got] == [3, 4]
+    assert set(got[0]["sensors"]) == {"1", "2"}
+    assert isinstance(got[0]["sensors"]["2"][0]["data2"], list)
+    assert cli.main(["import", str(setup), "--steps", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "step 1:" in out and "step 2:" in out and "step 3:" not in out
+    assert cli.main(["import", str(setup), "--steps", "0", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out) == []
+
+
+@pytest.mark.parametrize("name", CORPUS)
+def test_bad_input_exits_2_with_one_line(tmp_path, capsys, name):
+    setup, culprit, _ = make_case(tmp_path, name)
+    assert cli.main(["import", str(setup), "--json"]) == 2
+    cap = capsys.readouterr()
+    lines = cap.err.splitlines()
+    assert len(lines) == 1, cap.err
+    assert lines[0].startswith("navbook: error: ") and culprit in lines[0]
+    assert "Traceback" not in cap.err
+
+
+def test_other_errors_exit_2(tmp_path, capsys):
+    assert cli.main(["import", str(tmp_path / "missing.m")]) == 2
+    assert capsys.readouterr().err.startswith("navbook: error: setup file")
+    assert cli.main(["import", "kitchen"]) == 2
+    assert "unknown experiment 'kitchen'" in capsys.readouterr().err
+    assert cli.main(["import", "testdata", "--start", "0"]) == 2
+    assert "--start" in capsys.readouterr().err
+    assert cli.main([]) == 2
+    assert cli.main(["--help"]) == 0
+    assert cli.main(["import"]) == 2  # argparse usage error
+    capsys.readouterr()
+
+
+def test_subcommand_registry_is_extensible(capsys, monkeypatch):
+    monkeypatch.setattr(cli, "_REGISTRY", list(cli._REGISTRY))
+
+    @cli.subcommand
+    def _add_hello(sub):
+        p = sub.add_parser("hello")
+        p.set_defaults(handler=lambda args: print("hi") or 0)
+
+    assert cli.main(["hello"]) == 0
+    assert capsys.readouterr().out == "hi\n"
+
+
+def test_python_dash_m_navbook(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "navbook", "import", str(tmp_path / "x.m")],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2
+    assert r.stderr.count("\n") == 1 and r.stderr.startswith("navbook: error:")
+    r = subprocess.run([sys.executable, "-m", "navbook", "--help"], capture_output=True,
+                       text=True, timeout=60)
+    assert r.returncode == 0 and "datasets" in r.stdout and "import" in r.stdout
