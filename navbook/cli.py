@@ -260,6 +260,8 @@ def _add_slam(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--history", type=Path, metavar="STEPS.csv",
                    help="write one row per step (counts, updated robot pose and covariance)")
     p.add_argument("--plot", type=Path, metavar="MAP.png", help="draw the final map")
+    p.add_argument("--segments", action="store_true",
+                   help="with --plot: draw lines as their observed segments (a floor plan)")
     p.add_argument("--filterpy", action="store_true",
                    help="perform every EKF update through filterpy (a cross-check)")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
@@ -321,7 +323,10 @@ def _cmd_slam(args: argparse.Namespace) -> int:
         fig = Figure(figsize=(8, 7))
         ax = fig.add_subplot()
         axisvec = getattr(res.experiment.params, "axisvec", None)
-        draw_map(res.map, ax=ax, axisvec=axisvec)
+        draw_map(res.map, ax=ax, axisvec=axisvec, segments=args.segments)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
         ax.set_title(f"{res.experiment.path.name}: {len(res.map)} features "
                      f"after {res.n_steps} steps")
         _save_figure(fig, args.plot)

@@ -1,0 +1,98 @@
+"""The ``navbook slam`` and ``navbook rawdata`` commands, run in-process."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from navbook.cli import main
+from navbook.slam import HISTORY_HEADER, run_slam
+
+pytestmark = pytest.mark.data
+
+
+def test_slam_writes_map_history_and_plot(data_dir, tmp_path, capsys):
+    mp, hist, png = tmp_path / "m.json", tmp_path / "h.csv", tmp_path / "m.png"
+    rc = main(["slam", "bakery3", "--steps", "12", "--compat", "--save-map", str(mp),
+               "--history", str(hist), "--plot", str(png)])
+    out, err = capsys.readouterr()
+    assert rc == 0
+    assert "12 steps" in out and "features" in out and "pairings" in out and " s." in out
+    assert "slam" in err   # the progress bar goes to stderr
+    rows = list(csv.reader(hist.open()))
+    assert tuple(rows[0]) == HISTORY_HEADER
+    ref = run_slam("bakery3", steps=12, compat=True)
+    got = np.array(rows[1:], dtype=float)
+    np.testing.assert_array_equal(got, ref.history_array())
+    d = json.loads(mp.read_text())
+    np.testing.assert_array_equal(d["state"], ref.map.x)
+    assert png.stat().st_size > 10_000
+    assert not list(tmp_path.glob("*.part"))
+
+
+def test_history_matches_reference_steps(data_dir, reference_dir, tmp_path):
+    hist = tmp_path / "h.csv"
+    assert main(["slam", "bakery3", "--compat", "--steps", "72", "--quiet",
+                 "--history", str(hist)]) == 0
+    got = np.loadtxt(hist, delimiter=",", skiprows=1)
+    ref = np.loadtxt(reference_dir / "bakery3_steps.txt")
+    np.testing.assert_array_equal(got[:, :4], ref[:, :4])
+    np.testing.assert_allclose(got[:, 4:], ref[:, 4:], rtol=0, atol=1e-7)
+
+
+def test_quiet_prints_nothing(data_dir, capsys):
+    assert main(["slam", "bakery3", "--steps", "3", "--quiet"]) == 0
+    assert capsys.readouterr() == ("", "")
+
+
+def test_set_overrides_parameters(data_dir, tmp_path):
+    a, b = tmp_path / "a.csv", tmp_path / "b.csv"
+    assert main(["slam", "bakery3", "--steps", "20", "--quiet", "--history", str(a)]) == 0
+    assert main(["slam", "bakery3", "--steps", "20", "--quiet", "--history", str(b),
+                 "--set", "alpha=0.5", "--set", "windowsize=9"]) == 0
+    assert a.read_text() != b.read_text()
+
+
+@pytest.mark.parametrize(("args", "words"), [
+    (["--set", "alpha=2"], "params.alpha"),
+    (["--set", "windowsize=10"], "windowsize"),
+    (["--set", "alpha"], "KEY=VALUE"),
+    (["--start", "0"], "--start"),
+])
+def test_bad_arguments_exit_2_with_one_line(data_dir, tmp_path, capsys, args, words):
+    mp = tmp_path / "m.json"
+    rc = main(["slam", "bakery3", "--steps", "2", "--save-map", str(mp), *args])
+    out, err = capsys.readouterr()
+    assert rc == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("navbook: error:") and words in lines[0]
+    assert "Traceback" not in err
+    assert not mp.exists()
+
+
+def test_slam_atrium_without_scans_says_what_to_do(data_dir, capsys):
+    if (data_dir / "atrium" / "atrium.scn").exists():
+        pytest.skip("atrium.scn is present here; the message is for copies without it")
+    rc = main(["slam", "atrium"])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert "atrium.scn is missing" in err
+    assert str(data_dir / "atrium" / "atrium.scn") in err
+    assert "navbook rawdata atrium" in err
+
+
+def test_rawdata_atrium_works_with_encoders_alone(data_dir, tmp_path, capsys):
+    png = tmp_path / "raw.png"
+    assert main(["rawdata", "atrium", "--plot", str(png)]) == 0
+    out = capsys.readouterr().out
+    assert "odometry" in out and png.stat().st_size > 10_000
+
+
+def test_rawdata_sjursflat(data_dir, tmp_path, capsys):
+    png = tmp_path / "raw.png"
+    assert main(["rawdata", "sjursflat-beacons", "--steps", "30", "--plot", str(png)]) == 0
+    assert "scans and beacons" in capsys.readouterr().out
+    assert png.is_file()
