@@ -1,0 +1,14 @@
+# Table of contents of the navbook book (Jupyter Book 1.x, sphinx-external-toc format).
+format: jb-book
+root: chapters/index
+parts:
+  - caption: The book
+    numbered: true
+    chapters:
+      - file: chapters/00_getting_started
+      - file: chapters/01_spatial_relationships
+  - caption: Appendices
+    chapters:
+      - file: chapters/a1_name_table
+      - file: chapters/a2_errata
+      - file: chapters/a3_quirks
