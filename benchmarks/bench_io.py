@@ -42,4 +42,20 @@ def run() -> list[dict]:
         t = timeit(lambda name=name: _read_all(name), repeat=3)
         rows.append(row(f"io: read all steps of {name} (setup + parse + Readings)", t, "s",
                         target, note=f"{n} steps, best of 3, {os.cpu_count()} cores"))
+    # the fast path the SLAM loop can use for encoders: no Reading objects at all
+    def fast() -> None:
+        from navbook.io import iter_steps
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            exp = datasets.load("sjursflat-lines", verify=False)
+        for step in iter_steps(exp):
+            step.array(1)
+
+    try:
+        t = timeit(fast, repeat=3)
+        rows.append(row("io: sjursflat-lines steps, encoders via step.array (no Readings)", t,
+                        "s", 0.5, note="best of 3"))
+    except Exception as e:  # pragma: no cover - data missing
+        rows.append(row("io: step.array fast path", float("nan"), "s", 0.5, note=str(e)[:60]))
     return rows

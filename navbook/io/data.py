@@ -192,6 +192,8 @@ class SensorData:
         ntoks: list[int] = []
         tokens: list[bytes] = []
         for n, line in enumerate(lines):
+            if labelled and label_b not in line[: len(label_b) + 64] and line[:64].strip():
+                continue  # cheap pre-filter: the label cannot be the first token
             toks = line.split()
             if not toks:
                 continue
@@ -260,12 +262,13 @@ class SensorData:
         self._phys_list = self.phys.tolist()
         self._times_list = self.times.tolist()
         self._readings: dict[int, Reading] = {}
+        self._scalar_rows: list[tuple] | None = None
 
     def _convert(self, tokens: list[bytes], lines: list[bytes], labelled: bool) -> NDArray:
         if not tokens:
             return np.empty(0)
-        try:
-            return np.array(tokens).astype(float)
+        try:  # float() on bytes is the fastest converter here (faster than astype/loadtxt)
+            return np.fromiter(map(float, tokens), dtype=float, count=len(tokens))
         except ValueError:
             pass
         # find the culprit for the message
@@ -290,11 +293,18 @@ class SensorData:
         if r is not None:
             return r
         plan = self._plans[int(self.ntok[i])]
-        off = int(self.offsets[i])
-        vals = self.values
-        data = tuple(
-            vals[off + p] if isinstance(p, np.ndarray) else float(vals[off + p]) for p in plan.data
-        )
+        if self.scalar is not None:  # all fields scalar: rows converted once, in bulk
+            rows = self._scalar_rows
+            if rows is None:
+                rows = self._scalar_rows = [tuple(r) for r in self.scalar.tolist()]
+            data = rows[i]
+        else:
+            off = int(self.offsets[i])
+            vals = self.values
+            data = tuple(
+                vals[off + p] if isinstance(p, np.ndarray) else float(vals[off + p])
+                for p in plan.data
+            )
         r = Reading(self.sensor.label if plan.label else None, self._times_list[i], data,
                     self._phys_list[i] + 1)
         self._readings[i] = r
