@@ -12,6 +12,8 @@ The functions reproduce the CAS toolbox's ``lib`` folder exactly (see
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -223,6 +225,8 @@ def setangletorange(a: ArrayLike, m: float = 0.0) -> NDArray[np.float64] | float
     float or ndarray
         Same shape as ``a``.
     """
+    if isinstance(a, float | int) and isinstance(m, float | int):
+        return _setangletorange_scalar(float(a), float(m))
     arr = _as_angles(a, "a")
     with np.errstate(invalid="ignore"):
         out = m + np.mod(arr - m, TWO_PI)
@@ -264,6 +268,8 @@ def diffangleunwrap(a1: ArrayLike, a2: ArrayLike) -> NDArray[np.float64] | float
     ...                                        np.radians(-115.9741)))), 4)
     -136.4868
     """
+    if isinstance(a1, float | int) and isinstance(a2, float | int):
+        return _diffangleunwrap_scalar(float(a1), float(a2))
     x1 = _as_angles(a1, "a1")
     x2 = _as_angles(a2, "a2")
     w1 = setangletorange(x1, 0.0)
@@ -273,3 +279,27 @@ def diffangleunwrap(a1: ArrayLike, a2: ArrayLike) -> NDArray[np.float64] | float
     d = np.where(d > np.pi, d - TWO_PI, np.where(d < -np.pi, d + TWO_PI, d))
     d = np.where(np.isinf(x1) | np.isinf(x2), np.inf, d)
     return d if d.ndim else float(d)
+
+
+# Scalar fast paths: the extraction and the SLAM loop call these thousands of times per
+# run with plain floats, where numpy's per-call overhead dominates. Same results.
+def _setangletorange_scalar(a: float, m: float) -> float:
+    if math.isnan(a) or math.isnan(m):
+        raise ValueError("a contains NaN")
+    if math.isinf(a):
+        return a
+    out = m + (a - m) % TWO_PI
+    return out - TWO_PI if out >= m + TWO_PI else out
+
+
+def _diffangleunwrap_scalar(a1: float, a2: float) -> float:
+    if math.isnan(a1) or math.isnan(a2):
+        raise ValueError("a1 or a2 contains NaN")
+    if math.isinf(a1) or math.isinf(a2):
+        return math.inf
+    d = _setangletorange_scalar(a1, 0.0) - _setangletorange_scalar(a2, 0.0)
+    if d > math.pi:
+        return d - TWO_PI
+    if d < -math.pi:
+        return d + TWO_PI
+    return d
