@@ -7,6 +7,10 @@ parts:
     chapters:
       - file: chapters/00_getting_started
       - file: chapters/01_spatial_relationships
+  - caption: Exercises
+    chapters:
+      - file: chapters/exercises
+      - file: chapters/instructors
   - caption: Appendices
     chapters:
       - file: chapters/a1_name_table

@@ -13,6 +13,8 @@ Subcommands
     summary.
 ``navbook rawdata SETUP|EXPERIMENT [--start N] [--steps M] --plot RAW.png``
     The raw data as the toolbox's ``drawrawdata`` draws them; needs only the encoders.
+``navbook grade [PATH] [-o results.json] [-e KEY]... [--batch] [--seed N] [--list]``
+    The exercise autograder (:mod:`navbook.grading`).
 
 Adding a subcommand
 -------------------
@@ -373,6 +375,19 @@ def _cmd_rawdata(args: argparse.Namespace) -> int:
     n = len(out["poses"]) if isinstance(out, dict) and "poses" in out else "?"
     print(f"{exp.path.name}: {n} odometry poses drawn ({what}); figure written to {args.plot}")
     return 0
+
+
+@subcommand
+def _add_grade(subparsers: argparse._SubParsersAction) -> None:
+    from navbook.grading import add_arguments, run
+
+    p = subparsers.add_parser(
+        "grade", help="grade exercises (a student's folder, one file, or --batch)",
+        description="Grade the exercises in PATH against navbook: a score table with a "
+        "message per failed check, and a Gradescope-style results.json.",
+    )
+    add_arguments(p)
+    p.set_defaults(handler=run)
 
 
 # -------------------------------------------------------------------------------- main

@@ -226,3 +226,19 @@ def test_flagging_follows_aliases_and_helpers(source, flagged):
     forb = ["navbook.geometry.compound", "navbook.geometry.icompound"]
     found = find_forbidden_uses(source, ["compound"], forb)
     assert ("compound" in found) is flagged, found
+
+
+def test_cli_grade_subcommand(tmp_path, capsys):
+    from navbook.cli import main
+
+    out = tmp_path / "r.json"
+    sol = tmp_path / "ex03_fitline.py"
+    shutil.copy(MUTANTS / "solutions" / "ex03_fitline.py", sol)
+    assert main(["grade", str(sol), "-o", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "total: 9 / 9" in text and "ex03_fitline" in text
+    data = json.loads(out.read_text(encoding="utf-8"))
+    assert data["score"] == data["max_score"] == 9
+    assert main(["grade", "--list"]) == 0
+    assert "ex06_augment" in capsys.readouterr().out
+    assert main(["grade", str(tmp_path / "nothing_here")]) == 2

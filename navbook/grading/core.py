@@ -36,7 +36,6 @@ EXERCISE_MODULES: tuple[str, ...] = (
     "ex04_beacons",
     "ex05_gating",
     "ex06_augment",
-    "ex07_update",
 )
 
 
