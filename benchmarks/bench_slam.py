@@ -37,13 +37,14 @@ from navbook.slam import run_slam
 import navbook.extraction, navbook.io, scipy.stats  # imports are not the runs' cost
 t1 = time.perf_counter()
 runs = json.loads(sys.argv[1])
-times = {}
+times, cpu = {}, {}
 for name, n in runs.items():
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     run_slam(name, steps=n, compat=True)
     times[name] = time.perf_counter() - t
+    cpu[name] = time.process_time() - c
 rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-print(json.dumps({"import": t1 - t0, "times": times, "rss_mb": rss}))
+print(json.dumps({"import": t1 - t0, "times": times, "cpu": cpu, "rss_mb": rss}))
 """
 
 
@@ -89,9 +90,11 @@ def run() -> list[dict]:
     got = _compat_runs()
     total = sum(got["times"].values())
     for name, t in got["times"].items():
-        rows.append(row(f"slam compat run {name}", t, "s"))
+        rows.append(row(f"slam compat run {name}", t, "s",
+                        note=f"CPU {got['cpu'][name]:.3f} s"))
     rows.append(row("slam four compat runs, total", total, "s", 2.0,
-                    f"imports {got['import']:.2f} s not included; Octave: ~600 s"))
+                    f"CPU {sum(got['cpu'].values()):.2f} s; imports {got['import']:.2f} s "
+                    "not included; Octave: ~600 s"))
     rows.append(row("slam four compat runs, peak memory", got["rss_mb"], "MB", 300.0))
     rng = np.random.default_rng(1)
     sizes = [100, 200, 400, 700, 1000]

@@ -225,7 +225,7 @@ def setangletorange(a: ArrayLike, m: float = 0.0) -> NDArray[np.float64] | float
     float or ndarray
         Same shape as ``a``.
     """
-    if isinstance(a, float | int) and isinstance(m, float | int):
+    if np.ndim(a) == 0 and np.ndim(m) == 0:
         return _setangletorange_scalar(float(a), float(m))
     arr = _as_angles(a, "a")
     with np.errstate(invalid="ignore"):
@@ -268,7 +268,7 @@ def diffangleunwrap(a1: ArrayLike, a2: ArrayLike) -> NDArray[np.float64] | float
     ...                                        np.radians(-115.9741)))), 4)
     -136.4868
     """
-    if isinstance(a1, float | int) and isinstance(a2, float | int):
+    if np.ndim(a1) == 0 and np.ndim(a2) == 0:
         return _diffangleunwrap_scalar(float(a1), float(a2))
     x1 = _as_angles(a1, "a1")
     x2 = _as_angles(a2, "a2")

@@ -684,7 +684,8 @@ class SlamResult:
         """A one-paragraph summary: steps, features, pairings, final pose, seconds."""
         x = self.map.x[0:3]
         mode = "compatibility" if self.compat.any else "default"
-        return (f"{self.n_steps} steps of {self.experiment.path.name} in {mode} mode: "
+        where = self.experiment.path.name if self.experiment.path else self.experiment.name
+        return (f"{self.n_steps} steps of {where} in {mode} mode: "
                 f"{len(self.map)} features, {self.n_pairings} accepted pairings; final "
                 f"robot pose x = {x[0]:.4f} m, y = {x[1]:.4f} m, theta = {x[2]:.4f} rad; "
                 f"{self.seconds:.2f} s.")

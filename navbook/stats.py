@@ -6,6 +6,9 @@ Toolbox counterparts: ``chi2invtable``, ``mahalanobis``, ``meanwm`` (manual 2.1.
 
 from __future__ import annotations
 
+import functools
+import math
+
 import numpy as np
 import scipy.linalg
 import scipy.stats
@@ -41,11 +44,21 @@ def chi2inv(p: float | ArrayLike, dof: int) -> float | NDArray[np.float64]:
     """
     if isinstance(dof, bool) or int(dof) != dof or dof < 1:
         raise ValueError(f"dof must be a positive integer, got {dof!r}")
+    if np.ndim(p) == 0:
+        return _chi2inv_scalar(float(p), int(dof))
     arr = np.asarray(p, dtype=float)
     if np.isnan(arr).any() or (arr <= 0).any() or (arr >= 1).any():
         raise ValueError(f"probability p must lie in the open interval (0, 1), got {p!r}")
     out = scipy.stats.chi2.ppf(arr, int(dof))
     return float(out) if out.ndim == 0 else out
+
+
+@functools.lru_cache(maxsize=256)
+def _chi2inv_scalar(p: float, dof: int) -> float:
+    # scipy's ppf costs ~0.4 ms; the SLAM loop asks for the same gate every step.
+    if math.isnan(p) or p <= 0 or p >= 1:
+        raise ValueError(f"probability p must lie in the open interval (0, 1), got {p!r}")
+    return float(scipy.stats.chi2.ppf(p, dof))
 
 
 def check_covariance(C: ArrayLike, n: int | None = None, name: str = "C",
