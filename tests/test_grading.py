@@ -124,7 +124,8 @@ def test_at_least_three_mutants_per_exercise(key):
     files = list((MUTANTS / key).glob("*.py"))
     wrong_math = [f for f in files if "navbook" not in _mutant_meta(f)["expect"]
                   and "flagged" not in _mutant_meta(f)["expect"]
-                  and "did not finish" not in _mutant_meta(f)["expect"]]
+                  and "did not finish" not in _mutant_meta(f)["expect"]
+                  and "stopped" not in _mutant_meta(f)["expect"]]
     assert len(wrong_math) >= 3, f"{key} needs at least three plausible wrong implementations"
 
 

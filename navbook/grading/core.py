@@ -68,7 +68,7 @@ class Check:
     name: str
     points: float
     run: CheckFn
-    timeout: float = 5.0
+    timeout: float = 3.0
 
     def seed(self, base: int) -> int:
         """A seed that depends on ``base`` and on the check's name only."""
@@ -109,7 +109,7 @@ class Exercise:
         return float(sum(c.points for c in self.checks))
 
     def check(self, function: str, name: str, points: float = 1.0,
-              timeout: float = 5.0) -> Callable[[CheckFn], CheckFn]:
+              timeout: float = 3.0) -> Callable[[CheckFn], CheckFn]:
         """Decorator registering ``run(fn, rng)`` as a check of ``function``."""
         if function not in self.functions:
             raise ValueError(f"{function!r} is not a function of exercise {self.key}")

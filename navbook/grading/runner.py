@@ -239,8 +239,8 @@ def _run_spawn(ex: Exercise, file: Path, seed: int, allow_navbook: bool,
                     n_seen, last = len(recs), time.monotonic()
                 pending = [i for i in todo if i not in {r.get("i") for r in recs}]
                 budget = (ex.checks[pending[0]].timeout + 3.0) if pending else 5.0
-                if n_seen == 0:
-                    budget += import_budget
+                if not recs:
+                    budget = import_budget
                 if time.monotonic() - last > budget:
                     proc.kill()
                     killed = True
@@ -255,7 +255,8 @@ def _run_spawn(ex: Exercise, file: Path, seed: int, allow_navbook: bool,
                     for i in todo:
                         results[i] = (False, r["import_error"])
                     return results
-                results[r["i"]] = (bool(r["passed"]), r["output"])
+                if "i" in r:
+                    results[r["i"]] = (bool(r["passed"]), r["output"])
             todo = [i for i in todo if i not in results]
             if todo:
                 culprit = todo.pop(0)

@@ -6,7 +6,8 @@ checks with a per-check alarm (``SIGALRM``), and appends one JSON line per check
 result file, flushed at once, so that the parent knows how far it got if the process
 has to be killed (a loop that swallows the alarm, a crash in C code, ``os._exit``).
 
-JSON lines: ``{"i": k, "passed": bool, "output": str, "time": s}`` per check, or
+JSON lines: ``{"imported": true}`` once the module is imported, then
+``{"i": k, "passed": bool, "output": str, "time": s}`` per check; or
 ``{"import_error": str}`` when the module cannot be imported.
 """
 
@@ -30,6 +31,8 @@ import numpy as np
 
 from navbook.grading import tools
 from navbook.grading.core import Exercise, GradingFailure, get_exercise
+
+GRACE = 2.0  # seconds past a check's own timeout before its process is killed
 
 
 class CheckTimeout(BaseException):
@@ -152,6 +155,7 @@ def run_checks(ex: Exercise, path: str, out: Any, seed: int, skip: set[int],
         emit({"import_error": f"importing your module failed: {tb}"
                               f"{_student_frame(exc.__traceback__, path)}"})
         return
+    emit({"imported": True})
 
     for i, check in enumerate(ex.checks):
         if i in skip:
@@ -228,20 +232,20 @@ def supervise(ex: Exercise, path: str, seed: int, skip: set[int], allow_navbook:
                 code = 1
             finally:
                 os._exit(code)
-        last, n_seen, killed, status = time.monotonic(), 0, False, 0
+        last, n_seen, killed, status = time.monotonic(), -1, False, 0
         while True:
             wpid, status = os.waitpid(pid, os.WNOHANG)
             if wpid:
                 break
             time.sleep(0.01)
             recs = _read(out_path)
-            if len(recs) != n_seen:
+            if len(recs) != n_seen:  # the import record, then one per check
                 n_seen, last = len(recs), time.monotonic()
             seen = {r.get("i") for r in recs}
             pending = [i for i in todo if i not in seen]
-            budget = (ex.checks[pending[0]].timeout + 3.0) if pending else 5.0
-            if n_seen == 0:
-                budget += 10.0  # importing the student's module (its own alarm is 10 s)
+            budget = (ex.checks[pending[0]].timeout + GRACE) if pending else 5.0
+            if not recs:
+                budget = 10.0 + GRACE  # importing the student's module (its own alarm: 10 s)
             if time.monotonic() - last > budget:
                 os.kill(pid, signal.SIGKILL)
                 os.waitpid(pid, 0)
@@ -252,7 +256,8 @@ def supervise(ex: Exercise, path: str, seed: int, skip: set[int], allow_navbook:
                 for i in todo:
                     results[i] = (False, r["import_error"])
                 return results
-            results[r["i"]] = (bool(r["passed"]), r["output"])
+            if "i" in r:
+                results[r["i"]] = (bool(r["passed"]), r["output"])
         todo = [i for i in todo if i not in results]
         if todo:
             ci = todo.pop(0)
