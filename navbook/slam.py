@@ -37,7 +37,7 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import NDArray
 
-from navbook.features import ArLineFeature, Feature
+from navbook.features import ArLineFeature, Feature, PointFeature
 from navbook.map import StochasticMap
 from navbook.robots import Compat, DiffDriveRobot
 from navbook.stats import chi2inv
@@ -59,6 +59,8 @@ __all__ = [
     "run_slam",
     "resolve_experiment",
     "initial_map",
+    "compare_modes",
+    "ModeComparison",
     "HISTORY_HEADER",
 ]
 
@@ -770,3 +772,93 @@ def run_slam(experiment: Any, start: int = 1, steps: int | None = None,
         if on_step is not None:
             on_step(res, m)
     return SlamResult(m, history, exp, q, _time.perf_counter() - t0)
+
+
+# ---------------------------------------------------------------------------- modes
+@dataclass(frozen=True)
+class ModeComparison:
+    """How far navbook's default (corrected odometry) run lands from the compat run.
+
+    Attributes
+    ----------
+    experiment : str
+    steps : int
+        Steps run in both modes.
+    features_compat, features_default : int
+        Final feature counts.
+    pairings_compat, pairings_default : int
+        Accepted pairings over the run.
+    steps_with_other_counts : int
+        Steps whose (observations, pairings, new features) differ between the modes.
+    robot_position : float
+        Largest distance [m] between the updated robot positions of the two runs.
+    robot_heading : float
+        Largest heading difference [rad] of the updated robots.
+    point_position : float or None
+        Largest distance [m] between corresponding final point features (``None``
+        when the maps have no points or do not correspond feature by feature).
+    line_alpha, line_r : float or None
+        Largest differences of corresponding final lines, α [rad] and r [m].
+    sd_ratio : float
+        Largest ratio of final standard deviations, default over compat.
+    """
+
+    experiment: str
+    steps: int
+    features_compat: int
+    features_default: int
+    pairings_compat: int
+    pairings_default: int
+    steps_with_other_counts: int
+    robot_position: float
+    robot_heading: float
+    point_position: float | None
+    line_alpha: float | None
+    line_r: float | None
+    sd_ratio: float | None
+
+
+def compare_modes(experiment: Any, steps: int | None = None,
+                  overrides: dict[str, Any] | None = None) -> ModeComparison:
+    """Run an experiment in compatibility and in default mode and compare the results.
+
+    The two modes differ only in the odometry model (the original's three quirks,
+    :class:`navbook.robots.Compat`). Feature differences are reported when both final
+    maps hold the same feature types in the same order.
+
+    Parameters
+    ----------
+    experiment : Experiment, str or path-like
+        As for :func:`run_slam`.
+    steps : int, optional
+    overrides : dict, optional
+
+    Returns
+    -------
+    ModeComparison
+    """
+    from navbook.geometry import diffangleunwrap
+
+    a = run_slam(experiment, steps=steps, compat=True, overrides=overrides)
+    b = run_slam(experiment, steps=steps, compat=False, overrides=overrides)
+    ha, hb = a.history_array(), b.history_array()
+    k = min(len(ha), len(hb))
+    ha, hb = ha[:k], hb[:k]
+    other = int(np.any(ha[:, 1:4] != hb[:, 1:4], axis=1).sum())
+    dpos = float(np.hypot(*(ha[:, 4:6] - hb[:, 4:6]).T).max(initial=0.0))
+    dth = float(np.abs(diffangleunwrap(ha[:, 6], hb[:, 6])).max(initial=0.0)) if k else 0.0
+    ea, eb = list(a.map), list(b.map)
+    pt = la = lr = sd = None
+    if [e.kind for e in ea] == [e.kind for e in eb]:
+        pts = [float(np.hypot(*(e.x - f.x))) for e, f in zip(ea, eb, strict=True)
+               if issubclass(e.cls, PointFeature)]
+        lines = [(abs(float(diffangleunwrap(e.x[0], f.x[0]))), abs(float(e.x[1] - f.x[1])))
+                 for e, f in zip(ea, eb, strict=True) if issubclass(e.cls, ArLineFeature)]
+        pt = max(pts) if pts else None
+        la = max(v[0] for v in lines) if lines else None
+        lr = max(v[1] for v in lines) if lines else None
+        if ea:
+            sd = float(np.sqrt(np.diag(b.map.C)[3:] / np.diag(a.map.C)[3:]).max())
+    name = getattr(a.experiment, "name", None) or str(experiment)
+    return ModeComparison(name, k, len(ea), len(eb), a.n_pairings, b.n_pairings, other,
+                          dpos, dth, pt, la, lr, sd)

@@ -268,3 +268,15 @@ def test_overrides_change_the_run(data_dir):
     strict = run_slam("bakery3", steps=20, compat=True, overrides={"alpha": 0.5})
     assert strict.experiment.params.alpha == 0.5
     assert strict.n_pairings < base.n_pairings
+
+
+@pytest.mark.data
+def test_compare_modes_differ_only_in_odometry(data_dir):
+    from navbook.slam import compare_modes
+
+    c = compare_modes("bakery3", 30)
+    assert c.steps == 30 and c.features_compat == c.features_default
+    # the corrected model moves the robot by centimetres, not metres, on this run
+    assert 0 < c.robot_position < 0.5 and 0 < c.robot_heading < 0.1
+    assert c.point_position is None and c.line_alpha is not None and c.line_r is not None
+    assert c.sd_ratio is not None and c.sd_ratio > 0
