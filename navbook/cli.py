@@ -68,6 +68,21 @@ def load_experiment(spec: str, *, root: str | None = None):
     return datasets.load(spec, root=root)
 
 
+def _add_experiment_args(p: argparse.ArgumentParser) -> None:
+    """The arguments every per-experiment subcommand shares."""
+    p.add_argument("experiment", help="setup file (.m or .toml) or experiment name")
+    p.add_argument("--start", type=int, default=1, help="first step (skip START-1 steps)")
+    p.add_argument("--steps", type=int, default=None, help="at most this many steps")
+    p.add_argument("--root", help="data folder for experiment names")
+
+
+def _check_steps(args: argparse.Namespace) -> None:
+    if args.start < 1:
+        raise NavbookInputError(f"--start must be >= 1, got {args.start}")
+    if args.steps is not None and args.steps < 0:
+        raise NavbookInputError(f"--steps must be >= 0, got {args.steps}")
+
+
 # ---------------------------------------------------------------------------- datasets
 
 
@@ -137,21 +152,15 @@ def _add_import(subparsers: argparse._SubParsersAction) -> None:
         "print the readings: a summary per step, or with --json a JSON list with one object "
         '{"step": k, "sensors": {"1": [reading, ...], ...}} per step.',
     )
-    p.add_argument("experiment", help="setup file (.m or .toml) or experiment name")
-    p.add_argument("--start", type=int, default=1, help="first step (skip START-1 steps)")
-    p.add_argument("--steps", type=int, default=None, help="at most this many steps")
+    _add_experiment_args(p)
     p.add_argument("--json", action="store_true", help="print the readings as JSON")
-    p.add_argument("--root", help="data folder for experiment names")
     p.set_defaults(handler=_cmd_import)
 
 
 def _cmd_import(args: argparse.Namespace) -> int:
     from navbook.io import iter_steps
 
-    if args.start < 1:
-        raise NavbookInputError(f"--start must be >= 1, got {args.start}")
-    if args.steps is not None and args.steps < 0:
-        raise NavbookInputError(f"--steps must be >= 0, got {args.steps}")
+    _check_steps(args)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         exp = load_experiment(args.experiment, root=args.root)
@@ -251,9 +260,7 @@ def _add_slam(subparsers: argparse._SubParsersAction) -> None:
         "toolbox's slam): prints a progress bar on stderr and a summary; optionally saves "
         "the map, the per-step history and a figure of the map.",
     )
-    p.add_argument("experiment", help="setup file (.m or .toml) or experiment name")
-    p.add_argument("--start", type=int, default=1, help="first step (skip START-1 steps)")
-    p.add_argument("--steps", type=int, default=None, help="at most this many steps")
+    _add_experiment_args(p)
     p.add_argument("--compat", action="store_true",
                    help="reproduce the original's odometry quirks (matches its results)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
@@ -267,17 +274,13 @@ def _add_slam(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--filterpy", action="store_true",
                    help="perform every EKF update through filterpy (a cross-check)")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
-    p.add_argument("--root", help="data folder for experiment names")
     p.set_defaults(handler=_cmd_slam)
 
 
 def _cmd_slam(args: argparse.Namespace) -> int:
     from navbook.slam import run_slam
 
-    if args.start < 1:
-        raise NavbookInputError(f"--start must be >= 1, got {args.start}")
-    if args.steps is not None and args.steps < 0:
-        raise NavbookInputError(f"--steps must be >= 0, got {args.steps}")
+    _check_steps(args)
     overrides = _parse_set(args.set)
     unchecked = _experiment_unchecked(args.experiment, args.root)
     missing = _missing_observation_files(unchecked)
@@ -345,12 +348,9 @@ def _add_rawdata(subparsers: argparse._SubParsersAction) -> None:
         "path with the robot every 50 readings, scans and beacons in the world frame. "
         "Works with the encoder file alone (e.g. atrium without atrium.scn).",
     )
-    p.add_argument("experiment", help="setup file (.m or .toml) or experiment name")
-    p.add_argument("--start", type=int, default=1, help="first step (skip START-1 steps)")
-    p.add_argument("--steps", type=int, default=None, help="at most this many steps")
+    _add_experiment_args(p)
     p.add_argument("--plot", type=Path, required=True, metavar="RAW.png",
                    help="where to write the figure")
-    p.add_argument("--root", help="data folder for experiment names")
     p.set_defaults(handler=_cmd_rawdata)
 
 
@@ -359,8 +359,7 @@ def _cmd_rawdata(args: argparse.Namespace) -> int:
 
     from navbook.plotting import draw_raw_data
 
-    if args.start < 1:
-        raise NavbookInputError(f"--start must be >= 1, got {args.start}")
+    _check_steps(args)
     exp = _experiment_unchecked(args.experiment, args.root)
     if not Path(exp.sensors[1].datafile).is_file():
         raise NavbookInputError(f"encoder file {exp.sensors[1].datafile} not found")
