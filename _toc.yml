@@ -7,6 +7,9 @@ parts:
     chapters:
       - file: chapters/00_getting_started
       - file: chapters/01_spatial_relationships
+      - file: chapters/02_odometry
+      - file: chapters/03_beacons
+      - file: chapters/04_lines
   - caption: Exercises
     chapters:
       - file: chapters/exercises
