@@ -193,7 +193,7 @@ def test_reads_every_toolbox_setup_file(data_dir, name):
     assert exp.master == 2
     assert exp.sensors[1].label == "E" and exp.sensors[1].isrelative is True
     assert exp.sensors[2].label == "S"
-    assert exp.sensors[1].datafile.parent == (data_dir / SETUPS[name]).resolve().parent
+    assert exp.sensors[1].datafile.resolve().parent == (data_dir / SETUPS[name]).resolve().parent
     assert exp.robot.cls == "robotdd"
     assert exp.params.mapfile is None
     assert exp.path == data_dir / SETUPS[name]
