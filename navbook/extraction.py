@@ -45,6 +45,7 @@ Degenerate input, as a user would expect it:
 from __future__ import annotations
 
 import functools
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -98,76 +99,135 @@ class ExtractionInputError(NavbookInputError):
 # --------------------------------------------------------------------------------------
 
 
-class _Points:
-    """Per-point trigonometry of a scan, computed once and gathered by index for each fit."""
+def _point_rows(phi: NDArray, rho: NDArray) -> NDArray:
+    """Per-point quantities a line fit needs, computed once per scan: shape ``(6, ...)``.
 
-    __slots__ = ("phi", "rho", "c", "s", "s2", "c2", "x", "y")
-
-    def __init__(self, phi: NDArray, rho: NDArray) -> None:
-        self.phi, self.rho = phi, rho
-        self.c, self.s = np.cos(phi), np.sin(phi)
-        self.s2, self.c2 = np.sin(2.0 * phi), np.cos(2.0 * phi)
-        self.x, self.y = rho * self.c, rho * self.s
-
-
-def _fit_polar_batch(phi: NDArray, rho: NDArray, sigma: NDArray,
-                     valid: NDArray | None = None):
-    """Vectorised ``fitlinepolar`` over the last axis; returns x, C and a degeneracy mask.
-
-    ``valid`` (same shape, bool) marks padding entries that take no part in a fit (weight
-    0), so point sets of different sizes can be fitted in one call.
+    Rows ``x, y, sin φ, cos φ, ρ sin 2φ, ρ cos 2φ`` (in this order) of points given in
+    polar coordinates ``phi, rho`` of any shape. Stacking them in one array lets a fit
+    gather all six with a single fancy index (``rows[:, idx]``).
     """
-    pts = _Points(phi, rho)
-    return _fit_core(pts, None, sigma, valid)
+    s, c = np.sin(phi), np.cos(phi)
+    return np.stack([rho * c, rho * s, s, c, rho * np.sin(2.0 * phi), rho * np.cos(2.0 * phi)])
 
 
-def _fit_core(pts: _Points, idx: NDArray | None, sigma: NDArray | float,
-              valid: NDArray | None = None):
-    """``fitlinepolar`` on ``pts`` gathered by ``idx`` (all points if None), last axis."""
-    if idx is None:
-        phi, rho, c, s, s2p, c2p, x, y = (pts.phi, pts.rho, pts.c, pts.s, pts.s2, pts.c2,
-                                          pts.x, pts.y)
+def _line_from_moments(xm, ym, sxx, sxy, syy, W, fn):
+    """The scalar part of ``fitlinepolar``: the line and the linear forms of its derivatives.
+
+    Works on floats (``fn = math``, one refit) and elementwise on arrays (``fn = numpy``,
+    many fits at once); the same code for both keeps the two paths identical.
+
+    ``xm, ym`` is the (weighted) centroid, ``sxx, sxy, syy`` the (weighted) second moments
+    about it, ``W`` the sum of the weights. With ``N = −2 sxy``, ``D = syy − sxx`` the line
+    is ``α = atan2(N, D)/2``, ``r = xm cos α + ym sin α`` (made non-negative by α += π).
+    The derivative of α by the range of point i is (spec §7.1, the original's
+    ``(D ∂N − N ∂D) / (2 (N² + D²))``) ``u_i · (a_s sin φ_i + a_c cos φ_i + a_p ρ_i sin 2φ_i
+    + a_q ρ_i cos 2φ_i)`` with the point's weight ``u_i``, and that of r is
+    ``K1 ∂α/∂ρ_i + u_i cos(φ_i − α) / W``. Returns
+    ``(alpha, r, cos α, sin α, K1, a_s, a_c, a_p, a_q, ok)``, ``ok`` false where the
+    direction is undefined: ``N = D = 0`` relative to the spread, or a spread below
+    ``1e-24`` of the squared distance from the origin (identical points).
+    """
+    N = -2.0 * sxy
+    D = syy - sxx
+    alpha = 0.5 * fn.atan2(N, D)
+    r = xm * fn.cos(alpha) + ym * fn.sin(alpha)
+    alpha = alpha + math.pi * (r < 0)  # r < 0: the same line with α + π and −r
+    r = abs(r)
+    ca, sa = fn.cos(alpha), fn.sin(alpha)
+    Q = N * N + D * D
+    a_s = (D * xm + N * ym) / Q
+    a_c = (D * ym - N * xm) / Q
+    a_p = -D / Q
+    a_q = N / Q
+    K1 = ym * ca - xm * sa
+    spread = sxx + syy
+    # Isotropic scatter, or no scatter beyond the rounding of the centroid (identical
+    # points: their offsets from the rounded mean are parallel and look like a line).
+    ok = (fn.hypot(N, D) > 1e-12 * spread) & (spread > 1e-24 * W * (xm * xm + ym * ym))
+    return alpha, r, ca, sa, K1, a_s, a_c, a_p, a_q, ok
+
+
+def _fit_batch(G: NDArray, sig2: NDArray | float, u: NDArray | None = None):
+    """``fitlinepolar`` of many point sets at once, from gathered point rows.
+
+    Parameters
+    ----------
+    G : ndarray, shape (6, ..., k)
+        :func:`_point_rows` of each point set along the last axis.
+    sig2 : float or ndarray, shape (..., k)
+        Range variances σ² (a float: one σ for every point).
+    u : ndarray, shape (..., k), optional
+        Point weights. ``None``: all points weigh the same (then the weights cancel out of
+        the fit and are left away). Padding entries get weight 0 (and, with an array
+        ``sig2``, variance 0); for per-point σ pass ``u = 1/σ²``.
+
+    Returns
+    -------
+    x : ndarray, shape (..., 2)
+    C : ndarray, shape (..., 2, 2)
+    degenerate : ndarray of bool, shape (...)
+        Sets whose direction is undefined (their x and C are meaningless).
+    """
+    x, y = G[0], G[1]
+    if u is None:
+        W = x.shape[-1]
+        xm = x.sum(axis=-1) / W
+        ym = y.sum(axis=-1) / W
     else:
-        phi, rho, c, s, s2p, c2p, x, y = (pts.phi[idx], pts.rho[idx], pts.c[idx],
-                                          pts.s[idx], pts.s2[idx], pts.c2[idx], pts.x[idx],
-                                          pts.y[idx])
-    sig2 = np.broadcast_to(np.asarray(sigma, dtype=float) ** 2, phi.shape)
-    w = 1.0 / sig2
-    if valid is not None:
-        w = np.where(valid, w, 0.0)
-        sig2 = np.where(valid, sig2, 0.0)
-    W = w.sum(axis=-1)
-    xm = (w * x).sum(axis=-1) / W
-    ym = (w * y).sum(axis=-1) / W
-    xme, yme = xm[..., None], ym[..., None]
-    dx = x - xme
-    dy = y - yme
-    N = -2.0 * (w * dx * dy).sum(axis=-1)
-    D = (w * (dy * dy - dx * dx)).sum(axis=-1)
-    spread = (w * (dx * dx + dy * dy)).sum(axis=-1)
-    # N = D = 0: the scatter is isotropic (e.g. all points identical), the direction of
-    # the line is undefined and the covariance divides by zero.
-    degenerate = ~(np.hypot(N, D) > 1e-12 * spread)
+        W = u.sum(axis=-1)
+        xm = (u * x).sum(axis=-1) / W
+        ym = (u * y).sum(axis=-1) / W
+    dx = x - xm[..., None]
+    dy = y - ym[..., None]
+    udx, udy = (dx, dy) if u is None else (u * dx, u * dy)
+    sxx = (udx * dx).sum(axis=-1)
+    sxy = (udx * dy).sum(axis=-1)
+    syy = (udy * dy).sum(axis=-1)
     with np.errstate(divide="ignore", invalid="ignore"):
-        alpha = 0.5 * np.arctan2(N, D)
-        r = xm * np.cos(alpha) + ym * np.sin(alpha)
-        neg = r < 0
-        alpha = np.where(neg, alpha + np.pi, alpha)
-        r = np.where(neg, -r, r)
-        dN = 2.0 * w * (xme * s + yme * c - rho * s2p)
-        dD = 2.0 * w * (xme * c - yme * s - rho * c2p)
-        da = (D[..., None] * dN - N[..., None] * dD) / (2.0 * (N * N + D * D))[..., None]
-        ca, sa = np.cos(alpha), np.sin(alpha)
-        dr = (da * (ym * ca - xm * sa)[..., None]
-              + w * np.cos(phi - alpha[..., None]) / W[..., None])
-    saa = (da * da * sig2).sum(axis=-1)
-    srr = (dr * dr * sig2).sum(axis=-1)
-    sar = (da * dr * sig2).sum(axis=-1)
-    xo = np.empty(alpha.shape + (2,))
-    xo[..., 0], xo[..., 1] = alpha, r
-    C = np.empty(alpha.shape + (2, 2))
-    C[..., 0, 0], C[..., 0, 1], C[..., 1, 0], C[..., 1, 1] = saa, sar, sar, srr
-    return xo, C, degenerate
+        alpha, r, ca, sa, K1, a_s, a_c, a_p, a_q, ok = _line_from_moments(
+            xm, ym, sxx, sxy, syy, W, np)
+        e = (..., None)  # broadcast the per-set values over the points
+        da = a_s[e] * G[2] + a_c[e] * G[3] + a_p[e] * G[4] + a_q[e] * G[5]
+        proj = ca[e] * G[3] + sa[e] * G[2]  # cos(φ_i − α)
+        if u is None:
+            dr = K1[e] * da + proj / W
+        else:
+            da = u * da
+            dr = K1[e] * da + proj * (u / np.asarray(W)[e])
+    if np.ndim(sig2) == 0:
+        saa = (da * da).sum(axis=-1) * sig2
+        srr = (dr * dr).sum(axis=-1) * sig2
+        sar = (da * dr).sum(axis=-1) * sig2
+    else:
+        saa = (da * da * sig2).sum(axis=-1)
+        srr = (dr * dr * sig2).sum(axis=-1)
+        sar = (da * dr * sig2).sum(axis=-1)
+    xo = np.stack([alpha, r], axis=-1)
+    C = np.stack([saa, sar, sar, srr], axis=-1).reshape(xo.shape[:-1] + (2, 2))
+    return xo, C, ~ok
+
+
+def _fit_one(G: NDArray, sig2: float) -> tuple[NDArray, NDArray]:
+    """``fitlinepolar`` of one point set, one σ for all points (the refits during fusion).
+
+    The same formulas as :func:`_fit_batch` with ``u=None``; the per-point sums are
+    matrix products and the scalar work is done on floats, which is several times
+    cheaper than array code for one set of some hundred points. ``G``: ``(6, k)`` point
+    rows. An undefined direction gives NaN (the fusion then rejects the pair).
+    """
+    k = G.shape[1]
+    m = G[:2].sum(axis=1) / k
+    d = G[:2] - m[:, None]
+    (sxx, sxy), (_, syy) = (d @ d.T).tolist()
+    if sxy == 0.0 and syy == sxx:
+        return np.full(2, np.nan), np.full((2, 2), np.nan)
+    xm, ym = m.tolist()
+    alpha, r, ca, sa, K1, a_s, a_c, a_p, a_q, _ = _line_from_moments(
+        xm, ym, sxx, sxy, syy, k, math)
+    coef = np.array([[a_s, a_c, a_p, a_q],
+                     [K1 * a_s + sa / k, K1 * a_c + ca / k, K1 * a_p, K1 * a_q]])
+    J = coef @ G[2:]  # rows ∂α/∂ρ_i, ∂r/∂ρ_i
+    return np.array([alpha, r]), (J @ J.T) * sig2
 
 
 def fit_line_polar(phi: ArrayLike, rho: ArrayLike | None = None,
@@ -240,31 +300,22 @@ def fit_line_polar(phi: ArrayLike, rho: ArrayLike | None = None,
             raise ValueError(f"{name} contains NaN or inf")
     if not (sig_a > 0).all():
         raise ValueError("every sigma must be > 0")
-    x, C, degenerate = _fit_polar_batch(phi_a, rho_a, sig_a)
+    sig2 = sig_a * sig_a
+    x, C, degenerate = _fit_batch(_point_rows(phi_a, rho_a), sig2, 1.0 / sig2)
     if np.any(degenerate):
         raise ValueError("degenerate point set: the line direction is undefined "
                          "(all points identical or an isotropic scatter)")
     return x, C
 
 
-def _inv2(C: NDArray) -> NDArray:
-    """Inverses of a stack of 2x2 matrices (..., 2, 2), by the adjugate."""
-    a, b, c, d = C[..., 0, 0], C[..., 0, 1], C[..., 1, 0], C[..., 1, 1]
-    det = a * d - b * c
-    out = np.empty(C.shape)
-    out[..., 0, 0], out[..., 0, 1] = d / det, -b / det
-    out[..., 1, 0], out[..., 1, 1] = -c / det, a / det
-    return out
+def _ar_distance(na, nr, s00, s01, s10, s11):
+    """``νᵀ S⁻¹ ν`` for ``ν = (na, nr)``, ``S = [[s00, s01], [s10, s11]]`` (the adjugate).
 
-
-def _ar_nu(x1: NDArray, x2: NDArray) -> NDArray:
-    """(α, r) difference x1 − x2 with α unwrapped."""
-    da = diffangleunwrap(x1[..., 0], x2[..., 0])
-    return np.stack(np.broadcast_arrays(np.asarray(da), x1[..., 1] - x2[..., 1]), axis=-1)
-
-
-def _quad(nu: NDArray, Sinv: NDArray) -> NDArray:
-    return np.einsum("...i,...ij,...j->...", nu, Sinv, nu)
+    Elementwise on floats or arrays; written out because numpy's per-call overhead on
+    2×2 matrices costs far more than the arithmetic.
+    """
+    det = s00 * s11 - s01 * s10
+    return (na * (s11 * na - s01 * nr) + nr * (s00 * nr - s10 * na)) / det
 
 
 def mahalanobis_ar(x1: ArrayLike, C1: ArrayLike, x2: ArrayLike, C2: ArrayLike
@@ -294,24 +345,46 @@ def mahalanobis_ar(x1: ArrayLike, C1: ArrayLike, x2: ArrayLike, C2: ArrayLike
     S = np.asarray(C1, dtype=float) + np.asarray(C2, dtype=float)
     if a1.shape[-1:] != (2,) or a2.shape[-1:] != (2,) or S.shape[-2:] != (2, 2):
         raise ValueError("x1, x2 must have shape (..., 2) and C1, C2 shape (..., 2, 2)")
-    det = S[..., 0, 0] * S[..., 1, 1] - S[..., 0, 1] * S[..., 1, 0]
-    if not np.all((det > 0) & (S[..., 0, 0] > 0)):
+    s00, s01, s10, s11 = S[..., 0, 0], S[..., 0, 1], S[..., 1, 0], S[..., 1, 1]
+    if not np.all((s00 * s11 - s01 * s10 > 0) & (s00 > 0)):
         raise ValueError("C1 + C2 must be positive definite")
-    d = _quad(_ar_nu(a1, a2), _inv2(S))
+    d = _ar_distance(diffangleunwrap(a1[..., 0], a2[..., 0]), a1[..., 1] - a2[..., 1],
+                     s00, s01, s10, s11)
     return float(d) if np.ndim(d) == 0 else d
 
 
+def _mahalanobis_ar_floats(l1: tuple[float, ...], l2: tuple[float, ...]) -> float:
+    """:func:`mahalanobis_ar` of two lines given as ``(α, r, C00, C01, C10, C11)`` floats.
+
+    The fusion loop updates one row of distances (a few lines) per merge; plain floats
+    are several times cheaper there than a vectorised call.
+    """
+    s00, s01, s10, s11 = l1[2] + l2[2], l1[3] + l2[3], l1[4] + l2[4], l1[5] + l2[5]
+    if not (s00 * s11 - s01 * s10 > 0 and s00 > 0):
+        raise ValueError("C1 + C2 must be positive definite")
+    return _ar_distance(diffangleunwrap(l1[0], l2[0]), l1[1] - l2[1], s00, s01, s10, s11)
+
+
 def _compactness_batch(x: NDArray, C: NDArray) -> NDArray:
-    """``calccompactness`` over stacks: x (..., n, 2), C (..., n, 2, 2) -> (...)."""
+    """``calccompactness`` over stacks: x (..., n, 2), C (..., n, 2, 2) -> (...).
+
+    The 2×2 inverses and products are written out elementwise (see :func:`_ar_distance`).
+    """
     a = x[..., 0]
     a = a - a.min(axis=-1, keepdims=True)
     a = np.where(a > np.pi, a - TWO_PI, a)
-    xs = np.stack([a, x[..., 1]], axis=-1)
-    Ci = _inv2(C)
-    Cw = _inv2(Ci.sum(axis=-3))
-    xw = np.einsum("...ij,...j->...i", Cw, np.einsum("...kij,...kj->...i", Ci, xs))
-    nu = _ar_nu(xs, xw[..., None, :])
-    return _quad(nu, Ci).sum(axis=-1)
+    r = x[..., 1]
+    c00, c01, c10, c11 = C[..., 0, 0], C[..., 0, 1], C[..., 1, 0], C[..., 1, 1]
+    det = c00 * c11 - c01 * c10
+    i00, i01, i10, i11 = c11 / det, -c01 / det, -c10 / det, c00 / det  # C_k⁻¹
+    p00, p01, p10, p11 = (v.sum(axis=-1) for v in (i00, i01, i10, i11))  # Σ C_k⁻¹
+    b0 = (i00 * a + i01 * r).sum(axis=-1)  # Σ C_k⁻¹ x_k
+    b1 = (i10 * a + i11 * r).sum(axis=-1)
+    pdet = p00 * p11 - p01 * p10
+    aw = (p11 * b0 - p01 * b1) / pdet  # the information-filter mean (Σ C_k⁻¹)⁻¹ Σ C_k⁻¹ x_k
+    rw = (p00 * b1 - p10 * b0) / pdet
+    na = diffangleunwrap(a, aw[..., None])
+    return _ar_distance(na, r - rw[..., None], c00, c01, c10, c11).sum(axis=-1)
 
 
 def compactness(x: ArrayLike, C: ArrayLike) -> float | NDArray[np.float64]:
@@ -475,15 +548,20 @@ def is_neighbour(segments: ArrayLike, i: int, j: int, *, overlap: bool = False,
     s = np.asarray(segments, dtype=np.int64)
     if s.ndim != 2 or s.shape[1] != 3:
         raise ValueError(f"segments must have shape (m, 3); got {s.shape}")
-    m = s.shape[0]
-    pairs = [(p, p + 1) for p in range(m - 1)]
-    if cyclic and m > 1:
-        pairs.append((m - 1, 0))
-    want = {int(i), int(j)}
-    for p, q in pairs:
-        if {int(s[p, 0]), int(s[q, 0])} != want or len(want) != 2:
-            continue
-        if not overlap or segments_overlap(s[p, 1], s[p, 2], s[q, 1], s[q, 2]):
+    return _labels_adjacent(s[:, 0].tolist(), s[:, 1:].tolist(), int(i), int(j), overlap,
+                            cyclic)
+
+
+def _labels_adjacent(labels: list[int], bounds: Sequence[Sequence[int]], i: int, j: int,
+                     overlap: bool, cyclic: bool) -> bool:
+    """:func:`is_neighbour` on plain lists: ``labels[p]`` and ``bounds[p] = (begin, end)``."""
+    if i == j:
+        return False
+    m = len(labels)
+    for p in range(m if cyclic and m > 1 else m - 1):
+        q = p + 1 if p + 1 < m else 0
+        if (labels[p], labels[q]) in ((i, j), (j, i)) and (
+                not overlap or segments_overlap(*bounds[p], *bounds[q])):
             return True
     return False
 
@@ -950,8 +1028,9 @@ def extract_lines_xy(x: ArrayLike, y: ArrayLike, *, stdrho: float, windowsize: i
     # 1. sliding window fits, all windows at once
     centres = np.arange(n) if cyc else np.arange(h, n - h)
     idx = (centres[:, None] + np.arange(-h, h + 1)[None, :]) % n
-    pts_all = _Points(phi, rho)
-    wx, wC, wdeg = _fit_core(pts_all, idx, sig)
+    rows = _point_rows(phi, rho)  # (6, n), gathered by every fit below
+    sig2 = sig * sig
+    wx, wC, wdeg = _fit_batch(rows[:, idx], sig2)
 
     # 2. compactness of three consecutive window lines
     if cyc:
@@ -962,9 +1041,10 @@ def extract_lines_xy(x: ArrayLike, y: ArrayLike, *, stdrho: float, windowsize: i
         trip = (ci - h)[:, None] + np.arange(-1, 2)[None, :]  # positions in centres
     bad = wdeg[trip].any(axis=1)
     tx = wx[trip]
-    tC = wC[trip].copy()
-    tC[bad] = np.eye(2)  # placeholder, result overwritten below
-    tx[bad] = 0.0
+    tC = wC[trip]
+    if bad.any():
+        tC[bad] = np.eye(2)  # placeholder, result overwritten below
+        tx[bad] = 0.0
     with np.errstate(all="ignore"):
         cval = _compactness_batch(tx, tC)
     cval[bad] = np.inf
@@ -978,121 +1058,114 @@ def extract_lines_xy(x: ArrayLike, y: ArrayLike, *, stdrho: float, windowsize: i
     if reg.shape[0] == 0:
         return LineExtraction(P, phi, rho, centres, wx, wC, comp, regions)
     bounds = []
-    for _, b, e in reg:
+    for _, b, e in reg.tolist():
         if cyc and (e - b) % n + 1 + 2 * h >= n:
             bounds.append((0, n - 1))  # widening would wrap onto itself: the whole scan
         else:
-            bounds.append((int((b - h) % n), int((e + h) % n)))
+            bounds.append(((b - h) % n, (e + h) % n))
     nseg = len(bounds)
-    seg_pts = [_seg_indices(b, e, n) for b, e in bounds]
+    # a segment's points are b, b+1, ... (mod n): e < b wraps around the end of the scan
+    npts = np.array([(e - b) % n + 1 for b, e in bounds])
 
-    # 4. fit raw segments
-    lmax = max(pts.size for pts in seg_pts)
-    pidx = np.zeros((nseg, lmax), dtype=np.int64)
-    valid = np.zeros((nseg, lmax), dtype=bool)
-    for k, pts in enumerate(seg_pts):
-        pidx[k, :pts.size] = pts
-        valid[k, :pts.size] = True
-    seg_x, seg_C, _ = _fit_core(pts_all, pidx, sig, valid)
+    # 4. fit raw segments, padded to the longest one (padding has weight 0)
+    offs = np.arange(npts.max())
+    valid = offs[None, :] < npts[:, None]
+    pidx = np.where(valid, (np.array([b for b, _ in bounds])[:, None] + offs) % n, 0)
+    seg_x, seg_C, _ = _fit_batch(rows[:, pidx], sig2, valid.astype(float))
     raw_x, raw_C = seg_x.copy(), seg_C.copy()
 
     # 5. fusion (agglomerative clustering) over cluster ids 0..nseg-1
     thresh = _gate(fa)
     labels = np.arange(nseg)
-    lx, lC = seg_x.copy(), seg_C.copy()  # current line of every cluster id
+    members = np.zeros((nseg, n), dtype=bool)  # points of every cluster id
+    members[np.nonzero(valid)[0], pidx[valid]] = True
+    lx, lC = seg_x, seg_C  # current line of every cluster id, also as float tuples:
+    flat_lines = np.concatenate([lx, lC.reshape(nseg, 4)], axis=1).tolist()
+    # D and marks are kept symmetric (a cluster's distances are one row). Its first
+    # minimum in row-major order is then the upper-triangle pair (i < j) with the lowest
+    # i, then j, as in the original; -1 marks a pair that is gone.
     D = np.full((nseg, nseg), -1.0)
     iu = np.triu_indices(nseg, 1)
     if iu[0].size:
-        D[iu] = mahalanobis_ar(lx[iu[0]], lC[iu[0]], lx[iu[1]], lC[iu[1]])
+        d0 = mahalanobis_ar(lx[iu[0]], lC[iu[0]], lx[iu[1]], lC[iu[1]])
+        D[iu] = d0
+        D[iu[1], iu[0]] = d0
     marks = np.zeros((nseg, nseg), dtype=np.int8)
-    upper = np.zeros((nseg, nseg), dtype=bool)
-    upper[iu] = True
-    segtab = np.column_stack([labels, [b for b, _ in bounds], [e for _, e in bounds]])
-
-    def neighbours(i: int, j: int, need_overlap: bool) -> bool:
-        segtab[:, 0] = labels
-        return is_neighbour(segtab, i, j, overlap=need_overlap, cyclic=cyc)
-
-    everyone = np.arange(nseg)
     mode = 2
     while True:
-        cand = upper & (D >= 0)
+        cand = D >= 0
         if mode:
             cand &= marks != mode
-        if not cand.any():
-            if mode == 0:
-                break
-            mode -= 1
-            continue
         Dm = np.where(cand, D, np.inf)
-        flat = int(np.argmin(Dm))  # row-major: lowest i, then lowest j
-        i, j = divmod(flat, nseg)
-        if not Dm[i, j] < thresh:
+        i, j = divmod(int(Dm.argmin()), nseg)
+        if not Dm[i, j] < thresh:  # also when no candidate is left (all inf)
             if mode == 0:
                 break
             mode -= 1
             continue
-        if mode == 0 or neighbours(i, j, mode == 2):
+        if mode == 0 or _labels_adjacent(labels.tolist(), bounds, i, j, mode == 2, cyc):
             labels[labels == j] = i
-            mask = np.zeros(n, dtype=bool)
-            for k in np.flatnonzero(labels == i):
-                mask[seg_pts[k]] = True
-            pts = np.flatnonzero(mask)
-            fx, fC, _ = _fit_core(pts_all, pts, sig)
+            members[i] |= members[j]
+            fx, fC = _fit_one(rows[:, members[i]], sig2)
             lx[i], lC[i], lx[j], lC[j] = fx, fC, fx, fC
-            ra, rb = np.minimum(everyone, i), np.maximum(everyone, i)
-            sel = (everyone != i) & (D[ra, rb] > 0)
-            ra, rb = ra[sel], rb[sel]
-            if ra.size:
-                D[ra, rb] = mahalanobis_ar(lx[ra], lC[ra], lx[rb], lC[rb])
-                marks[ra, rb] = 0
+            flat_lines[i] = flat_lines[j] = [*fx.tolist(), *fC.ravel().tolist()]
+            # only pairs with a positive distance are recomputed (as in the original)
+            others = np.flatnonzero(D[i] > 0).tolist()
+            li = flat_lines[i]
+            d = [_mahalanobis_ar_floats(li, flat_lines[k]) for k in others]
+            D[i, others] = d
+            D[others, i] = d
+            marks[i, others] = 0
+            marks[others, i] = 0
             D[j, :] = -1.0
             D[:, j] = -1.0
             marks[j, :] = 0
             marks[:, j] = 0
         else:
-            marks[i, j] = mode
+            marks[i, j] = marks[j, i] = mode
 
     # 6. joint segments and the length test; 7. output
-    raw_segments = [RawSegment(k + 1, int(labels[k]) + 1, b, e, int(seg_pts[k].size),
-                               raw_x[k], raw_C[k]) for k, (b, e) in enumerate(bounds)]
+    lab = labels.tolist()
+    raw_segments = [RawSegment(k + 1, lab[k] + 1, b, e, int(npts[k]), raw_x[k], raw_C[k])
+                    for k, (b, e) in enumerate(bounds)]
     segments: list[LineSegment] = []
     lines: list[LineRecord] = []
     out_x, out_C, out_ids, out_end = [], [], [], []
     comp_add = np.array([[ca, 0.0], [0.0, cr]])
-    for cid in np.unique(labels):
-        members = np.flatnonzero(labels == cid)
-        mask = np.zeros(n, dtype=bool)
-        for k in members:
-            mask[seg_pts[k]] = True
+    Px, Py = P[:, 0].tolist(), P[:, 1].tolist()
+    for cid in sorted(set(lab)):
+        mine = [k for k in range(nseg) if lab[k] == cid]
         xl, Cl = lx[cid], lC[cid]
+        a, r = xl.tolist()
+        na, nb = math.cos(a), math.sin(a)
+        runs = _runs(members[cid], cyc)
         seg_ids = []
         ends = []
         best = 0.0
-        runs = _runs(mask, cyc)
-        run_of = np.full(n, -1)
-        for r_id, (b, e) in enumerate(runs):
-            run_of[_seg_indices(b, e, n)] = r_id
-        raw_run = [int(run_of[seg_pts[k][0]]) for k in members]
-        for r_id, (b, e) in enumerate(runs):
-            pe = endpoint(P[[b, e]], xl)
-            length = float(np.hypot(*(pe[1] - pe[0])))
+        for b, e in runs:
+            # calcendpoint of the run's first and last point (see endpoint())
+            pe = []
+            for p in (b, e):
+                dist = Px[p] * na + Py[p] * nb - r
+                pe.append((Px[p] - dist * na, Py[p] - dist * nb))
+            length = math.hypot(pe[1][0] - pe[0][0], pe[1][1] - pe[0][1])
             best = max(best, length)
-            nraw = raw_run.count(r_id)
+            # raw segments whose first point lies in this run
+            nraw = sum(1 for k in mine if (bounds[k][0] - b) % n <= (e - b) % n)
             sid = len(segments) + 1
-            segments.append(LineSegment(sid, int(cid) + 1, nraw,
-                                        int(_seg_indices(b, e, n).size), xl, Cl, b, e,
-                                        pe[0], pe[1], length))
+            pe_arr = np.array(pe)
+            segments.append(LineSegment(sid, cid + 1, nraw, (e - b) % n + 1, xl, Cl, b, e,
+                                        pe_arr[0], pe_arr[1], length))
             seg_ids.append(sid)
-            ends.append(pe)
+            ends.append(pe_arr)
         accepted = best >= ml
         Cc = Cl + comp_add
-        lines.append(LineRecord(int(cid) + 1, int(members.size), int(mask.sum()), xl, Cc,
+        lines.append(LineRecord(cid + 1, len(mine), int(members[cid].sum()), xl, Cc,
                                 tuple(seg_ids), best, bool(accepted)))
         if accepted:
             out_x.append(xl)
             out_C.append(Cc)
-            out_ids.append(int(cid) + 1)
+            out_ids.append(cid + 1)
             out_end.append(np.array(ends))
     k = len(out_x)
     return LineExtraction(
