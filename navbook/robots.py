@@ -179,33 +179,48 @@ def _fold(t: float) -> float:
     return t
 
 
-def _wheel_angles(readings: Any) -> list[tuple[float, float]]:
-    """``[(φ_l, φ_r), ...]`` from Readings (data1, data2) or an ``(n, 2)`` array."""
+def _wheel_angles(readings: Any) -> NDArray[np.float64]:
+    """``(n, 2)`` array of ``(φ_l, φ_r)`` from Readings (data1, data2), pairs or an array."""
     if isinstance(readings, np.ndarray):
         a = np.asarray(readings, dtype=float)
         if a.ndim != 2 or a.shape[1] != 2:
             raise ValueError(f"encoder readings array must have shape (n, 2), got {a.shape}")
         if np.isnan(a).any():
             raise ValueError("encoder readings contain NaN")
-        return [(float(p), float(q)) for p, q in a]
+        return a
     out: list[tuple[float, float]] = []
     for i, r in enumerate(readings):
         data = getattr(r, "data", None)
-        if data is None:  # a plain pair
-            pair = tuple(r)
-        else:
-            pair = tuple(data)
+        pair = tuple(r) if data is None else data  # a plain pair, or a Reading's fields
         if len(pair) < 2:
             raise ValueError(f"encoder reading {i} needs two data fields (φ_l, φ_r), got {r!r}")
-        vals = []
-        for j in (0, 1):
-            v = np.asarray(pair[j], dtype=float).reshape(-1)
-            if v.size != 1 or math.isnan(v[0]):
-                raise ValueError(
-                    f"encoder reading {i}: data{j + 1} must be one number, got {pair[j]!r}")
-            vals.append(float(v[0]))
-        out.append((vals[0], vals[1]))
-    return out
+        left, right = pair[0], pair[1]
+        # navbook.io delivers plain floats; anything else is checked field by field
+        if not (isinstance(left, float) and isinstance(right, float)
+                and left == left and right == right):  # x == x is False only for NaN
+            left, right = (_one_number(pair[j], i, j) for j in (0, 1))
+        out.append((left, right))
+    return np.array(out, dtype=float).reshape(-1, 2)
+
+
+def _one_number(v: Any, i: int, j: int) -> float:
+    a = np.asarray(v, dtype=float).reshape(-1)
+    if a.size != 1 or math.isnan(a[0]):
+        raise ValueError(f"encoder reading {i}: data{j + 1} must be one number, got {v!r}")
+    return float(a[0])
+
+
+def _accumulate(start: float, terms: Sequence[NDArray[np.float64]]) -> NDArray[np.float64]:
+    """Values of ``v`` in ``v = start; for i: for t in terms: v = v + t[i]``, after each i.
+
+    Returns shape ``(m + 1,)``: ``start``, then the value after step 1, …, m. The terms
+    are interleaved and summed by ``np.cumsum``, which adds one after the other, so the
+    result is the loop's to the last bit (the order of additions is the same).
+    """
+    seq = np.empty(len(terms) * terms[0].size + 1)
+    seq[0] = start
+    seq[1:] = np.column_stack(terms).ravel()
+    return np.cumsum(seq)[::len(terms)]
 
 
 class DiffDriveRobot:
@@ -378,8 +393,8 @@ class DiffDriveRobot:
             start pose).
         """
         q = Compat.resolve(compat)
-        pairs = _wheel_angles(readings)
-        n = len(pairs)
+        ang = _wheel_angles(readings)
+        n = ang.shape[0]
         kl = float(kl)
         kr = float(kr)
         if not (kl >= 0 and kr >= 0):
@@ -389,74 +404,69 @@ class DiffDriveRobot:
         C = self.C
         c00, c01, c02 = float(C[0, 0]), float(C[0, 1]), float(C[0, 2])
         c11, c12, c22 = float(C[1, 1]), float(C[1, 2]), float(C[2, 2])
-        # F = F_n ... F_1 with F_i = I + u_i e_3^T; since e_3^T u_j = 0 it is I + (sum u) e_3^T.
-        f02 = 0.0
-        f12 = 0.0
-        rows: list[tuple[float, ...]] = []
-        if n:
-            rows.append((x, y, th, c00, c01, c02, c11, c12, c22))
-        skip = q.min_three_readings and n < 3
-        absj = q.abs_displacements
-        sgn = -1.0 if q.cross_sign else 1.0
-        inv_b = 1.0 / b
-        for i in range(1, n):
-            if skip:
-                rows.append(rows[0])
-                continue
-            s_l = (pairs[i][0] - pairs[i - 1][0]) * rl
-            s_r = (pairs[i][1] - pairs[i - 1][1]) * rr
-            ds = 0.5 * (s_r + s_l)
-            dth = (s_r - s_l) / b
-            if absj:
-                al, ar = abs(s_l), abs(s_r)
-                dsj = 0.5 * (ar + al)
-                dthj = (ar - al) / b
-            else:
-                dsj, dthj = ds, dth
-            # Jacobians at the pose before the increment
-            phj = th + 0.5 * dthj
-            cj, sj = math.cos(phj), math.sin(phj)
-            a0 = -dsj * sj  # F_x[0, 2]
-            a1 = dsj * cj   # F_x[1, 2]
-            k = dsj * 0.5 * inv_b
-            u00 = 0.5 * cj + k * sj
-            u01 = 0.5 * cj - k * sj
-            u10 = 0.5 * sj - k * cj
-            u11 = 0.5 * sj + k * cj
-            u20 = -inv_b
-            u21 = inv_b
-            ul = kl * abs(s_l)
-            ur = kr * abs(s_r)
-            # C <- F_x C F_x^T  (F_x = I + a e_3^T)
-            n00 = c00 + 2.0 * a0 * c02 + a0 * a0 * c22
-            n01 = c01 + a0 * c12 + a1 * c02 + a0 * a1 * c22
-            n02 = c02 + a0 * c22
-            n11 = c11 + 2.0 * a1 * c12 + a1 * a1 * c22
-            n12 = c12 + a1 * c22
-            # + Q = F_u U F_u^T (quirk 2: the (x,θ), (y,θ) terms negated)
-            c00 = n00 + ul * u00 * u00 + ur * u01 * u01
-            c01 = n01 + ul * u00 * u10 + ur * u01 * u11
-            c02 = n02 + sgn * (ul * u00 * u20 + ur * u01 * u21)
-            c11 = n11 + ul * u10 * u10 + ur * u11 * u11
-            c12 = n12 + sgn * (ul * u10 * u20 + ur * u11 * u21)
-            c22 = c22 + ul * u20 * u20 + ur * u21 * u21
-            f02 += a0
-            f12 += a1
-            # first moment, always with the signed displacements
-            ph = th + 0.5 * dth
-            x += ds * math.cos(ph)
-            y += ds * math.sin(ph)
-            th = _fold(th + dth)
-            rows.append((x, y, th, c00, c01, c02, c11, c12, c22))
-        F = np.array([[1.0, 0.0, f02], [0.0, 1.0, f12], [0.0, 0.0, 1.0]])
-        arr = np.array(rows, dtype=float).reshape(-1, 9)
-        px = arr[:, 0:3].copy()
-        pC = arr[:, [3, 4, 5, 4, 6, 7, 5, 7, 8]].reshape(-1, 3, 3)
-        if n:
-            new = self.copy(x=px[-1], C=pC[-1])
+        if n == 0:
+            return self.copy(), np.eye(3), Path(np.zeros((0, 3)), np.zeros((0, 3, 3)))
+        if n == 1 or (q.min_three_readings and n < 3):  # nothing to predict (quirk 3)
+            px = np.tile([x, y, th], (n, 1))
+            upper = np.array([c00, c01, c02, c11, c12, c22])
+            pC = np.tile(upper[[0, 1, 2, 1, 3, 4, 2, 4, 5]].reshape(3, 3), (n, 1, 1))
+            return self.copy(x=px[-1], C=pC[-1]), np.eye(3), Path(px, pC)
+
+        # All n - 1 increments at once. Only the orientation is a true recursion (it is
+        # folded into [0, 2π) after every increment); it runs on floats. Everything else
+        # is a prefix sum in the order the one-by-one loop adds (see _accumulate).
+        s_l = np.diff(ang[:, 0]) * rl
+        s_r = np.diff(ang[:, 1]) * rr
+        ds = 0.5 * (s_r + s_l)
+        dth = (s_r - s_l) / b
+        ths = [th]
+        for d in dth.tolist():
+            ths.append(_fold(ths[-1] + d))
+        th_all = np.array(ths)
+        th0 = th_all[:-1]  # pose before each increment, where the Jacobians are taken
+        if q.abs_displacements:  # quirk 1: Jacobians from |s_l|, |s_r|
+            al, ar = np.abs(s_l), np.abs(s_r)
+            dsj = 0.5 * (ar + al)
+            dthj = (ar - al) / b
         else:
-            new = self.copy()
-        return new, F, Path(px, pC)
+            dsj, dthj = ds, dth
+        inv_b = 1.0 / b
+        phj = th0 + 0.5 * dthj
+        cj, sj = np.cos(phj), np.sin(phj)
+        a0 = -dsj * sj  # F_x[0, 2]
+        a1 = dsj * cj   # F_x[1, 2]
+        k = dsj * 0.5 * inv_b
+        u00 = 0.5 * cj + k * sj  # F_u; its third row is (-1/b, 1/b)
+        u01 = 0.5 * cj - k * sj
+        u10 = 0.5 * sj - k * cj
+        u11 = 0.5 * sj + k * cj
+        u20 = -inv_b
+        u21 = inv_b
+        ul = kl * np.abs(s_l)
+        ur = kr * np.abs(s_r)
+        sgn = -1.0 if q.cross_sign else 1.0  # quirk 2: (x,θ), (y,θ) terms of Q negated
+        # C <- F_x C F_x^T + F_u U F_u^T with F_x = I + a e_3^T is triangular: c22 evolves
+        # alone, c02 and c12 need the previous c22, c00, c01 and c11 the previous c02,
+        # c12 and c22. The terms of each entry are listed in the loop's order of addition.
+        C22 = _accumulate(c22, [ul * u20 * u20, ur * u21 * u21])
+        p22 = C22[:-1]
+        C02 = _accumulate(c02, [a0 * p22, sgn * (ul * u00 * u20 + ur * u01 * u21)])
+        C12 = _accumulate(c12, [a1 * p22, sgn * (ul * u10 * u20 + ur * u11 * u21)])
+        p02, p12 = C02[:-1], C12[:-1]
+        C00 = _accumulate(c00, [2.0 * a0 * p02, a0 * a0 * p22, ul * u00 * u00, ur * u01 * u01])
+        C01 = _accumulate(c01, [a0 * p12, a1 * p02, a0 * a1 * p22, ul * u00 * u10,
+                                ur * u01 * u11])
+        C11 = _accumulate(c11, [2.0 * a1 * p12, a1 * a1 * p22, ul * u10 * u10, ur * u11 * u11])
+        # F = F_n ... F_1 with F_i = I + u_i e_3^T; since e_3^T u_j = 0 it is I + (sum u) e_3^T.
+        F = np.eye(3)
+        F[0, 2] = np.cumsum(a0)[-1]
+        F[1, 2] = np.cumsum(a1)[-1]
+        # first moment, always with the signed displacements
+        ph = th0 + 0.5 * dth
+        px = np.column_stack([_accumulate(x, [ds * np.cos(ph)]),
+                              _accumulate(y, [ds * np.sin(ph)]), th_all])
+        pC = np.stack([C00, C01, C02, C01, C11, C12, C02, C12, C22], axis=-1).reshape(n, 3, 3)
+        return self.copy(x=px[-1], C=pC[-1]), F, Path(px, pC)
 
     # ------------------------------------------------------------------ display
     def draw(self, ax: Any = None, **kw: Any) -> Any:
