@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import warnings
 from collections.abc import Callable, Sequence
@@ -236,20 +237,63 @@ def _parse_set(items: Sequence[str]) -> dict:
     return out
 
 
-def _write_atomically(path: Path, write) -> None:
-    """Call ``write(tmp_path)`` and move the result to ``path``: nothing half-written."""
-    tmp = path.with_name(path.name + ".part")
-    try:
-        write(tmp)
-        tmp.replace(path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+class _Outputs:
+    """The output files of one command: checked before any work is done, written to
+    temporary files, and renamed into place only when all of them were written — so a
+    failure leaves nothing half-written, neither a partial file nor a partial set."""
+
+    def __init__(self) -> None:
+        self._items: list[tuple[str, Path, Callable[[Path], object]]] = []
+
+    @staticmethod
+    def check(option: str, path: Path | None, *, figure: bool = False) -> None:
+        """Raise NavbookInputError now if ``path`` cannot be written later."""
+        if path is None:
+            return
+        parent = path.parent if str(path.parent) else Path(".")
+        if path.is_dir():
+            raise NavbookInputError(f"{option} {path}: is a folder, not a file")
+        if not parent.is_dir():
+            raise NavbookInputError(f"{option} {path}: folder {parent} does not exist")
+        if not os.access(parent, os.W_OK):
+            raise NavbookInputError(f"{option} {path}: folder {parent} is not writable")
+        if figure:
+            from matplotlib.backend_bases import FigureCanvasBase
+
+            kinds = FigureCanvasBase.get_supported_filetypes()
+            fmt = path.suffix.lstrip(".").lower()
+            if fmt not in kinds:
+                raise NavbookInputError(
+                    f"{option} {path}: unknown figure format {fmt!r}; use one of "
+                    + ", ".join(sorted(kinds)))
+
+    def add(self, option: str, path: Path, write: Callable[[Path], object]) -> None:
+        self._items.append((option, path, write))
+
+    def commit(self) -> None:
+        done: list[tuple[Path, Path]] = []
+        try:
+            for option, path, write in self._items:
+                tmp = path.with_name(f".{path.name}.part")
+                done.append((tmp, path))
+                try:
+                    write(tmp)
+                except OSError as e:
+                    raise NavbookInputError(f"{option} {path}: {e.strerror or e}") from None
+            for tmp, path in done:
+                tmp.replace(path)
+        finally:
+            for tmp, _ in done:
+                if tmp.exists():
+                    tmp.unlink()
 
 
-def _save_figure(fig, path: Path) -> None:
-    fmt = path.suffix.lstrip(".").lower() or "png"
-    _write_atomically(path, lambda tmp: fig.savefig(tmp, format=fmt, dpi=150))
+def _figure_writer(fig) -> Callable[[Path], object]:
+    def write(tmp: Path, _fig=fig) -> None:
+        # the format comes from the final name (the temporary one ends in .part)
+        fmt = tmp.name.removesuffix(".part").rsplit(".", 1)[-1].lower()
+        _fig.savefig(tmp, format=fmt, dpi=150)
+    return write
 
 
 @subcommand
@@ -281,6 +325,9 @@ def _cmd_slam(args: argparse.Namespace) -> int:
     from navbook.slam import run_slam
 
     _check_steps(args)
+    _Outputs.check("--save-map", args.save_map)
+    _Outputs.check("--history", args.history)
+    _Outputs.check("--plot", args.plot, figure=True)
     overrides = _parse_set(args.set)
     unchecked = _experiment_unchecked(args.experiment, args.root)
     missing = _missing_observation_files(unchecked)
@@ -316,10 +363,11 @@ def _cmd_slam(args: argparse.Namespace) -> int:
     finally:
         if bar is not None:
             bar.close()
+    out = _Outputs()
     if args.save_map:
-        _write_atomically(args.save_map, res.map.save)
+        out.add("--save-map", args.save_map, res.map.save)
     if args.history:
-        _write_atomically(args.history, res.write_history_csv)
+        out.add("--history", args.history, res.write_history_csv)
     if args.plot:
         from matplotlib.figure import Figure
 
@@ -332,9 +380,10 @@ def _cmd_slam(args: argparse.Namespace) -> int:
         ax.set_aspect("equal")
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")
-        ax.set_title(f"{res.experiment.path.name}: {len(res.map)} features "
-                     f"after {res.n_steps} steps")
-        _save_figure(fig, args.plot)
+        where = res.experiment.path.name if res.experiment.path else res.experiment.name
+        ax.set_title(f"{where}: {len(res.map)} features after {res.n_steps} steps")
+        out.add("--plot", args.plot, _figure_writer(fig))
+    out.commit()
     if not args.quiet:
         print(res.summary())
     return 0
@@ -360,6 +409,7 @@ def _cmd_rawdata(args: argparse.Namespace) -> int:
     from navbook.plotting import draw_raw_data
 
     _check_steps(args)
+    _Outputs.check("--plot", args.plot, figure=True)
     exp = _experiment_unchecked(args.experiment, args.root)
     if not Path(exp.sensors[1].datafile).is_file():
         raise NavbookInputError(f"encoder file {exp.sensors[1].datafile} not found")
@@ -370,7 +420,9 @@ def _cmd_rawdata(args: argparse.Namespace) -> int:
     what = "odometry only: " + ", ".join(f.name for f in missing) + " missing" if missing \
         else "odometry, scans and beacons"
     ax.set_title(f"{exp.path.name}: raw data ({what})")
-    _save_figure(fig, args.plot)
+    out = _Outputs()
+    out.add("--plot", args.plot, _figure_writer(fig))
+    out.commit()
     n = len(out["poses"]) if isinstance(out, dict) and "poses" in out else "?"
     print(f"{exp.path.name}: {n} odometry poses drawn ({what}); figure written to {args.plot}")
     return 0
@@ -392,11 +444,18 @@ def _add_grade(subparsers: argparse._SubParsersAction) -> None:
 # -------------------------------------------------------------------------------- main
 
 
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line, like every navbook error."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(2, f"navbook: error: {self.prog}: {message} (see '{self.prog} --help')\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every registered subcommand."""
     from navbook import __version__
 
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="navbook",
         description="navbook: the CAS Robot Navigation Toolbox re-created in Python.",
     )
@@ -427,6 +486,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (NavbookInputError, FileNotFoundError) as e:
         sys.stdout.flush()
         print(f"navbook: error: {_one_line(e)}", file=sys.stderr)
+        return 2
+    except OSError as e:  # an input that cannot be read (permissions, a folder, ...)
+        sys.stdout.flush()
+        where = f"{e.filename}: " if getattr(e, "filename", None) else ""
+        print(f"navbook: error: {where}{e.strerror or _one_line(e)}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # e.g. `navbook import ... --json | head`
         import os

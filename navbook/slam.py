@@ -31,7 +31,7 @@ import time as _time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 import scipy.linalg
@@ -41,6 +41,9 @@ from navbook.features import ArLineFeature, Feature, PointFeature
 from navbook.map import StochasticMap
 from navbook.robots import Compat, DiffDriveRobot
 from navbook.stats import chi2inv
+
+if TYPE_CHECKING:
+    from navbook.io import Experiment, Step
 
 __all__ = [
     "MeasurementPrediction",
@@ -101,7 +104,7 @@ def robot_displacement(m: StochasticMap, robot: DiffDriveRobot,
 
 
 # ---------------------------------------------------------------------------- step 2
-def observe(experiment: Any, step: Any) -> list[Feature]:
+def observe(experiment: Experiment, step: Step) -> list[Feature]:
     """The step's local map: the observations of every sensor with an extraction function.
 
     Parameters
@@ -560,7 +563,8 @@ class StepResult:
                 C[0, 0], C[0, 1], C[0, 2], C[1, 1], C[1, 2], C[2, 2])
 
 
-def slam_step(m: StochasticMap, experiment: Any, step: Any, *, compat: bool | Compat = False,
+def slam_step(m: StochasticMap, experiment: Experiment, step: Step, *,
+              compat: bool | Compat = False,
               update: Literal["navbook", "filterpy"] = "navbook",
               check: bool = False) -> StepResult:
     """Run one SLAM step (spec §8) on map ``m`` in place.
@@ -586,7 +590,8 @@ def slam_step(m: StochasticMap, experiment: Any, step: Any, *, compat: bool | Co
     enc = experiment.sensors[1]
     readings = _encoder_readings(step)
     robot = m.robot
-    assert robot is not None, "the map holds no robot"
+    if robot is None:
+        raise ValueError("slam_step needs a map that holds the robot (see initial_map)")
     pred, F, _ = robot.predict(readings, enc.kl, enc.kr, compat=compat)
     robot_displacement(m, pred, F)
     predicted = (m.x[0:3].copy(), m.C[0:3, 0:3].copy())
@@ -602,7 +607,7 @@ def slam_step(m: StochasticMap, experiment: Any, step: Any, *, compat: bool | Co
                       (m.x[0:3].copy(), m.C[0:3, 0:3].copy()), local, matching, new_ids)
 
 
-def _encoder_readings(step: Any) -> Any:
+def _encoder_readings(step: Step) -> Any:
     """Sensor 1's readings: the fast ``(n, 2)`` array of (φ_l, φ_r) when the step offers
     one (:meth:`navbook.io.Step.array`), else the list of readings."""
     try:
@@ -611,7 +616,7 @@ def _encoder_readings(step: Any) -> Any:
         return step.sensors.get(1, [])
 
 
-def _step_time(step: Any, experiment: Any) -> float:
+def _step_time(step: Step, experiment: Experiment) -> float:
     rs = step.sensors.get(experiment.master, [])
     return float(rs[-1].time) if rs else float("nan")
 
@@ -655,7 +660,7 @@ class SlamResult:
 
     map: StochasticMap
     history: list[StepResult]
-    experiment: Any
+    experiment: Experiment
     compat: Compat
     seconds: float
 
@@ -674,13 +679,11 @@ class SlamResult:
     def write_history_csv(self, path: str | os.PathLike[str]) -> None:
         """Write one row per step with the header :data:`HISTORY_HEADER`."""
         rows = [s.row() for s in self.history]
-        tmp = Path(f"{os.fspath(path)}.part")
-        with open(tmp, "w", newline="") as fh:
+        with open(path, "w", newline="") as fh:
             w = csv.writer(fh)
             w.writerow(HISTORY_HEADER)
             for r in rows:
                 w.writerow([int(v) for v in r[:4]] + [repr(float(v)) for v in r[4:]])
-        os.replace(tmp, path)
 
     def summary(self) -> str:
         """A one-paragraph summary: steps, features, pairings, final pose, seconds."""
@@ -693,7 +696,8 @@ class SlamResult:
                 f"{self.seconds:.2f} s.")
 
 
-def resolve_experiment(experiment: Any, overrides: dict[str, Any] | None = None) -> Any:
+def resolve_experiment(experiment: Experiment | str | os.PathLike[str],
+                       overrides: dict[str, Any] | None = None) -> Experiment:
     """An :class:`navbook.io.Experiment` from an experiment, a setup file or a dataset name.
 
     Parameters
@@ -717,14 +721,15 @@ def resolve_experiment(experiment: Any, overrides: dict[str, Any] | None = None)
     return exp.with_overrides(overrides) if overrides else exp
 
 
-def initial_map(experiment: Any) -> StochasticMap:
+def initial_map(experiment: Experiment) -> StochasticMap:
     """A map holding only the robot at the experiment's initial pose (toolbox ``initmap``)."""
     m = StochasticMap("global map", 0.0)
     m.add(DiffDriveRobot.from_settings(experiment.robot))
     return m
 
 
-def run_slam(experiment: Any, start: int = 1, steps: int | None = None,
+def run_slam(experiment: Experiment | str | os.PathLike[str], start: int = 1,
+             steps: int | None = None,
              compat: bool | Compat = False, overrides: dict[str, Any] | None = None,
              on_step: Callable[[StepResult, StochasticMap], Any] | None = None, *,
              update: Literal["navbook", "filterpy"] = "navbook",
@@ -818,7 +823,7 @@ class ModeComparison:
     sd_ratio: float | None
 
 
-def compare_modes(experiment: Any, steps: int | None = None,
+def compare_modes(experiment: Experiment | str | os.PathLike[str], steps: int | None = None,
                   overrides: dict[str, Any] | None = None) -> ModeComparison:
     """Run an experiment in compatibility and in default mode and compare the results.
 

@@ -96,3 +96,44 @@ def test_rawdata_sjursflat(data_dir, tmp_path, capsys):
     assert main(["rawdata", "sjursflat-beacons", "--steps", "30", "--plot", str(png)]) == 0
     assert "scans and beacons" in capsys.readouterr().out
     assert png.is_file()
+
+
+@pytest.mark.parametrize(("option", "name", "words"), [
+    ("--plot", "map.xyz", "unknown figure format 'xyz'"),
+    ("--history", "nodir/h.csv", "does not exist"),
+    ("--save-map", ".", "is a folder"),
+])
+def test_bad_output_paths_are_refused_before_the_run(data_dir, tmp_path, capsys, monkeypatch,
+                                                     option, name, words):
+    import navbook.slam
+
+    def no_run(*a, **k):
+        raise AssertionError("run_slam must not start")
+
+    monkeypatch.setattr(navbook.slam, "run_slam", no_run)
+    ok = tmp_path / "ok.json"
+    rc = main(["slam", "bakery3", "--save-map", str(ok), option, str(tmp_path / name)])
+    err = capsys.readouterr().err
+    assert rc == 2 and len(err.strip().splitlines()) == 1 and words in err
+    assert not ok.exists()
+
+
+def test_a_failing_output_leaves_no_output_at_all(data_dir, tmp_path, capsys, monkeypatch):
+    from navbook.slam import SlamResult
+
+    def broken(self, path):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(SlamResult, "write_history_csv", broken)
+    mp, hist = tmp_path / "m.json", tmp_path / "h.csv"
+    rc = main(["slam", "bakery3", "--steps", "3", "--quiet", "--save-map", str(mp),
+               "--history", str(hist)])
+    err = capsys.readouterr().err
+    assert rc == 2 and "--history" in err and "No space left" in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_usage_errors_are_one_line(capsys):
+    assert main(["slam", "bakery3", "--steps", "many"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("navbook: error:") and "--steps" in err[0]

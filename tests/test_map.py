@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+from numdiff import central_jacobian  # tests/numdiff.py
 
 from navbook.features import ArLineFeature, Feature, PointFeature, get_feature_class
 from navbook.geometry import compound, diffangleunwrap, icompound, j1comp, j2comp, jinv
@@ -48,14 +49,6 @@ class OrientedPointFeature(Feature):
         return d
 
 
-def central_jacobian(f, x, h=1e-6):
-    x = np.asarray(x, dtype=float)
-    cols = []
-    for i in range(x.size):
-        e = np.zeros_like(x)
-        e[i] = h
-        cols.append((np.asarray(f(x + e)) - np.asarray(f(x - e))) / (2 * h))
-    return np.stack(cols, axis=-1)
 
 
 def test_toy_feature_is_a_correct_feature(rng):

@@ -51,6 +51,23 @@ def test_updated_robot_per_step(compat_runs, reference_dir, name):
 @pytest.mark.data
 @pytest.mark.reference
 @pytest.mark.parametrize("name", list(RUNS))
+def test_regression_guard_at_the_achieved_agreement(compat_runs, reference_dir, name):
+    # The tolerances (above) leave room for 1e-3 relative errors in small
+    # covariance entries. navbook agrees with the original to ~1e-12; this guard keeps
+    # it there, so a real change in estimate or integrate_new cannot hide.
+    ref = _ref(reference_dir, name, "steps")
+    got = compat_runs[name].history_array()
+    np.testing.assert_allclose(got[:, 4:], ref[:, 4:], rtol=1e-9, atol=1e-12)
+    m = compat_runs[name].map
+    np.testing.assert_allclose(m.x, np.loadtxt(reference_dir / f"{name}_x.txt"),
+                               rtol=1e-9, atol=1e-11)
+    np.testing.assert_allclose(m.C, np.loadtxt(reference_dir / f"{name}_C.txt", ndmin=2),
+                               rtol=1e-8, atol=1e-12)
+
+
+@pytest.mark.data
+@pytest.mark.reference
+@pytest.mark.parametrize("name", list(RUNS))
 def test_final_map(compat_runs, reference_dir, name):
     xr = np.loadtxt(reference_dir / f"{name}_x.txt")
     Cr = np.loadtxt(reference_dir / f"{name}_C.txt", ndmin=2)

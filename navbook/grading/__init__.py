@@ -112,11 +112,11 @@ def run(args: argparse.Namespace) -> int:
         return 0
     path = Path(args.path)
     if not path.exists():
-        print(f"navbook grade: {path} does not exist", file=sys.stderr)
+        print(f"navbook: error: grade: {path} does not exist", file=sys.stderr)
         return 2
     if args.batch:
         if not path.is_dir():
-            print(f"navbook grade --batch: {path} is not a folder", file=sys.stderr)
+            print(f"navbook: error: grade --batch: {path} is not a folder", file=sys.stderr)
             return 2
         grade_batch(path, seed=args.seed, exercises=args.exercise, stream=sys.stdout)
         return 0
@@ -124,7 +124,7 @@ def run(args: argparse.Namespace) -> int:
         report = grade(path, exercises=args.exercise, seed=args.seed, output=args.output,
                        stream=sys.stdout, verbose=not args.quiet)
     except (ValueError, KeyError) as exc:
-        print(f"navbook grade: {exc}", file=sys.stderr)
+        print(f"navbook: error: grade: {exc}", file=sys.stderr)
         return 2
     print(f"results written to {args.output}")
     return 0 if report.tests else 1
