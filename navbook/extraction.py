@@ -169,20 +169,23 @@ def _fit_batch(G: NDArray, sig2: NDArray | float, u: NDArray | None = None):
         Sets whose direction is undefined (their x and C are meaningless).
     """
     x, y = G[0], G[1]
+    # Sums over the points (the last axis) as products with ones: numpy's reductions
+    # along a short last axis cost several times more.
+    one = np.ones(x.shape[-1])
     if u is None:
         W = x.shape[-1]
-        xm = x.sum(axis=-1) / W
-        ym = y.sum(axis=-1) / W
+        xm = (x @ one) / W
+        ym = (y @ one) / W
     else:
-        W = u.sum(axis=-1)
-        xm = (u * x).sum(axis=-1) / W
-        ym = (u * y).sum(axis=-1) / W
+        W = u @ one
+        xm = ((u * x) @ one) / W
+        ym = ((u * y) @ one) / W
     dx = x - xm[..., None]
     dy = y - ym[..., None]
     udx, udy = (dx, dy) if u is None else (u * dx, u * dy)
-    sxx = (udx * dx).sum(axis=-1)
-    sxy = (udx * dy).sum(axis=-1)
-    syy = (udy * dy).sum(axis=-1)
+    sxx = (udx * dx) @ one
+    sxy = (udx * dy) @ one
+    syy = (udy * dy) @ one
     with np.errstate(divide="ignore", invalid="ignore"):
         alpha, r, ca, sa, K1, a_s, a_c, a_p, a_q, ok = _line_from_moments(
             xm, ym, sxx, sxy, syy, W, np)
@@ -195,13 +198,13 @@ def _fit_batch(G: NDArray, sig2: NDArray | float, u: NDArray | None = None):
             da = u * da
             dr = K1[e] * da + proj * (u / np.asarray(W)[e])
     if np.ndim(sig2) == 0:
-        saa = (da * da).sum(axis=-1) * sig2
-        srr = (dr * dr).sum(axis=-1) * sig2
-        sar = (da * dr).sum(axis=-1) * sig2
+        saa = ((da * da) @ one) * sig2
+        srr = ((dr * dr) @ one) * sig2
+        sar = ((da * dr) @ one) * sig2
     else:
-        saa = (da * da * sig2).sum(axis=-1)
-        srr = (dr * dr * sig2).sum(axis=-1)
-        sar = (da * dr * sig2).sum(axis=-1)
+        saa = (da * da * sig2) @ one
+        srr = (dr * dr * sig2) @ one
+        sar = (da * dr * sig2) @ one
     xo = np.stack([alpha, r], axis=-1)
     C = np.stack([saa, sar, sar, srr], axis=-1).reshape(xo.shape[:-1] + (2, 2))
     return xo, C, ~ok
@@ -377,14 +380,15 @@ def _compactness_batch(x: NDArray, C: NDArray) -> NDArray:
     c00, c01, c10, c11 = C[..., 0, 0], C[..., 0, 1], C[..., 1, 0], C[..., 1, 1]
     det = c00 * c11 - c01 * c10
     i00, i01, i10, i11 = c11 / det, -c01 / det, -c10 / det, c00 / det  # C_k⁻¹
-    p00, p01, p10, p11 = (v.sum(axis=-1) for v in (i00, i01, i10, i11))  # Σ C_k⁻¹
-    b0 = (i00 * a + i01 * r).sum(axis=-1)  # Σ C_k⁻¹ x_k
-    b1 = (i10 * a + i11 * r).sum(axis=-1)
+    one = np.ones(a.shape[-1])  # sums over the lines (see _fit_batch)
+    p00, p01, p10, p11 = (v @ one for v in (i00, i01, i10, i11))  # Σ C_k⁻¹
+    b0 = (i00 * a + i01 * r) @ one  # Σ C_k⁻¹ x_k
+    b1 = (i10 * a + i11 * r) @ one
     pdet = p00 * p11 - p01 * p10
     aw = (p11 * b0 - p01 * b1) / pdet  # the information-filter mean (Σ C_k⁻¹)⁻¹ Σ C_k⁻¹ x_k
     rw = (p00 * b1 - p10 * b0) / pdet
     na = diffangleunwrap(a, aw[..., None])
-    return _ar_distance(na, r - rw[..., None], c00, c01, c10, c11).sum(axis=-1)
+    return _ar_distance(na, r - rw[..., None], c00, c01, c10, c11) @ one
 
 
 def compactness(x: ArrayLike, C: ArrayLike) -> float | NDArray[np.float64]:
@@ -900,10 +904,27 @@ def _seg_indices(b: int, e: int, n: int) -> NDArray[np.int64]:
     return np.concatenate([np.arange(b, n), np.arange(0, e + 1)])
 
 
-def _runs(mask: NDArray[np.bool_], cyclic: bool) -> list[tuple[int, int]]:
-    """Connected runs of True in mask as (begin, end), joined across the end if cyclic."""
-    reg = find_regions(mask, True, "==", cyclic)
-    return [(int(b), int(e)) for _, b, e in reg]
+def _union_runs(bounds: Sequence[tuple[int, int]], n: int, cyclic: bool
+                ) -> list[tuple[int, int]]:
+    """Connected runs of the union of index ranges ``(b, e)`` (``e < b`` wraps), in order.
+
+    The runs :func:`find_regions` finds in the union's ``n``-point mask (with ``cyclic``
+    the run through the end of the scan is joined to the one from its start and put
+    first), computed from the few ranges rather than from the mask.
+    """
+    pieces = []
+    for b, e in bounds:
+        pieces.extend([(b, e)] if b <= e else [(b, n - 1), (0, e)])
+    pieces.sort()
+    runs = [list(pieces[0])]
+    for b, e in pieces[1:]:
+        if b <= runs[-1][1] + 1:  # overlapping or adjacent: one run
+            runs[-1][1] = max(runs[-1][1], e)
+        else:
+            runs.append([b, e])
+    if cyclic and len(runs) > 1 and runs[0][0] == 0 and runs[-1][1] == n - 1:
+        runs = [[runs[-1][0], runs[0][1]]] + runs[1:-1]
+    return [(b, e) for b, e in runs]
 
 
 def _field(name: str) -> str:
@@ -915,7 +936,7 @@ def _check_pos_float(v: Any, name: str, *, allow_zero: bool = False) -> float:
         f = float(v)
     except (TypeError, ValueError):
         raise ExtractionInputError(f"must be a number, got {v!r}", field=_field(name)) from None
-    if not np.isfinite(f) or f < 0 or (f == 0 and not allow_zero):
+    if not math.isfinite(f) or f < 0 or (f == 0 and not allow_zero):
         raise ExtractionInputError(f"must be a finite number {'>=' if allow_zero else '>'} 0, "
                                    f"got {v!r}", field=_field(name))
     return f
@@ -926,7 +947,7 @@ def _check_int(v: Any, name: str, *, lo: int) -> int:
         f = float(v)
     except (TypeError, ValueError):
         raise ExtractionInputError(f"must be an integer, got {v!r}", field=_field(name)) from None
-    if not np.isfinite(f) or f != int(f) or f < lo:
+    if not math.isfinite(f) or f != int(f) or f < lo:
         raise ExtractionInputError(f"must be an integer >= {lo}, got {v!r}", field=_field(name))
     return int(f)
 
@@ -1020,10 +1041,9 @@ def extract_lines_xy(x: ArrayLike, y: ArrayLike, *, stdrho: float, windowsize: i
     phi = np.arctan2(P[:, 1], P[:, 0])
     rho = np.hypot(P[:, 0], P[:, 1])
     comp = np.zeros(n)
-    empty = LineExtraction(P, phi, rho, np.zeros(0, np.int64), np.zeros((0, 2)),
-                           np.zeros((0, 2, 2)), comp, np.zeros((0, 3), np.int64))
     if (cyc and n < max(w, 3)) or (not cyc and n < w + 1):
-        return empty
+        return LineExtraction(P, phi, rho, np.zeros(0, np.int64), np.zeros((0, 2)),
+                              np.zeros((0, 2, 2)), comp, np.zeros((0, 3), np.int64))
 
     # 1. sliding window fits, all windows at once
     centres = np.arange(n) if cyc else np.arange(h, n - h)
@@ -1084,12 +1104,8 @@ def extract_lines_xy(x: ArrayLike, y: ArrayLike, *, stdrho: float, windowsize: i
     # D and marks are kept symmetric (a cluster's distances are one row). Its first
     # minimum in row-major order is then the upper-triangle pair (i < j) with the lowest
     # i, then j, as in the original; -1 marks a pair that is gone.
-    D = np.full((nseg, nseg), -1.0)
-    iu = np.triu_indices(nseg, 1)
-    if iu[0].size:
-        d0 = mahalanobis_ar(lx[iu[0]], lC[iu[0]], lx[iu[1]], lC[iu[1]])
-        D[iu] = d0
-        D[iu[1], iu[0]] = d0
+    D = mahalanobis_ar(lx[:, None], lC[:, None], lx[None, :], lC[None, :])  # (nseg, nseg)
+    np.fill_diagonal(D, -1.0)
     marks = np.zeros((nseg, nseg), dtype=np.int8)
     mode = 2
     while True:
@@ -1138,7 +1154,7 @@ def extract_lines_xy(x: ArrayLike, y: ArrayLike, *, stdrho: float, windowsize: i
         xl, Cl = lx[cid], lC[cid]
         a, r = xl.tolist()
         na, nb = math.cos(a), math.sin(a)
-        runs = _runs(members[cid], cyc)
+        runs = _union_runs([bounds[k] for k in mine], n, cyc)
         seg_ids = []
         ends = []
         best = 0.0
@@ -1160,7 +1176,8 @@ def extract_lines_xy(x: ArrayLike, y: ArrayLike, *, stdrho: float, windowsize: i
             ends.append(pe_arr)
         accepted = best >= ml
         Cc = Cl + comp_add
-        lines.append(LineRecord(cid + 1, len(mine), int(members[cid].sum()), xl, Cc,
+        npoints = sum((e - b) % n + 1 for b, e in runs)
+        lines.append(LineRecord(cid + 1, len(mine), npoints, xl, Cc,
                                 tuple(seg_ids), best, bool(accepted)))
         if accepted:
             out_x.append(xl)
