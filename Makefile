@@ -43,9 +43,10 @@ $(NPM_STAMP): package.json package-lock.json
 	npm ci --no-audit --no-fund
 	touch $(NPM_STAMP)
 
-# Every chapter runs in a kernel and its outputs must match the committed ones.
+# Every chapter runs in a kernel and its outputs must match the committed ones. Static
+# widgets, as in the book: non-interactive runs create no ipywidgets (see run_chapters.py).
 notebooks: $(STAMP)
-	$(VENV_PATH) $(BIN)/python -m pytest -p no:cacheprovider --nbval --nbval-current-env \
+	$(VENV_PATH) NAVBOOK_STATIC=1 $(BIN)/python -m pytest -p no:cacheprovider --nbval --nbval-current-env \
 	  --nbval-sanitize-with chapters/nbval_sanitize.cfg --nbval-cell-timeout=600 $(CHAPTERS)
 
 # A clean build that executes every notebook; any warning fails it.

@@ -10,6 +10,9 @@ parts:
       - file: chapters/02_odometry
       - file: chapters/03_beacons
       - file: chapters/04_lines
+      - file: chapters/05_data_association
+      - file: chapters/06_ekf_slam
+      - file: chapters/07_five_datasets
   - caption: Exercises
     chapters:
       - file: chapters/exercises

@@ -5,10 +5,12 @@ Usage (from the repository root)::
     NAVBOOK_DATA=/path/to/cas .venv/bin/python chapters/_tools/run_chapters.py [chapters/02_*.ipynb ...]
 
 Every notebook runs top to bottom in a fresh kernel with ``chapters/`` as working
-directory and live (not static) widgets, exactly as ``pytest --nbval`` will run it. Text
-outputs are kept; figure bitmaps (``image/png``), which nbval does not compare and which
-would bloat every diff, are dropped (the rendered book has the figures), and so is the
-saved widget state. Run it after a library change that changes what a chapter prints,
+directory and ``NAVBOOK_STATIC=1``, exactly as ``make notebooks`` (nbval) and the book
+build run it: non-interactive runs never create ipywidgets, because a kernel client can
+block on widget messages (nbclient issue #312); the live sliders are tested in
+``tests/test_widgets.py``. Text outputs are kept; figure bitmaps (``image/png``) and the
+static animations' HTML, which nbval does not compare and which would bloat every diff,
+are dropped (the rendered book has them). Run it after a library change that changes what a chapter prints,
 then review the diff: it is the change readers will see.
 """
 
@@ -32,19 +34,22 @@ def strip(nb: nbformat.NotebookNode) -> None:
         if cell.cell_type != "code":
             continue
         cell.metadata.pop("execution", None)
+        outputs = []
         for out in cell.get("outputs", []):
             data = out.get("data")
+            if data and "_anim_img" in "".join(data.get("text/html", "")):
+                continue                      # a precomputed animation: megabytes of PNG
             if data:
                 for key in DROP:
                     data.pop(key, None)
                 out.get("metadata", {}).clear()
+            outputs.append(out)
+        cell["outputs"] = outputs
 
 
 def run(path: Path) -> float:
     nb = nbformat.read(path, as_version=4)
-    env = dict(os.environ)
-    env.pop("NAVBOOK_STATIC", None)
-    os.environ.pop("NAVBOOK_STATIC", None)
+    os.environ["NAVBOOK_STATIC"] = "1"     # inherited by the kernel
     t0 = time.perf_counter()
     NotebookClient(nb, timeout=600, kernel_name="python3",
                    resources={"metadata": {"path": str(path.parent)}}).execute()
