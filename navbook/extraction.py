@@ -1099,20 +1099,21 @@ def extract_lines_xy(x: ArrayLike, y: ArrayLike, *, stdrho: float, windowsize: i
     labels = np.arange(nseg)
     members = np.zeros((nseg, n), dtype=bool)  # points of every cluster id
     members[np.nonzero(valid)[0], pidx[valid]] = True
-    lx, lC = seg_x, seg_C  # current line of every cluster id, also as float tuples:
-    flat_lines = np.concatenate([lx, lC.reshape(nseg, 4)], axis=1).tolist()
+    lx, lC = seg_x, seg_C  # current line of every cluster id, and as a list of
+    # (α, r, C00, C01, C10, C11) for the float distances. α stays a numpy float:
+    # geometry.diffangleunwrap dispatches on np.ndim, which is several times faster for
+    # a numpy scalar than for a Python float.
+    flat_lines = [[a, *rest] for a, rest in zip(lx[:, 0], np.concatenate(
+        [lx[:, 1:], lC.reshape(nseg, 4)], axis=1).tolist(), strict=True)]
     # D and marks are kept symmetric (a cluster's distances are one row). Its first
     # minimum in row-major order is then the upper-triangle pair (i < j) with the lowest
-    # i, then j, as in the original; -1 marks a pair that is gone.
+    # i, then j, as in the original. inf marks a pair that is gone (and the diagonal).
     D = mahalanobis_ar(lx[:, None], lC[:, None], lx[None, :], lC[None, :])  # (nseg, nseg)
-    np.fill_diagonal(D, -1.0)
+    np.fill_diagonal(D, np.inf)
     marks = np.zeros((nseg, nseg), dtype=np.int8)
     mode = 2
     while True:
-        cand = D >= 0
-        if mode:
-            cand &= marks != mode
-        Dm = np.where(cand, D, np.inf)
+        Dm = np.where(marks == mode, np.inf, D) if mode else D
         i, j = divmod(int(Dm.argmin()), nseg)
         if not Dm[i, j] < thresh:  # also when no candidate is left (all inf)
             if mode == 0:
@@ -1124,17 +1125,18 @@ def extract_lines_xy(x: ArrayLike, y: ArrayLike, *, stdrho: float, windowsize: i
             members[i] |= members[j]
             fx, fC = _fit_one(rows[:, members[i]], sig2)
             lx[i], lC[i], lx[j], lC[j] = fx, fC, fx, fC
-            flat_lines[i] = flat_lines[j] = [*fx.tolist(), *fC.ravel().tolist()]
+            flat_lines[i] = flat_lines[j] = [fx[0], *fx[1:].tolist(), *fC.ravel().tolist()]
             # only pairs with a positive distance are recomputed (as in the original)
-            others = np.flatnonzero(D[i] > 0).tolist()
+            row = D[i]
+            sel = (row > 0) & (row < np.inf)
             li = flat_lines[i]
-            d = [_mahalanobis_ar_floats(li, flat_lines[k]) for k in others]
-            D[i, others] = d
-            D[others, i] = d
-            marks[i, others] = 0
-            marks[others, i] = 0
-            D[j, :] = -1.0
-            D[:, j] = -1.0
+            d = [_mahalanobis_ar_floats(li, flat_lines[k]) for k in np.flatnonzero(sel).tolist()]
+            D[i, sel] = d
+            D[sel, i] = d
+            marks[i, sel] = 0
+            marks[sel, i] = 0
+            D[j, :] = np.inf
+            D[:, j] = np.inf
             marks[j, :] = 0
             marks[:, j] = 0
         else:
