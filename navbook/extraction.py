@@ -368,19 +368,23 @@ def _mahalanobis_ar_floats(l1: tuple[float, ...], l2: tuple[float, ...]) -> floa
     return _ar_distance(diffangleunwrap(l1[0], l2[0]), l1[1] - l2[1], s00, s01, s10, s11)
 
 
-def _compactness_batch(x: NDArray, C: NDArray) -> NDArray:
-    """``calccompactness`` over stacks: x (..., n, 2), C (..., n, 2, 2) -> (...).
-
-    The 2×2 inverses and products are written out elementwise (see :func:`_ar_distance`).
-    """
-    a = x[..., 0]
-    a = a - a.min(axis=-1, keepdims=True)
-    a = np.where(a > np.pi, a - TWO_PI, a)
-    r = x[..., 1]
+def _inverse_parts(C: NDArray) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+    """Entries ``(i00, i01, i10, i11)`` of the inverses of 2×2 matrices ``C`` (..., 2, 2)."""
     c00, c01, c10, c11 = C[..., 0, 0], C[..., 0, 1], C[..., 1, 0], C[..., 1, 1]
     det = c00 * c11 - c01 * c10
-    i00, i01, i10, i11 = c11 / det, -c01 / det, -c10 / det, c00 / det  # C_k⁻¹
-    one = np.ones(a.shape[-1])  # sums over the lines (see _fit_batch)
+    return c11 / det, -c01 / det, -c10 / det, c00 / det
+
+
+def _compactness_parts(a, r, i00, i01, i10, i11):
+    """``calccompactness`` of lines given as arrays (..., n): α, r and ``C⁻¹``'s entries.
+
+    The 2×2 algebra is written out elementwise (numpy's per-call overhead on 2×2
+    matrices costs far more than the arithmetic); sums over the n lines are products
+    with ones (see :func:`_fit_batch`).
+    """
+    a = a - a.min(axis=-1, keepdims=True)
+    a = np.where(a > np.pi, a - TWO_PI, a)
+    one = np.ones(a.shape[-1])
     p00, p01, p10, p11 = (v @ one for v in (i00, i01, i10, i11))  # Σ C_k⁻¹
     b0 = (i00 * a + i01 * r) @ one  # Σ C_k⁻¹ x_k
     b1 = (i10 * a + i11 * r) @ one
@@ -388,7 +392,13 @@ def _compactness_batch(x: NDArray, C: NDArray) -> NDArray:
     aw = (p11 * b0 - p01 * b1) / pdet  # the information-filter mean (Σ C_k⁻¹)⁻¹ Σ C_k⁻¹ x_k
     rw = (p00 * b1 - p10 * b0) / pdet
     na = diffangleunwrap(a, aw[..., None])
-    return _ar_distance(na, r - rw[..., None], c00, c01, c10, c11) @ one
+    nr = r - rw[..., None]
+    return (na * (i00 * na + i01 * nr) + nr * (i10 * na + i11 * nr)) @ one
+
+
+def _compactness_batch(x: NDArray, C: NDArray) -> NDArray:
+    """``calccompactness`` over stacks: x (..., n, 2), C (..., n, 2, 2) -> (...)."""
+    return _compactness_parts(x[..., 0], x[..., 1], *_inverse_parts(C))
 
 
 def compactness(x: ArrayLike, C: ArrayLike) -> float | NDArray[np.float64]:
@@ -1060,13 +1070,14 @@ def extract_lines_xy(x: ArrayLike, y: ArrayLike, *, stdrho: float, windowsize: i
         ci = np.arange(h + 1, n - h - 1)
         trip = (ci - h)[:, None] + np.arange(-1, 2)[None, :]  # positions in centres
     bad = wdeg[trip].any(axis=1)
-    tx = wx[trip]
-    tC = wC[trip]
-    if bad.any():
-        tC[bad] = np.eye(2)  # placeholder, result overwritten below
-        tx[bad] = 0.0
+    cx, cC = wx, wC
+    if bad.any():  # placeholders for degenerate windows; their triplets get inf below
+        cx, cC = wx.copy(), wC.copy()
+        cx[wdeg], cC[wdeg] = 0.0, np.eye(2)
+    # α, r and the inverse covariance of every window once, then gathered by triplet
+    parts = np.stack([cx[:, 0], cx[:, 1], *_inverse_parts(cC)])[:, trip]  # (6, m, 3)
     with np.errstate(all="ignore"):
-        cval = _compactness_batch(tx, tC)
+        cval = _compactness_parts(*parts)
     cval[bad] = np.inf
     comp[ci] = cval
 
