@@ -51,6 +51,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
 from numpy.typing import ArrayLike, NDArray
 
 from navbook.geometry import compound, diffangleunwrap
@@ -1057,10 +1058,11 @@ def extract_lines_xy(x: ArrayLike, y: ArrayLike, *, stdrho: float, windowsize: i
 
     # 1. sliding window fits, all windows at once
     centres = np.arange(n) if cyc else np.arange(h, n - h)
-    idx = (centres[:, None] + np.arange(-h, h + 1)[None, :]) % n
     rows = _point_rows(phi, rho)  # (6, n), gathered by every fit below
     sig2 = sig * sig
-    wx, wC, wdeg = _fit_batch(rows[:, idx], sig2)
+    # window c holds the points c-h .. c+h (mod n): a strided view, no copy
+    ext = np.concatenate([rows[:, n - h:], rows, rows[:, :h]], axis=1) if cyc else rows
+    wx, wC, wdeg = _fit_batch(sliding_window_view(ext, w, axis=1), sig2)
 
     # 2. compactness of three consecutive window lines
     if cyc:
