@@ -637,6 +637,23 @@ def _to_robot(x: ArrayLike, y: ArrayLike, xs: ArrayLike, what: str = "points"
     return P[:, :2]
 
 
+@functools.lru_cache(maxsize=32)
+def _check_Cb(values: tuple[float, ...]) -> None:
+    """Raise unless the 2×2 ``Cb`` (row-major ``values``) is symmetric positive definite.
+
+    Cached: a run checks the same setup value at every step (failures are not cached).
+    """
+    Cba = np.array(values).reshape(2, 2)
+    if not np.isfinite(Cba).all() or not np.allclose(Cba, Cba.T):
+        raise ExtractionInputError(f"must be a symmetric 2x2 matrix, got {Cba.tolist()}",
+                                   field="params.Cb")
+    try:
+        np.linalg.cholesky(Cba)
+    except np.linalg.LinAlgError:
+        raise ExtractionInputError(f"must be positive definite, got {Cba.tolist()}",
+                                   field="params.Cb") from None
+
+
 def extract_beacons_xy(x: ArrayLike, y: ArrayLike, *, beaconthreshdist: float,
                        minnpoints: int, Cb: ArrayLike, xs: ArrayLike = (0.0, 0.0, 0.0)
                        ) -> BeaconExtraction:
@@ -676,14 +693,10 @@ def extract_beacons_xy(x: ArrayLike, y: ArrayLike, *, beaconthreshdist: float,
     thr = _check_pos_float(beaconthreshdist, "beaconthreshdist", allow_zero=True)
     nmin = _check_int(minnpoints, "minnpoints", lo=1)
     Cba = np.asarray(Cb, dtype=float)
-    if Cba.shape != (2, 2) or not np.isfinite(Cba).all() or not np.allclose(Cba, Cba.T):
+    if Cba.shape != (2, 2):
         raise ExtractionInputError(f"must be a symmetric 2x2 matrix, got {Cb!r}",
                                    field="params.Cb")
-    try:
-        np.linalg.cholesky(Cba)
-    except np.linalg.LinAlgError:
-        raise ExtractionInputError(f"must be positive definite, got {Cba.tolist()}",
-                                   field="params.Cb") from None
+    _check_Cb(tuple(Cba.ravel().tolist()))
     P = _to_robot(x, y, xs, "beacon points")
     n = P.shape[0]
     if n == 0:
