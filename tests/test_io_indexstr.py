@@ -101,6 +101,23 @@ def test_scalar_vs_range_fields():
         ("1,2,1.5", "not a positive integer"),
         ("1,2,3/0", "division by zero"),
         ("1,2,2,2", "maps the time twice"),
+        # review A1: non-finite numbers were an OverflowError/ValueError from math.floor
+        ("1,2,3,1e400", "not finite"),
+        ("1,2,3,-1e400", "not finite"),
+        ("1,2,floor(1e400)", "not finite"),
+        ("1,2,round(1e400)", "not finite"),
+        ("1,2,1e400-1e400", "not finite"),
+        ("1,2,4:1e400", "not finite"),
+        ("1,2,end-1e400:end", "not finite"),
+        ("1,2,1e300*1e300", "overflows"),
+        ("1,2,1e300*1e300-1e300*1e300", "overflows"),
+        ("1,2,-1e300:1e-300:1e300", "too long"),
+        ("1,2,1:1e-300:2", "too long"),
+        # review A2: deep nesting was a RecursionError
+        ("1,2," + "(" * 3000 + "3" + ")" * 3000, "nested too deeply"),
+        ("1,2," + "-" * 3000 + "3", "nested too deeply"),
+        ("1,2," + "floor(" * 3000 + "3" + ")" * 3000, "nested too deeply"),
+        ("1,2," + "(" * 101 + "3" + ")" * 101, "nested too deeply"),
     ],
 )
 def test_bad_index_strings(text, needle):
@@ -109,6 +126,32 @@ def test_bad_index_strings(text, needle):
     msg = str(e.value)
     assert needle in msg
     assert msg.startswith("setup file s.m, line 7, field params.sensor1.indexstr:")
+    assert len(msg) < 400  # a 6000-character element is shown shortened
+
+
+def test_nesting_up_to_the_limit_and_long_flat_chains_work():
+    from navbook.io.indexstr import MAX_DEPTH
+
+    _, pos = positions("1,2," + "(" * MAX_DEPTH + "3" + ")" * MAX_DEPTH, ntok=4)
+    assert pos == [3]
+    _, pos = positions("1,2," + "-" * MAX_DEPTH + "3", ntok=4)  # an even number of signs
+    assert pos == [3]
+    _, pos = positions("1,2," + "floor(" * MAX_DEPTH + "end" + ")" * MAX_DEPTH, ntok=5)
+    assert pos == [5]
+    # a chain a + b + ... is flat: its length is no nesting (3000 terms, then - 2997)
+    _, pos = positions("1,2," + "+".join(["1"] * 3000) + "-2997", ntok=4)
+    assert pos == [3]
+    _, pos = positions("1,2,end" + "*1" * 3000 + "/1" * 3000, ntok=6)
+    assert pos == [6]
+
+
+def test_overflow_that_depends_on_the_line_is_caught_when_planned():
+    ix = IndexString("1,2,end*1e300*1e300", True)  # fine until a line gives end a value
+    with pytest.raises(_IndexFit, match="overflows"):
+        ix.plan(4)
+    ix = IndexString("1,2,3:1e-300:end", True)
+    with pytest.raises(_IndexFit, match="too long"):
+        ix.plan(4)
 
 
 def test_index_beyond_the_line_is_caught_per_line():

@@ -17,6 +17,12 @@ Grammar of one element (no Python ``eval``; a hand-written recursive-descent par
 ``round`` rounds halves away from zero and ``fix`` towards zero, as in MATLAB. An element
 with a colon yields a vector field (possibly empty), any other element a scalar field.
 
+Limits, so that no input can crash the evaluator: every number, intermediate result and
+range bound must be finite (``1e400``, ``floor(1e400)``, ``end-1e400:end`` and
+``end*1e300*1e300`` are errors naming the element, never an ``OverflowError``); at most
+``MAX_DEPTH`` (100) nested parentheses, function calls and unary signs per element; a range
+has at most 10 million elements.
+
 Which element is what: on a *labelled* line (the sensor's ``label`` is not empty) an
 element whose text is exactly ``1`` yields the reading's ``label`` and exactly ``2`` its
 ``time``; on an *unlabelled* line exactly ``1`` yields ``time``. Every other element yields
@@ -35,7 +41,7 @@ from numpy.typing import NDArray
 
 from navbook.io.errors import IndexStringError
 
-__all__ = ["IndexString", "IndexPlan", "parse_index_string"]
+__all__ = ["IndexString", "IndexPlan", "parse_index_string", "MAX_DEPTH"]
 
 _TOKEN = re.compile(
     r"\s*(?:(\d+\.?\d*(?:[eE][+-]?\d+)?|\.\d+(?:[eE][+-]?\d+)?)|([A-Za-z_]\w*)|(.))"
@@ -47,6 +53,8 @@ _FUNCS = {
     "round": lambda v: math.copysign(math.floor(abs(v) + 0.5), v),
 }
 _MAX_RANGE = 10_000_000
+#: Most nested parentheses, function calls and unary signs in one index-string element.
+MAX_DEPTH = 100
 
 
 class _Syntax(Exception):
@@ -67,7 +75,10 @@ def _tokenize(text: str) -> list[tuple[str, object]]:
         pos = m.end()
         num, ident, ch = m.groups()
         if num is not None:
-            out.append(("num", float(num)))
+            v = float(num)
+            if not math.isfinite(v):
+                raise _Syntax(f"the number {num} is not finite (too large for a float)")
+            out.append(("num", v))
         elif ident is not None:
             if ident == "end":
                 out.append(("end", None))
@@ -86,6 +97,15 @@ class _Parser:
     def __init__(self, tokens: list[tuple[str, object]]) -> None:
         self.toks = tokens
         self.i = 0
+        self.depth = 0
+
+    def enter(self) -> None:
+        self.depth += 1
+        if self.depth > MAX_DEPTH:
+            raise _Syntax(
+                f"expression nested too deeply (more than {MAX_DEPTH} levels of "
+                "parentheses, function calls or signs)"
+            )
 
     def peek(self) -> str | None:
         return self.toks[self.i][0] if self.i < len(self.toks) else None
@@ -111,26 +131,29 @@ class _Parser:
         return tuple(parts)
 
     def expr(self) -> tuple:
-        node = self.term()
+        # a chain a + b - c is one flat node, so that its length adds no nesting depth
+        first = self.term()
+        rest = []
         while self.peek() in ("+", "-"):
             op = self.take()[0]
-            node = (op, node, self.term())
-        return node
+            rest.append((op, self.term()))
+        return ("chain", first, tuple(rest)) if rest else first
 
     def term(self) -> tuple:
-        node = self.unary()
+        first = self.unary()
+        rest = []
         while self.peek() in ("*", "/"):
             op = self.take()[0]
-            node = (op, node, self.unary())
-        return node
+            rest.append((op, self.unary()))
+        return ("chain", first, tuple(rest)) if rest else first
 
     def unary(self) -> tuple:
-        if self.peek() == "-":
-            self.take()
-            return ("neg", self.unary())
-        if self.peek() == "+":
-            self.take()
-            return self.unary()
+        if self.peek() in ("-", "+"):
+            op = self.take()[0]
+            self.enter()
+            inner = self.unary()
+            self.depth -= 1
+            return ("neg", inner) if op == "-" else inner
         return self.primary()
 
     def primary(self) -> tuple:
@@ -141,17 +164,22 @@ class _Parser:
             return ("end",)
         if kind == "fn":
             self.take("(")
+            self.enter()
             inner = self.expr()
             self.take(")")
+            self.depth -= 1
             return ("fn", value, inner)
         if kind == "(":
+            self.enter()
             inner = self.expr()
             self.take(")")
+            self.depth -= 1
             return inner
         raise _Syntax(f"unexpected {kind!r}")
 
 
 def _eval(node: tuple, end: int) -> float:
+    """Value of an expression tree; raises ``_Syntax`` for a non-finite result."""
     kind = node[0]
     if kind == "num":
         return node[1]
@@ -160,30 +188,48 @@ def _eval(node: tuple, end: int) -> float:
     if kind == "neg":
         return -_eval(node[1], end)
     if kind == "fn":
-        return float(_FUNCS[node[1]](_eval(node[2], end)))
-    a, b = _eval(node[1], end), _eval(node[2], end)
-    if kind == "+":
-        return a + b
-    if kind == "-":
-        return a - b
-    if kind == "*":
-        return a * b
-    if b == 0:
-        raise ZeroDivisionError("division by zero")
-    return a / b
+        return float(_FUNCS[node[1]](_eval(node[2], end)))  # the argument is finite
+    v = _eval(node[1], end)
+    for op, sub in node[2]:
+        b = _eval(sub, end)
+        if op == "+":
+            v = v + b
+        elif op == "-":
+            v = v - b
+        elif op == "*":
+            v = v * b
+        elif b == 0:
+            raise ZeroDivisionError("division by zero")
+        else:
+            v = v / b
+        if not math.isfinite(v):
+            raise _Syntax(f"the value overflows ({v}, not a finite number)")
+    return v
 
 
 def _uses_end(node: tuple) -> bool:
-    if node[0] == "end":
+    kind = node[0]
+    if kind == "end":
         return True
-    return any(isinstance(c, tuple) and _uses_end(c) for c in node[1:])
+    if kind == "num":
+        return False
+    if kind == "neg":
+        return _uses_end(node[1])
+    if kind == "fn":
+        return _uses_end(node[2])
+    return _uses_end(node[1]) or any(_uses_end(sub) for _, sub in node[2])
 
 
 def _colon(a: float, s: float, b: float) -> NDArray[np.float64]:
     """MATLAB's ``a:s:b`` as a float array (empty when the range is empty)."""
+    if not (math.isfinite(a) and math.isfinite(s) and math.isfinite(b)):  # pragma: no cover
+        raise _Syntax("a range bound or step is not a finite number")  # _eval rejects these
     if s == 0 or (s > 0 and a > b) or (s < 0 and a < b):
         return np.empty(0)
-    n = math.floor((b - a) / s * (1 + 1e-15) + 1e-10) + 1
+    q = (b - a) / s * (1 + 1e-15) + 1e-10
+    if not q <= _MAX_RANGE:  # also an overflow to inf, e.g. -1e300:1e-300:1e300
+        raise _Syntax(f"range of {_fmt(q)} elements is too long")
+    n = math.floor(q) + 1
     if n > _MAX_RANGE:
         raise _Syntax(f"range of {n} elements is too long")
     return a + s * np.arange(n, dtype=float)
@@ -264,11 +310,14 @@ class IndexString:
         for raw in text.split(","):
             t = raw.strip()
             if not t:
-                self._fail(f"empty element in index string {text!r}")
+                self._fail(f"empty element in index string {_short(text)}")
             try:
                 parts = _Parser(_tokenize(t)).element()
             except _Syntax as e:
-                self._fail(f"index string {text!r}, element {t!r}: {e}")
+                self._fail(f"index string {_short(text)}, element {_short(t)}: {e}")
+            except RecursionError:  # pragma: no cover - MAX_DEPTH keeps well below the limit
+                self._fail(f"index string {_short(text)}, element {_short(t)}: expression "
+                           "nested too deeply")
             if self.labelled and t == "1":
                 kind = "label"
             elif (self.labelled and t == "2") or (not self.labelled and t == "1"):
@@ -280,12 +329,12 @@ class IndexString:
             need = "2" if self.labelled else "1"
             what = "labelled" if self.labelled else "unlabelled"
             self._fail(
-                f"index string {text!r} has no timestamp element: on {what} lines the "
+                f"index string {_short(text)} has no timestamp element: on {what} lines the "
                 f"element {need!r} maps the timestamp"
             )
         for e in elements:
             if sum(1 for x in elements if x.kind == e.kind and e.kind != "data") > 1:
-                self._fail(f"index string {text!r} maps the {e.kind} twice")
+                self._fail(f"index string {_short(text)} maps the {e.kind} twice")
         self.elements = tuple(elements)
         # constant indices can be checked now, whatever the line length
         for e in self.elements:
@@ -293,7 +342,7 @@ class IndexString:
                 try:
                     self._positions(e, 10**9)
                 except (_Syntax, ZeroDivisionError, _IndexFit) as err:
-                    self._fail(f"index string {text!r}, element {e.text!r}: {err}")
+                    self._fail(f"index string {_short(text)}, element {_short(e.text)}: {err}")
 
     def _fail(self, message: str):
         raise IndexStringError(message, **self._where)
@@ -363,8 +412,15 @@ def _check_index(v: float, ntok: int) -> None:
         raise _IndexFit(f"index {_fmt(v)} is beyond the end of the line ({ntok} tokens)")
 
 
+def _short(text: str, limit: int = 80) -> str:
+    """``repr`` of a text, shortened in the middle when longer than ``limit``."""
+    if len(text) <= limit:
+        return repr(text)
+    return repr(text[: limit // 2] + " ... " + text[-limit // 4 :]) + f" ({len(text)} characters)"
+
+
 def _fmt(v: float) -> str:
-    return str(int(v)) if v == math.floor(v) and abs(v) < 1e15 else repr(v)
+    return str(int(v)) if math.isfinite(v) and v == math.floor(v) and abs(v) < 1e15 else repr(v)
 
 
 def _plan(ix: IndexString, ntok: int, sdownsample: int) -> IndexPlan:
@@ -383,22 +439,24 @@ def _plan(ix: IndexString, ntok: int, sdownsample: int) -> IndexPlan:
             continue
         if e.kind == "time":
             if ntok < int(e.text):
-                raise _IndexFit(f"element {e.text!r}: the line has no timestamp")
+                raise _IndexFit(f"element {_short(e.text)}: the line has no timestamp")
             time_pos = int(e.text) - shift
             continue
         try:
             pos = ix._positions(e, ntok)
         except _IndexFit as err:
-            raise _IndexFit(f"element {e.text!r}: {err}") from None
+            raise _IndexFit(f"element {_short(e.text)}: {err}") from None
         except (_Syntax, ZeroDivisionError) as err:
-            raise _IndexFit(f"element {e.text!r}: {err}") from None
+            raise _IndexFit(f"element {_short(e.text)}: {err}") from None
         if isinstance(pos, np.ndarray):
             if ix.labelled and np.any(pos == 1):
-                raise _IndexFit(f"element {e.text!r} includes token 1, the label (not a number)")
+                raise _IndexFit(
+                    f"element {_short(e.text)} includes token 1, the label (not a number)"
+                )
             data.append(pos[::sdownsample].astype(np.intp) - shift)
         else:
             if ix.labelled and pos == 1:
-                raise _IndexFit(f"element {e.text!r} is token 1, the label (not a number)")
+                raise _IndexFit(f"element {_short(e.text)} is token 1, the label (not a number)")
             data.append(int(pos) - shift)
     plan = IndexPlan(ntok=ntok, label=label, time=time_pos, data=tuple(data))
     cache[key] = plan

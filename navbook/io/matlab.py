@@ -24,6 +24,11 @@ Accepted syntax
   matrices is the matrix product, ``/`` needs a scalar divisor.
 
 Values come back as ``float`` (1x1), ``str`` or 2-D ``numpy.ndarray``.
+
+Limits, so that no file can crash the reader: at most ``MAX_DEPTH`` (100) nested
+parentheses, brackets, function calls and unary signs in one value, at most
+``MAX_PATH`` (32) names in a field path ``params.a.b...``, at most a million elements in a
+matrix. Beyond them the error is the usual ``cannot read`` one, naming file and line.
 """
 
 from __future__ import annotations
@@ -35,9 +40,13 @@ import numpy as np
 
 from navbook.io.errors import SetupFileError
 
-__all__ = ["parse_matlab_setup", "MatlabSetup"]
+__all__ = ["parse_matlab_setup", "MatlabSetup", "MAX_DEPTH", "MAX_PATH"]
 
 _MAX_ELEMENTS = 1_000_000
+#: Most nested parentheses, brackets, function calls and unary signs in one value.
+MAX_DEPTH = 100
+#: Most names in one field path (``params.a.b.c`` has 3).
+MAX_PATH = 32
 _CONSTANTS = {
     "pi": math.pi,
     "Inf": math.inf,
@@ -188,6 +197,19 @@ class _Parser:
         self.toks = toks
         self.i = 0
         self.ctx: list[str] = []  # "[" or "(" nesting
+        self.depth = 0  # nesting of ( [ calls and unary signs, capped at MAX_DEPTH
+
+    def enter(self, line: int) -> None:
+        self.depth += 1
+        if self.depth > MAX_DEPTH:
+            raise _Fail(
+                f"the value is nested too deeply (more than {MAX_DEPTH} levels of "
+                "parentheses, brackets, function calls or signs)",
+                line,
+            )
+
+    def leave(self) -> None:
+        self.depth -= 1
 
     # -- helpers
     @property
@@ -250,6 +272,8 @@ class _Parser:
             if self.tok.kind != "id":
                 raise _Fail("expected a field name after '.'", self.tok.line)
             path.append(self.take().value)
+            if len(path) > MAX_PATH:
+                raise _Fail(f"the field path has more than {MAX_PATH} names", t.line)
         if not path:
             raise _Fail("assign fields of params, e.g. 'params.alpha = 0.99;'", t.line)
         if not self.is_op("="):
@@ -308,7 +332,9 @@ class _Parser:
     def unary(self) -> object:
         if self.is_op("-", "+"):
             op = self.take()
+            self.enter(op.line)
             val = self.unary()
+            self.leave()
             return -_as_mat(val, op.line) if op.value == "-" else _as_mat(val, op.line)
         return self.power()
 
@@ -347,6 +373,7 @@ class _Parser:
                 return _CONSTANTS[name]
             if name in _FUNCTIONS and self.is_op("(") and not (self.in_matrix() and self.tok.ws):
                 self.take()
+                self.enter(t.line)
                 self.ctx.append("(")
                 args = []
                 self.skip_newlines_in_parens()
@@ -358,17 +385,20 @@ class _Parser:
                 self.skip_newlines_in_parens()
                 self.expect(")")
                 self.ctx.pop()
+                self.leave()
                 return _FUNCTIONS[name](args, t.line)
             if name in _FUNCTIONS:
                 raise _Fail(f"{name} needs its arguments in parentheses", t.line)
             raise _Fail(f"unknown name {name!r}", t.line)
         if t.kind == "op" and t.value == "(":
+            self.enter(t.line)
             self.ctx.append("(")
             self.skip_newlines_in_parens()
             val = self.expr()
             self.skip_newlines_in_parens()
             self.expect(")")
             self.ctx.pop()
+            self.leave()
             return val
         if t.kind == "op" and t.value == "[":
             return self.matrix(t.line)
@@ -377,6 +407,7 @@ class _Parser:
         raise _Fail(f"unexpected {t.value!r}", t.line)
 
     def matrix(self, line: int) -> object:
+        self.enter(line)
         self.ctx.append("[")
         rows: list[list[object]] = [[]]
         while True:
@@ -398,6 +429,7 @@ class _Parser:
             if not (self.tok.kind == "nl" or self.is_op(";", ",", "]") or self.element_ends()):
                 raise _Fail(f"unexpected {self.tok.value!r} in a matrix", self.tok.line)
         self.ctx.pop()
+        self.leave()
         rows = [r for r in rows if r]
         if not rows:
             return np.empty((0, 0))
@@ -500,6 +532,23 @@ def _source_line(text: str, line: int) -> str:
     return lines[line - 1].strip() if 0 < line <= len(lines) else ""
 
 
+def _quoted_line(text: str, line: int, limit: int = 120) -> str:
+    """``'<the source line>'``, shortened in the middle when longer than ``limit``."""
+    src = _source_line(text, line)
+    if len(src) > limit:
+        return f"'{src[: limit // 2]} ... {src[-limit // 4:]}' ({len(src)} characters)"
+    return f"'{src}'"
+
+
+def _tokenize_or_fail(text: str, filename: str) -> list[_Tok]:
+    try:
+        return _tokenize(text)
+    except _Fail as e:
+        raise SetupFileError(
+            f"cannot read {_quoted_line(text, e.line)} ({e})", file=filename, line=e.line
+        ) from None
+
+
 def parse_matlab_setup(text: str, filename: str = "<string>") -> MatlabSetup:
     """Parse a MATLAB-syntax setup file without executing it.
 
@@ -520,11 +569,18 @@ def parse_matlab_setup(text: str, filename: str = "<string>") -> MatlabSetup:
         ``setup file X, line N: cannot read '<text>' (<reason>)`` for anything outside
         the accepted subset (see the module docstring).
     """
+    parser = _Parser(_tokenize_or_fail(text, filename))
     try:
-        statements = _Parser(_tokenize(text)).statements()
+        statements = parser.statements()
     except _Fail as e:
         raise SetupFileError(
-            f"cannot read '{_source_line(text, e.line)}' ({e})", file=filename, line=e.line
+            f"cannot read {_quoted_line(text, e.line)} ({e})", file=filename, line=e.line
+        ) from None
+    except RecursionError:  # pragma: no cover - MAX_DEPTH keeps well below the limit
+        line = parser.tok.line if parser.i < len(parser.toks) else None
+        raise SetupFileError(
+            f"cannot read {_quoted_line(text, line or 0)} (the value is nested too deeply)",
+            file=filename, line=line,
         ) from None
     fields: dict = {}
     lines: dict[str, int] = {}
@@ -536,7 +592,7 @@ def parse_matlab_setup(text: str, filename: str = "<string>") -> MatlabSetup:
                 child = node[key] = {}
             elif not isinstance(child, dict):
                 raise SetupFileError(
-                    f"cannot read '{_source_line(text, line)}' (params.{'.'.join(path[:j + 1])} "
+                    f"cannot read {_quoted_line(text, line)} (params.{'.'.join(path[:j + 1])} "
                     "is a value, not a structure)",
                     file=filename,
                     line=line,
@@ -544,7 +600,7 @@ def parse_matlab_setup(text: str, filename: str = "<string>") -> MatlabSetup:
             node = child
         if isinstance(node.get(path[-1]), dict):
             raise SetupFileError(
-                f"cannot read '{_source_line(text, line)}' (params.{'.'.join(path)} is a "
+                f"cannot read {_quoted_line(text, line)} (params.{'.'.join(path)} is a "
                 "structure; assign its fields instead)",
                 file=filename,
                 line=line,
