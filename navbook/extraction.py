@@ -1155,6 +1155,7 @@ def extract_lines_xy(x: ArrayLike, y: ArrayLike, *, stdrho: float, windowsize: i
             # only pairs with a positive distance are recomputed (as in the original)
             row = D[i]
             sel = (row > 0) & (row < np.inf)
+            sel[j] = False  # j's row and column are dropped below
             li = flat_lines[i]
             d = [_mahalanobis_ar_floats(li, flat_lines[k]) for k in np.flatnonzero(sel).tolist()]
             D[i, sel] = d
