@@ -217,7 +217,11 @@ def _verify(ds: Dataset, root: Path, file: str, sums: dict[str, str]) -> str | N
             return f"{rel}: not verified (data/SHA256SUMS is not available)"
         return (f"{rel}: accepted without verification (its checksum is unknown to navbook; "
                 "make sure it is the toolbox's original file)")
-    got = sha256(path)
+    try:
+        got = sha256(path)
+    except OSError as e:
+        raise DatasetNotFoundError(f"cannot be read ({e.strerror or type(e).__name__})",
+                                   file=path) from None
     if got != want:
         raise DatasetChecksumError(
             f"SHA-256 is {got}, expected {want} (data/SHA256SUMS): the file differs from the "
@@ -348,9 +352,16 @@ def status(root: str | PathLike | None = None, *, count: bool = True) -> list[Da
                 continue
             st.present.append(file)
             want = sums.get(f"{ds.folder}/{file}")
-            if want is None:
+            try:
+                ok = None if want is None else sha256(path) == want
+            except OSError as e:  # present but unreadable: report it, do not stop
+                st.present.remove(file)
+                st.missing.append(file)
+                st.error = f"{path}: cannot be read ({e.strerror or type(e).__name__})"
+                continue
+            if ok is None:
                 st.unverified.append(file)
-            elif sha256(path) == want:
+            elif ok:
                 st.verified.append(file)
             else:
                 st.bad.append(file)

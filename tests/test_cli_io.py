@@ -101,3 +101,34 @@ def test_python_dash_m_navbook(tmp_path):
     r = subprocess.run([sys.executable, "-m", "navbook", "--help"], capture_output=True,
                        text=True, timeout=60)
     assert r.returncode == 0 and "datasets" in r.stdout and "import" in r.stdout
+
+
+def test_unreadable_setup_exits_2_with_one_line(tmp_path, capsys, monkeypatch):
+    """Review A9: a PermissionError on the setup or a data file was a traceback."""
+    from pathlib import Path
+
+    setup, _, _ = make_case(tmp_path, "truncated line")
+    (tmp_path / "enc.txt").write_text("".join(f"E {t} 0 0\n" for t in range(1, 11)))
+    real = Path.read_bytes
+    for victim in (setup, tmp_path / "enc.txt"):
+
+        def denied(self, victim=victim):
+            if self == victim:
+                raise PermissionError(13, "Permission denied", str(self))
+            return real(self)
+
+        monkeypatch.setattr(Path, "read_bytes", denied)
+        assert cli.main(["import", str(setup), "--json"]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and err.startswith("navbook: error: ")
+        assert str(victim) in err and "cannot be read (Permission denied" in err
+
+
+@pytest.mark.data
+def test_set_with_a_typo_is_an_error_before_the_run(data_dir, capsys):
+    """Review B4: ``--set aplha=0.5`` ran with alpha unchanged and exited 0."""
+    rc = cli.main(["slam", "sjursflat-beacons", "--root", str(data_dir), "--steps", "1",
+                   "--set", "aplha=0.5"])
+    cap = capsys.readouterr()
+    assert rc == 2 and cap.err.count("\n") == 1
+    assert "params.aplha" in cap.err and "did you mean 'alpha'?" in cap.err

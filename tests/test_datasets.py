@@ -129,3 +129,22 @@ def test_sha256_helper(tmp_path):
     p = tmp_path / "f"
     p.write_bytes(b"abc")
     assert datasets.sha256(p) == hashlib.sha256(b"abc").hexdigest()
+
+
+@pytest.mark.data
+def test_unreadable_dataset_file_is_an_input_error(data_dir, monkeypatch):
+    """Review A9: an OSError while hashing a dataset file was a traceback."""
+    real = datasets.sha256
+
+    def denied(path):
+        if Path(path).name == "bakery3.cnt":
+            raise PermissionError(13, "Permission denied", str(path))
+        return real(path)
+
+    monkeypatch.setattr(datasets, "sha256", denied)
+    with pytest.raises(datasets.DatasetNotFoundError) as e:
+        datasets.load("bakery3", root=data_dir)
+    assert str(e.value).endswith("bakery3.cnt: cannot be read (Permission denied)")
+    st = {s.dataset.name: s for s in datasets.status(data_dir, count=False)}["bakery3"]
+    assert "bakery3.cnt" in st.missing and "bakery3.cnt" not in st.present + st.bad
+    assert st.error.endswith("bakery3.cnt: cannot be read (Permission denied)")

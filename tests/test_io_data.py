@@ -315,6 +315,36 @@ def _corpus(name: str) -> tuple[dict[str, str], str, str, int | None]:
         "non-monotonic master timestamps": (
             {"scan.txt": "S 2 0\nS 5 0\nS 4 0\nS 8 0\n"}, "", "scan.txt", 3),
         "setup with code": ({}, "system('rm -rf /tmp/nothing')\n", "exp.m", 9),
+        # review A1-A3, A9, B3, B8 (each a traceback or silently accepted before)
+        "infinite index": ({}, "params.sensor1.indexstr = '1,2,4,1e400';\n", "exp.m", 9),
+        "infinite range bound": (
+            {}, "params.sensor2.indexstr = '1,2,3,end-1e400:end';\n", "exp.m", 9),
+        "index overflowing on a line": (
+            {}, "params.sensor1.indexstr = '1,2,4,end*1e300*1e300';\n", "enc.txt", 1),
+        "deeply nested index string": (
+            {}, "params.sensor1.indexstr = '1,2,4," + "(" * 3000 + "3" + ")" * 3000 + "';\n",
+            "exp.m", 9),
+        "deeply nested setup value": (
+            {}, "params.alpha = " + "(" * 3000 + "0.5" + ")" * 3000 + ";\n", "exp.m", 9),
+        "long sign chain in the setup": ({}, "params.alpha = " + "-" * 5000 + "0.5;\n",
+                                          "exp.m", 9),
+        "singular beacon covariance": ({}, "params.Cb = zeros(2);\n", "exp.m", 9),
+        "data file under a file": (
+            {}, "params.sensor2.datafile = 'enc.txt/scan.txt';\n", "scan.txt", None),
+        "digit separator in a number": (
+            {"enc.txt": "".join(enc_lines[:3]) + "E 4 0.4 0_8\n" + "".join(enc_lines[4:])},
+            "", "enc.txt", 4),
+        "digit separator in a scan": ({"scan.txt": SCAN.replace("1.5", "1_5")}, "",
+                                      "scan.txt", 2),
+        "infinite wheel angle": (
+            {"enc.txt": "".join(enc_lines[:3]) + "E 4 inf 0.8\n" + "".join(enc_lines[4:])},
+            "", "enc.txt", 4),
+        "nan wheel angle": (
+            {"enc.txt": "".join(enc_lines[:4]) + "E 5 0.5 NaN\n" + "".join(enc_lines[5:])},
+            "", "enc.txt", 5),
+        "infinity wheel angle": (
+            {"enc.txt": "".join(enc_lines[:4]) + "E 5 -Infinity 1\n" + "".join(enc_lines[5:])},
+            "", "enc.txt", 5),
     }
     return cases[name]
 
@@ -324,6 +354,11 @@ CORPUS = [
     "missing timestamp expression", "index beyond the line", "empty file", "blank file",
     "label absent from file", "bad setup syntax", "unknown master sensor", "missing data file",
     "non-monotonic master timestamps", "setup with code",
+    "infinite index", "infinite range bound", "index overflowing on a line",
+    "deeply nested index string", "deeply nested setup value", "long sign chain in the setup",
+    "singular beacon covariance", "data file under a file", "digit separator in a number",
+    "digit separator in a scan", "infinite wheel angle", "nan wheel angle",
+    "infinity wheel angle",
 ]
 
 
@@ -382,3 +417,78 @@ def test_error_messages_are_specific(tmp_path):
     m = msg("missing data file")
     assert "params.sensor1.datafile" in m and "exp.m, line 9" in m
     assert "names sensor 3, which is not defined" in msg("unknown master sensor")
+    assert "element '1e400': the number 1e400 is not finite" in msg("infinite index")
+    assert "'end-1e400:end'" in msg("infinite range bound")
+    m = msg("index overflowing on a line")
+    assert "'end*1e300*1e300'" in m and "overflows" in m and "params.sensor1.indexstr" in m
+    assert "nested too deeply" in msg("deeply nested index string")
+    assert "nested too deeply" in msg("deeply nested setup value")
+    assert "nested too deeply" in msg("long sign chain in the setup")
+    assert "must be positive definite" in msg("singular beacon covariance")
+    assert "cannot be read (Not a directory)" in msg("data file under a file")
+    assert "token 4 '0_8' is not a number" in msg("digit separator in a number")
+    assert "token 4 '1_5' is not a number" in msg("digit separator in a scan")
+    m = msg("infinite wheel angle")
+    assert "token 3 'inf' (field data2 of sensor 1, the wheel encoders) is not a finite" in m
+    assert "token 4 'NaN' (field data1" in msg("nan wheel angle")  # '1,2,4,3': data1 = token 4
+    assert "token 3 '-Infinity' (field data2" in msg("infinity wheel angle")
+    for name in CORPUS:
+        assert len(msg(name)) < 600, name
+
+
+def test_non_finite_values_outside_the_encoders_are_data(tmp_path):
+    """Only sensor 1's fields (the wheel encoders) must be finite; the choice is documented."""
+    setup, _, _ = make_case(tmp_path, "truncated line")
+    (tmp_path / "enc.txt").write_text(ENC)
+    (tmp_path / "scan.txt").write_text(SCAN.replace("2.5", "nan").replace("3.0", "inf"))
+    steps = read_steps(read_setup(setup))
+    r = steps[1].sensors[2][0]
+    assert np.isnan(r["data3"][0]) and r["data2"][0] == 1.5
+    assert steps[0].sensors[2][0]["data2"].tolist() == [1.0, np.inf]
+
+
+def test_non_finite_encoder_fields_with_vector_fields(tmp_path):
+    exp = _exp(tmp_path, {"e.txt": "E 1 0 0 0\nE 2 0 nan 0\n"},
+               {1: {"datafile": "e.txt", "label": "E", "indexstr": "1,2,3:end"}}, master=1)
+    with pytest.raises(DataFileError) as e:
+        read_steps(exp)
+    assert e.value.line == 2 and "token 4 'nan' (field data1" in str(e.value)
+    exp = _exp(tmp_path, {"e.txt": "1 0 0\n2 0 -inf\n"},
+               {1: {"datafile": "e.txt", "label": "", "indexstr": "1,3,2"}}, master=1)
+    with pytest.raises(DataFileError) as e:
+        read_steps(exp)
+    assert e.value.line == 2 and "token 3 '-inf' (field data1" in str(e.value)
+    # unmapped tokens of sensor 1 may hold anything numeric
+    exp = _exp(tmp_path, {"e.txt": "E 1 0 0 nan\n"},
+               {1: {"datafile": "e.txt", "label": "E", "indexstr": "1,2,3,4"}}, master=1)
+    assert read_steps(exp)[0].array(1).tolist() == [[0.0, 0.0]]
+
+
+def test_unreadable_data_file_names_file_and_reason(tmp_path, monkeypatch):
+    """Review A9: a PermissionError while reading a data file was a traceback."""
+    setup, _, _ = make_case(tmp_path, "truncated line")
+    (tmp_path / "enc.txt").write_text(ENC)
+    exp = read_setup(setup)
+    real = Path.read_bytes
+    scan = tmp_path / "scan.txt"
+
+    def denied(self):
+        if self == scan:
+            raise PermissionError(13, "Permission denied", str(self))
+        return real(self)
+
+    monkeypatch.setattr(Path, "read_bytes", denied)
+    with pytest.raises(DataFileError) as e:
+        list(iter_steps(exp))
+    assert e.value.file == str(scan)
+    assert "cannot be read (Permission denied; params.sensor2.datafile)" in str(e.value)
+
+
+def test_data_file_replaced_by_a_folder_after_load(tmp_path):
+    setup, _, _ = make_case(tmp_path, "truncated line")
+    (tmp_path / "enc.txt").write_text(ENC)
+    exp = read_setup(setup)
+    (tmp_path / "scan.txt").unlink()
+    (tmp_path / "scan.txt").mkdir()
+    with pytest.raises(DataFileError, match="is a folder"):
+        list(iter_steps(exp))

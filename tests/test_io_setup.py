@@ -138,6 +138,46 @@ def test_syntax_errors_name_file_line_and_text(line, reason):
 
 
 @pytest.mark.parametrize(
+    "value, reason",
+    [  # review A3: each of these was a RecursionError
+        ("(" * 3000 + "0.5" + ")" * 3000, "nested too deeply"),
+        ("-" * 5000 + "0.5", "nested too deeply"),
+        ("[" * 3000 + "1" + "]" * 3000, "nested too deeply"),
+        ("sqrt(" * 3000 + "1" + ")" * 3000, "nested too deeply"),
+        ("[(" * 1500 + "1" + ")]" * 1500, "nested too deeply"),
+        ("(" * 101 + "0.5" + ")" * 101, "more than 100 levels"),
+    ],
+)
+def test_deep_nesting_is_a_syntax_error(value, reason):
+    text = "params.ok = 1;\nparams.alpha = " + value + ";\n"
+    with pytest.raises(SetupFileError) as e:
+        parse_matlab_setup(text, "my.m")
+    msg = str(e.value)
+    assert msg.startswith("setup file my.m, line 2: cannot read 'params.alpha = ")
+    assert reason in msg and e.value.line == 2
+    assert len(msg) < 400  # the long line is shown shortened
+
+
+def test_nesting_up_to_the_limit_is_read():
+    from navbook.io.matlab import MAX_DEPTH
+
+    f = fvals("params.a = " + "(" * MAX_DEPTH + "0.5" + ")" * MAX_DEPTH + ";\n"
+              "params.b = " + "-" * MAX_DEPTH + "0.5;\n"
+              "params.c = " + "[" * MAX_DEPTH + "1 2" + "]" * MAX_DEPTH + ";\n"
+              "params.d = " + "+".join(["1"] * 5000) + ";\n")
+    assert f["a"] == 0.5 and f["b"] == 0.5 and f["d"] == 5000.0
+    np.testing.assert_array_equal(f["c"], [[1, 2]])
+
+
+def test_field_path_depth_is_limited():
+    with pytest.raises(SetupFileError, match="more than 32 names") as e:
+        parse_matlab_setup("params." + ".".join(["a"] * 3000) + " = 1;\n", "my.m")
+    assert e.value.line == 1 and len(str(e.value)) < 400
+    f = fvals("params." + ".".join(["a"] * 32) + " = 1;")
+    assert isinstance(f["a"], dict)
+
+
+@pytest.mark.parametrize(
     "code",
     [
         "system('touch {marker}')",
@@ -313,6 +353,30 @@ def test_toml_form_equals_matlab_form(data_dir, tmp_path):
         assert _same(getattr(t.params, f), getattr(m.params, f)), f
 
 
+@pytest.mark.parametrize(
+    "text, field, needle",
+    [
+        ("mastersensid = 1\nx = " + "[" * 3000 + "]" * 3000 + "\n", None, "nested too deeply"),
+        ("mastersensid = 1\nx = " + "{a = " * 3000 + "1" + "}" * 3000 + "\n", None,
+         "nested too deeply"),
+        ("mastersensid = 1\n[" + ".".join(["a"] * 40) + "]\nb = 1\n", "params.a.a.a",
+         "nested more than 32"),
+        ("mastersensid = 1\n[robot]\nC = [[1, 2], [3]]\n", "params.robot.C",
+         "rows of different lengths"),
+        ("mastersensid = 1\n[robot]\nC = [[[1]]]\n", "params.robot.C", "not a deeper list"),
+        ("mastersensid = 1\nCb = [{a = 1}]\n", "params.Cb", "not numbers"),
+    ],
+)
+def test_toml_structures_that_are_not_settings(tmp_path, text, field, needle):
+    p = tmp_path / "x.toml"
+    p.write_text(text)
+    with pytest.raises(SetupFileError) as e:
+        read_setup(p, check_files=False)
+    assert needle in str(e.value) and e.value.file == str(p)
+    if field is not None:
+        assert e.value.field.startswith(field)
+
+
 def test_toml_params_table_and_error_lines(tmp_path):
     for name in ("enc.txt", "scan.txt"):
         (tmp_path / name).write_text("E 1 0 0\n")
@@ -393,7 +457,10 @@ N = MINIMAL.count("\n") + 1  # the line the extra assignment lands on
         ("params.robot.C = -eye(3);", "params.robot.C", "positive semi-definite"),
         ("params.robot.C = 0.1;", "params.robot.C", "3x3"),
         ("params.Cb = eye(3);", "params.Cb", "2x2"),
-        ("params.Cb = [1 2; 2 1];", "params.Cb", "positive semi-definite"),
+        ("params.Cb = [1 2; 2 1];", "params.Cb", "positive definite"),
+        # review B3: a PSD but singular Cb passed and failed in step 1 (extraction inverts it)
+        ("params.Cb = zeros(2);", "params.Cb", "positive definite"),
+        ("params.Cb = [1 1; 1 1];", "params.Cb", "positive definite"),
         ("params.mastersensid = 5;", "params.mastersensid", "not defined"),
         ("params.sensor4.datafile = 'x';", "params.sensor3", "without gaps"),
         ("params.axisvec = [1 0 0 1];", "params.axisvec", "min < max"),
@@ -459,7 +526,7 @@ def test_user_fields_are_kept(tmp_path):
 def test_with_overrides_is_a_validated_copy(tmp_path):
     exp = read_setup(_write(tmp_path))
     new = exp.with_overrides({"alpha": 0.9, "params.windowsize": 7, "sensor2.stdrho": 0.05,
-                              "robot.C": np.eye(3) * 0.01, "myparam": 3})
+                              "robot.C": np.eye(3) * 0.01, "myparam": 3}, allow_new=True)
     assert (new.params.alpha, new.params.windowsize, new.sensors[2].stdrho) == (0.9, 7, 0.05)
     np.testing.assert_array_equal(new.robot.C, 0.01 * np.eye(3))
     assert new.params.extra["myparam"] == 3.0
@@ -490,3 +557,210 @@ def test_setup_file_not_found_and_folder(tmp_path):
         read_setup(tmp_path / "nope.m")
     with pytest.raises(SetupFileError, match="folder"):
         read_setup(tmp_path)
+
+
+@pytest.mark.parametrize(
+    "key, suggestion",
+    [  # review B4: a typo went into params.extra and changed nothing
+        ("aplha", "alpha"),
+        ("params.aplha", "alpha"),
+        ("windowsise", "windowsize"),
+        ("cb", "Cb"),
+        ("sensor2.stdroh", "sensor2.stdrho"),
+        ("robot.clas", "robot.class"),
+        ("sensor2.rhoparam", "sensor2.rhoparam1"),  # close to a user field of the setup
+    ],
+)
+def test_with_overrides_rejects_unknown_fields_with_a_suggestion(tmp_path, key, suggestion):
+    exp = read_setup(_write(tmp_path, "params.sensor2.rhoparam1 = 0.1;\n"))
+    with pytest.raises(SetupFileError) as e:
+        exp.with_overrides({key: 0.5})
+    msg = str(e.value)
+    assert f"did you mean {suggestion!r}?" in msg and "allow_new=True" in msg
+    assert e.value.field == "params." + key.removeprefix("params.")
+    assert str(exp.path) in msg
+    new = exp.with_overrides({key: 0.5}, allow_new=True)  # an explicit new user field
+    node = new.fields
+    for part in key.removeprefix("params.").split("."):
+        node = node[part]
+    assert node == 0.5
+
+
+def test_with_overrides_accepts_known_and_present_fields(tmp_path):
+    exp = read_setup(_write(tmp_path, "params.myparam = 1;\nparams.sensor2.rhoparam1 = 0.1;\n"))
+    new = exp.with_overrides({
+        "myparam": 2,                 # a user field already in the setup
+        "sensor2.rhoparam1": 0.2,     # a user field of a sensor
+        "sensor2.anglereso": 0.01,    # a toolbox field absent from the setup
+        "fusealpha": 0.9, "robot.formtype": 2, "mastersensid": 1,
+    })
+    assert new.params.extra["myparam"] == 2.0 and new.sensors[2].extra["rhoparam1"] == 0.2
+    assert new.sensors[2].anglereso == 0.01 and new.master == 1
+    # a structure value: each leaf is checked
+    with pytest.raises(SetupFileError, match="did you mean 'robot.b'"):
+        exp.with_overrides({"robot": {"b": 0.5, "bb": 1}})
+    assert exp.with_overrides({"robot": {"b": 0.5, "rl": 0.1}}).robot.rl == 0.1
+    with pytest.raises(SetupFileError, match="did you mean 'sensor2.stdrho'"):
+        exp.with_overrides({"sensor2": {"stdroh": 1}})
+
+
+def test_with_overrides_lines_and_source(tmp_path):
+    exp = read_setup(_write(tmp_path))
+    with pytest.raises(SetupFileError) as e:
+        exp.with_overrides({"alpha": 2})
+    assert e.value.line is None and "(with overrides)" in str(e.value)
+
+
+# ------------------------------------------------------------------ SLAM prerequisites
+
+SLAM_OK = MINIMAL + "params.sensor1.kl = 0.0001;\nparams.sensor1.kr = 0.0001;\n"
+
+
+def _slam_case(tmp_path: Path, remove: str = "", extra: str = "") -> Path:
+    base = SLAM_OK
+    if remove:
+        assert remove in base
+        base = base.replace(remove, "")
+    return _write(tmp_path, extra, base=base)
+
+
+def test_complete_setup_has_no_slam_problems(tmp_path):
+    exp = read_setup(_slam_case(tmp_path))
+    assert exp.slam_problems() == []
+    exp.check_slam()
+    read_setup(_slam_case(tmp_path), require_slam=True)
+
+
+@pytest.mark.parametrize(
+    "remove, extra, field, on_line, needle",
+    [  # review A4, A5, A6: these were a TypeError/ValueError inside the first SLAM step
+        ("params.alpha = 0.99;\n", "", "params.alpha", False, "significance level"),
+        ("params.sensor1.kl = 0.0001;\n", "", "params.sensor1.kl", False, "left wheel"),
+        ("params.sensor1.kr = 0.0001;\n", "", "params.sensor1.kr", False, "right wheel"),
+        ("", "params.sensor1.indexstr = '1,2,3';\n", "params.sensor1.indexstr", True,
+         "maps 1 data field"),
+        ("", "params.sensor1.indexstr = '1,2,3:4';\n", "params.sensor1.indexstr", True,
+         "(vector)"),
+        ("", "params.sensor1.indexstr = '1,2,3:4,5';\n", "params.sensor1.indexstr", True,
+         "(vector, scalar)"),
+    ],
+)
+def test_missing_slam_prerequisites(tmp_path, remove, extra, field, on_line, needle):
+    p = _slam_case(tmp_path, remove, extra)
+    exp = read_setup(p)  # partial setups still load: import and rawdata can use them
+    assert [e.field for e in exp.slam_problems()] == [field]
+    with pytest.raises(SetupFileError) as e:
+        exp.check_slam()
+    err = e.value
+    assert err.field == field and err.file == str(p) and needle in str(err)
+    assert str(err).startswith(f"setup file {p}")
+    assert err.line == (SLAM_OK.replace(remove, "").count("\n") + 1 if on_line else None)
+    with pytest.raises(SetupFileError, match=re.escape(field)):
+        read_setup(p, require_slam=True)
+
+
+def test_alpha_is_needed_only_with_an_extraction_function(tmp_path):
+    p = _slam_case(tmp_path, "params.alpha = 0.99;\n",
+                   "params.sensor2.extractionfnc = '';\n")
+    assert read_setup(p).slam_problems() == []
+
+
+def test_all_slam_problems_are_listed(tmp_path):
+    base = MINIMAL.replace("params.alpha = 0.99;\n", "")
+    exp = read_setup(_write(tmp_path, "params.sensor1.indexstr = '1,2,3';\n", base=base))
+    fields = [e.field for e in exp.slam_problems()]
+    assert fields == ["params.sensor1.indexstr", "params.sensor1.kl", "params.sensor1.kr",
+                      "params.alpha"]
+    with pytest.raises(SetupFileError, match=r"\(also: params.sensor1.kl, params.sensor1.kr, "
+                                             r"params.alpha\)"):
+        exp.check_slam()
+
+
+def test_check_slam_after_overrides(tmp_path):
+    exp = read_setup(_slam_case(tmp_path))
+    bad = exp.with_overrides({"sensor1.indexstr": "1,2,3"})
+    with pytest.raises(SetupFileError) as e:
+        bad.check_slam()
+    assert e.value.field == "params.sensor1.indexstr" and "(with overrides)" in str(e.value)
+    with pytest.raises(SetupFileError, match="sensor1.indexstr"):
+        exp.with_overrides({"sensor1.indexstr": "1,2,3"}, require_slam=True)
+
+
+def test_extractor_requirements(tmp_path, monkeypatch):
+    """Review B2: an extractor's ``requires`` is checked at load, naming file and field."""
+    from navbook import extraction
+
+    def mine(readings, sensor, params):  # pragma: no cover - never called
+        return []
+
+    mine.requires = ("myparam", "sensor.myrange", "windowsize")
+    monkeypatch.setitem(extraction._REGISTRY, "extractmine", mine)
+    p = _slam_case(tmp_path, extra="params.sensor2.extractionfnc = 'extractmine';\n")
+    exp = read_setup(p)
+    assert [e.field for e in exp.slam_problems()] == ["params.myparam",
+                                                       "params.sensor2.myrange"]
+    with pytest.raises(SetupFileError) as e:
+        exp.check_slam()
+    assert "'extractmine' of sensor 2 needs it" in str(e.value)
+    assert e.value.file == str(p) and e.value.field == "params.myparam"
+    ok = exp.with_overrides({"myparam": 1, "sensor2.myrange": 2}, allow_new=True)
+    assert ok.slam_problems() == []
+    # without `requires` nothing is checked
+    del mine.requires
+    assert exp.slam_problems() == []
+
+
+def test_builtin_extractor_requirements_are_looked_up_by_name(tmp_path, monkeypatch):
+    from navbook import extraction
+
+    fn = extraction.get_extractor("extractlines")
+    monkeypatch.setattr(fn, "requires", ("windowsize", "threshfidel", "sensor.stdrho"),
+                        raising=False)
+    exp = read_setup(_slam_case(tmp_path))
+    assert [e.field for e in exp.slam_problems()] == ["params.threshfidel",
+                                                       "params.sensor2.stdrho"]
+
+
+@pytest.mark.data
+@pytest.mark.parametrize("name", sorted(SETUPS))
+def test_toolbox_setups_are_complete_for_slam(data_dir, name):
+    exp = read_setup(data_dir / SETUPS[name], check_files=False)
+    assert exp.slam_problems() == []
+
+
+# -------------------------------------------------------------------- unreadable files
+
+
+def test_unreadable_setup_file_names_file_and_reason(tmp_path, monkeypatch):
+    """Review A9: PermissionError and other OSErrors were tracebacks."""
+    p = _write(tmp_path)
+    under_a_file = p / "x.m"  # a file name used as a folder: NotADirectoryError
+    with pytest.raises(SetupFileError) as e:
+        read_setup(under_a_file)
+    assert e.value.file == str(under_a_file) and "cannot be read (Not a directory)" in str(e.value)
+    real = Path.read_bytes
+
+    def denied(self):
+        if self == p:
+            raise PermissionError(13, "Permission denied", str(self))
+        return real(self)
+
+    monkeypatch.setattr(Path, "read_bytes", denied)
+    with pytest.raises(SetupFileError) as e:
+        read_setup(p)
+    assert str(e.value) == f"setup file {p}: cannot be read (Permission denied)"
+
+
+def test_data_file_problems_at_load(tmp_path):
+    p = _write(tmp_path, "params.sensor2.datafile = 'enc.txt/scan.txt';\n")
+    with pytest.raises(DataFileError) as e:
+        read_setup(p)
+    assert "cannot be read (Not a directory)" in str(e.value) and f"line {N}" in str(e.value)
+    (tmp_path / "loop").symlink_to(tmp_path / "loop")
+    p = _write(tmp_path, "params.sensor2.datafile = 'loop';\n")
+    with pytest.raises(DataFileError, match="cannot be read .*symbolic links"):
+        read_setup(p)
+    (tmp_path / "dir").mkdir()
+    p = _write(tmp_path, "params.sensor2.datafile = 'dir';\n")
+    with pytest.raises(DataFileError, match="is a folder"):
+        read_setup(p)

@@ -68,14 +68,36 @@ Checked on load, each failure naming the file, line and field: ``alpha``/``fusea
 in (0, 1); ``rs``, ``stdrho``, ``anglereso``, ``minlength``, ``beaconthreshdist``,
 ``threshfidel``, ``b``, ``rl``, ``rr``, ``tdownsample``, ``sdownsample``, ``minnpoints``
 positive (``ignoredist``, ``compensa``, ``compensr``, ``kl``, ``kr`` >= 0); ``windowsize``
-odd and >= 3; ``x``/``xs`` of length 3; ``C`` 3x3 and ``Cb`` 2x2, symmetric and PSD; the
+odd and >= 3; ``x``/``xs`` of length 3; ``C`` 3x3 symmetric PSD, ``Cb`` 2x2 symmetric
+positive definite (beacon extraction inverts it); the
 master sensor exists; sensors numbered 1..n; the extraction function is known; index
 strings parse and map a timestamp; data files exist (resolved relative to the setup file).
+
+SLAM prerequisites
+------------------
+Reading accepts partial setups that ``navbook import`` and ``rawdata`` can still use.
+What SLAM needs on top -- sensor 1 mapping the two wheel angles as scalar fields,
+``sensor1.kl``/``kr``, ``alpha`` when a sensor has an ``extractionfnc``, the parameters
+the extraction function declares in its ``requires`` attribute -- is checked by
+:meth:`Experiment.check_slam` (``read_setup(..., require_slam=True)`` does it on
+reading); :meth:`Experiment.slam_problems` lists the gaps without raising.
+:meth:`Experiment.with_overrides` refuses a field name that is neither a toolbox field
+nor in the setup (``aplha``: "did you mean 'alpha'?") unless ``allow_new=True``.
 
 Data files and index strings
 ----------------------------
 See :mod:`navbook.io.data` (stepping rules) and :mod:`navbook.io.indexstr` (the safe
-index-expression evaluator). All errors are :class:`NavbookInputError` subclasses.
+index-expression evaluator). All errors are :class:`NavbookInputError` subclasses; files
+that cannot be read (permissions, folders, other operating-system errors) too, except a
+missing setup file (``FileNotFoundError``).
+
+Two rules are stricter than the original toolbox, so that a damaged file is an error
+naming file, line and token rather than a silently different run: (1) when every sensor
+reading a file has a label, a line starting with a number is an error ("the line has no
+label"; the original skips it -- it is almost always a reading that lost its label, and
+skipping it would move the step boundaries); (2) numbers are MATLAB's: no ``_`` digit
+separators, and sensor 1's data fields (the wheel encoders) must be finite (no ``inf``,
+``nan``). Details in :mod:`navbook.io.data`.
 """
 
 from __future__ import annotations

@@ -19,6 +19,25 @@ The exact rules (spec ``ALGORITHMS.md`` section 3):
   and the position reset likewise;
 - a read that finds no further line of the sensor sets end of file; a step in which any
   sensor hits end of file is not returned and the run ends there.
+
+Where navbook is stricter than the original (each an error naming file, line and token,
+where the original would silently read something else):
+
+- **missing labels**: when *every* sensor reading a file has a label, a line of that file
+  whose first token is a number is an error ("the line has no label"), although the
+  original skips it (spec section 3: "other lines are skipped"). Such a line is almost
+  always a reading whose label was lost (a truncated or hand-edited file), and skipping it
+  would silently shift the step boundaries. A file that really carries an unlabelled
+  stream nobody reads must be given a sensor for it, or have those lines removed. Files
+  read by an unlabelled sensor are not affected (their numeric lines are its readings).
+- **numbers**: tokens are read as decimal numbers in MATLAB's form. Python's ``float``
+  extras are refused: digit separators (``1_3``), and in the data fields of sensor 1 (the
+  wheel encoders by the toolbox's convention) the non-finite values ``inf``, ``nan``,
+  ``infinity`` -- a wheel angle of ``inf`` makes the whole pose ``nan``. Timestamps must be
+  finite for every sensor. Other sensors' data fields may hold ``inf``/``nan`` (the
+  extraction functions reject what they cannot use, naming the reading).
+- **unreadable files** (permissions, a folder, an operating-system error) are a
+  :class:`~navbook.io.DataFileError` naming the file and the reason.
 """
 
 from __future__ import annotations
@@ -33,8 +52,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from navbook.io.errors import DataFileError, IndexStringError
-from navbook.io.indexstr import IndexPlan, _IndexFit
-from navbook.io.setup import Experiment, SensorSettings
+from navbook.io.indexstr import IndexPlan, _IndexFit, _short
+from navbook.io.setup import Experiment, SensorSettings, _file_problem, _os_reason
 
 __all__ = [
     "Reading", "Step", "SensorData", "StepIterator", "iter_steps", "read_steps", "count_steps",
@@ -237,7 +256,7 @@ class SensorData:
                 except _IndexFit as err:
                     first = int(self.phys[np.argmax(members)])
                     raise IndexStringError(
-                        f"index string {ix.text!r} (params.sensor{sensor.id}.indexstr) does "
+                        f"index string {_short(ix.text)} (params.sensor{sensor.id}.indexstr) does "
                         f"not fit the line: {err}",
                         file=self.source, line=first + 1, kind="data file",
                     ) from None
@@ -259,6 +278,8 @@ class SensorData:
             self.scalar = np.empty((0, n_data))
         else:
             self.scalar = None
+        if sensor.id == 1 and len(rows):
+            self._check_finite_fields(lines, labelled)
         self._phys_list = self.phys.tolist()
         self._times_list = self.times.tolist()
         self._readings: dict[int, Reading] = {}
@@ -267,15 +288,18 @@ class SensorData:
     def _convert(self, tokens: list[bytes], lines: list[bytes], labelled: bool) -> NDArray:
         if not tokens:
             return np.empty(0)
-        try:  # float() on bytes is the fastest converter here (faster than astype/loadtxt)
-            return np.fromiter(map(float, tokens), dtype=float, count=len(tokens))
-        except ValueError:
-            pass
+        if b"_" not in b"".join(tokens):  # float() would read 1_3 as 13 (PEP 515)
+            try:  # float() on bytes is the fastest converter here (faster than astype/loadtxt)
+                return np.fromiter(map(float, tokens), dtype=float, count=len(tokens))
+            except ValueError:
+                pass
         # find the culprit for the message
         for n in self.phys.tolist():
             toks = lines[n].split()
             for t, tok in enumerate(toks[1:] if labelled else toks, start=2 if labelled else 1):
                 try:
+                    if b"_" in tok:
+                        raise ValueError
                     float(tok)
                 except ValueError:
                     raise DataFileError(
@@ -283,6 +307,41 @@ class SensorData:
                         file=self.source, line=n + 1,
                     ) from None
         raise DataFileError("cannot read the numbers", file=self.source)  # pragma: no cover
+
+    def _check_finite_fields(self, lines: list[bytes], labelled: bool) -> None:
+        """Sensor 1 (the wheel encoders): its data fields must be finite numbers."""
+        if np.isfinite(self.values).all():
+            return
+        shift = 2 if labelled else 1  # numeric position p -> 1-based token p + shift
+        if self.scalar is not None:
+            bad = ~np.isfinite(self.scalar)
+            if not bad.any():
+                return
+            i, j = (int(v) for v in np.argwhere(bad)[0])
+            pos = self._plans[int(self.ntok[i])].data[j]
+            row, field_no = i, j + 1
+        else:
+            row = field_no = pos = None
+            for i in range(len(self.phys)):
+                off = int(self.offsets[i])
+                for j, p in enumerate(self._plans[int(self.ntok[i])].data):
+                    ps = np.atleast_1d(p)
+                    vals = self.values[off + ps]
+                    if not np.isfinite(vals).all():
+                        row, field_no = i, j + 1
+                        pos = int(ps[int(np.argmax(~np.isfinite(vals)))])
+                        break
+                if row is not None:
+                    break
+            if row is None:
+                return
+        n = int(self.phys[row])
+        tok = lines[n].split()[pos + shift - 1].decode("utf-8", "replace")
+        raise DataFileError(
+            f"token {pos + shift} {tok!r} (field data{field_no} of sensor 1, the wheel "
+            "encoders) is not a finite number",
+            file=self.source, line=n + 1,
+        )
 
     def __len__(self) -> int:
         return len(self._phys_list)
@@ -334,6 +393,11 @@ def _read_bytes(sensor: SensorSettings) -> bytes:
         ) from None
     except IsADirectoryError:
         raise DataFileError("is a folder, not a data file", file=sensor.datafile) from None
+    except OSError as e:  # permissions, a file name used as a folder, I/O errors, ...
+        raise DataFileError(
+            f"cannot be read ({_os_reason(e)}; params.sensor{sensor.id}.datafile)",
+            file=sensor.datafile,
+        ) from None
 
 
 class _SensorMap(Mapping):
@@ -546,8 +610,9 @@ def load_sensor_data(exp: Experiment) -> dict[int, SensorData]:
     Raises
     ------
     DataFileError
-        A missing or empty file, a sensor without lines, a line missing its label,
-        decreasing master timestamps, a non-numeric token.
+        A missing, unreadable or empty file, a sensor without lines, a line missing its
+        label (see the module docstring), decreasing master timestamps, a non-numeric
+        token, a non-finite encoder value.
     IndexStringError
         An index string that does not fit a line.
     """
@@ -557,12 +622,13 @@ def load_sensor_data(exp: Experiment) -> dict[int, SensorData]:
         s = exp.sensors[sid]
         key = Path(s.datafile)
         if key not in files:
-            if not key.is_file():
+            problem = _file_problem(key)
+            if problem is not None:
                 line = exp.lines.get(f"sensor{sid}.datafile")
                 where = f"{exp.path}, line {line}" if exp.path and line else (
                     str(exp.path) if exp.path else "the experiment's settings")
                 raise DataFileError(
-                    f"not found (named by params.sensor{sid}.datafile in {where}; data files "
+                    f"{problem} (named by params.sensor{sid}.datafile in {where}; data files "
                     f"are looked for relative to the setup file's folder {exp.base_dir})",
                     file=key,
                 )
@@ -627,6 +693,15 @@ def iter_steps(exp: Experiment, start: int = 1, steps: int | None = None) -> Ste
     DataFileError, IndexStringError
         Malformed data files (raised when the iterator is created: every file is parsed
         up front, once).
+
+    Notes
+    -----
+    Missing labels: when every sensor that reads a file has a label, a line of that file
+    starting with a number is an error (``the line has no label``), where the original
+    toolbox skips it. Such a line is almost always a reading that lost its label, and
+    skipping it would silently move the step boundaries; give an unlabelled stream its
+    own sensor (``label = ''``) or remove it. Sensor 1's data fields (the wheel encoders)
+    must be finite; no token may contain ``_``. See :mod:`navbook.io.data`.
     """
     return StepIterator(exp, start, steps)
 

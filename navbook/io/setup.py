@@ -7,8 +7,11 @@ parsed without executing them, and a TOML form of the same fields).
 from __future__ import annotations
 
 import copy
+import difflib
 import math
+import os
 import re
+import stat
 import tomllib
 from dataclasses import dataclass, field, replace
 from os import PathLike
@@ -33,6 +36,9 @@ __all__ = [
 
 #: Extraction-function names of the toolbox; ``navbook.extraction`` may register more.
 KNOWN_EXTRACTORS = ("extractlines", "extractbeacons")
+
+#: Deepest nesting of structures/lists accepted in settings (dicts, TOML tables, lists).
+_MAX_NESTING = 32
 
 _SENSOR_KEY = re.compile(r"^sensor([1-9]\d*)$")
 _SENSOR_FIELDS = (
@@ -268,7 +274,11 @@ class _Reader:
             self.fail(f"{path}{key}", f"must be finite, got {a.tolist()}")
         return a
 
-    def covariance(self, node: dict, path: str, key: str, n: int, default=None):
+    def covariance(
+        self, node: dict, path: str, key: str, n: int, default=None, *, definite: str = ""
+    ):
+        """A symmetric PSD ``n x n`` matrix; positive definite when ``definite`` (the
+        reason, for the message) is given."""
         v = node.get(key)
         if v is None:
             return None if default is None else np.array(default, dtype=float)
@@ -286,7 +296,13 @@ class _Reader:
         scale = max(float(np.abs(a).max(initial=0.0)), 1e-300)
         if not np.allclose(a, a.T, rtol=0.0, atol=1e-9 * scale):
             self.fail(f"{path}{key}", f"must be symmetric, got {a.tolist()}")
-        if np.linalg.eigvalsh(a).min() < -1e-9 * scale:
+        if definite:
+            try:
+                np.linalg.cholesky(a)
+            except np.linalg.LinAlgError:
+                self.fail(f"{path}{key}",
+                          f"must be positive definite ({definite}), got {a.tolist()}")
+        elif np.linalg.eigvalsh(a).min() < -1e-9 * scale:
             self.fail(f"{path}{key}", f"must be positive semi-definite, got {a.tolist()}")
         return a
 
@@ -301,6 +317,48 @@ def _show(v: Any) -> str:
     if isinstance(v, dict):
         return "a structure"
     return repr(v)
+
+
+def _file_problem(path: str | PathLike) -> str | None:
+    """Why ``path`` cannot be read as a data or setup file, or ``None`` when it can.
+
+    Returns ``"not found"`` for a missing file, ``"is a folder, not a file"``, ``"is not a
+    regular file"`` (a FIFO or device), ``"cannot be read (<OS reason>)"`` for permissions
+    and other operating-system errors (``stat`` or ``open`` failing).
+    """
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        return "not found"
+    except OSError as e:
+        return f"cannot be read ({e.strerror or e})"
+    if stat.S_ISDIR(st.st_mode):
+        return "is a folder, not a file"
+    if not stat.S_ISREG(st.st_mode):
+        return "is not a regular file"
+    if not os.access(path, os.R_OK):
+        return "cannot be read (Permission denied)"
+    return None
+
+
+def _os_reason(e: OSError) -> str:
+    """The operating system's reason of an error, e.g. ``"Permission denied"``."""
+    return e.strerror or type(e).__name__
+
+
+def _extractor(name: str) -> Any:
+    """The registered extraction function ``name``, or ``None``."""
+    try:
+        from navbook import extraction
+    except Exception:  # pragma: no cover - extraction layer not available
+        return None
+    getter = getattr(extraction, "get_extractor", None)
+    if getter is None:  # pragma: no cover
+        return None
+    try:
+        return getter(name)
+    except Exception:
+        return None
 
 
 def _known_extractor(name: str) -> bool:
@@ -387,7 +445,7 @@ def _build(
         beaconthreshdist=rd.number(raw, "", "beaconthreshdist"),
         ignoredist=rd.number(raw, "", "ignoredist"),
         minnpoints=rd.integer(raw, "", "minnpoints"),
-        Cb=rd.covariance(raw, "", "Cb", 2),
+        Cb=rd.covariance(raw, "", "Cb", 2, definite="the beacon extraction inverts it"),
         axisvec=rd.vector(raw, "", "axisvec", 4),
         mapfile=None,
         extra={
@@ -503,11 +561,12 @@ def _build_sensor(rd: _Reader, i: int, node: Any, check_files: bool) -> SensorSe
             f"{', '.join(KNOWN_EXTRACTORS)}; register others with "
             "navbook.extraction.register_extractor)",
         )
-    if check_files and not path.is_file():
+    problem = _file_problem(path) if check_files else None
+    if problem is not None:
         from navbook.io.errors import DataFileError
 
         raise DataFileError(
-            f"not found (named by params.{p}datafile in "
+            f"{problem} (named by params.{p}datafile in "
             f"{rd.source if rd.source is not None else 'the settings'}"
             f"{', line ' + str(rd.lines[p + 'datafile']) if p + 'datafile' in rd.lines else ''}; "
             f"data files are looked for relative to the setup file's folder {rd.base_dir})",
@@ -541,6 +600,19 @@ class Experiment:
         Setup-file line of each dotted field path (``"sensor2.indexstr"``).
     base_dir : pathlib.Path
         The folder data files are resolved against.
+    notes : list of str
+        Remarks made while loading, e.g. dataset files accepted without a checksum
+        (:func:`navbook.datasets.load`).
+    source : str or None
+        How error messages name the settings (``"x.m"``, ``"x.m (with overrides)"``);
+        ``None``: ``path``, or ``"<in code>"``.
+
+    Notes
+    -----
+    Reading accepts partial setups that ``navbook import``/``rawdata`` can use (no
+    ``alpha``, no ``kl``/``kr``, ...). What SLAM additionally needs is checked by
+    :meth:`check_slam` (or ``require_slam=True`` when reading); :meth:`slam_problems`
+    lists it without raising.
     """
 
     path: Path | None
@@ -553,11 +625,118 @@ class Experiment:
     lines: dict = field(default_factory=dict, repr=False)
     base_dir: Path = field(default_factory=Path.cwd, repr=False)
     notes: list = field(default_factory=list, repr=False)
+    source: str | None = field(default=None, repr=False)
 
     @property
     def master_sensor(self) -> SensorSettings:
         """The settings of the master sensor."""
         return self.sensors[self.master]
+
+    def _source(self) -> str:
+        if self.source is not None:
+            return self.source
+        return str(self.path) if self.path is not None else "<in code>"
+
+    def slam_problems(self) -> list[SetupFileError]:
+        """What SLAM needs that these settings lack, as errors (not raised).
+
+        Checked, in this order, each naming the setup file, the field and (when the field
+        is in the file) its line:
+
+        - sensor 1 is the wheel encoders: its index string maps at least two data
+          fields and the first two, ``data1 = φ_l`` and ``data2 = φ_r`` (rad), are scalar
+          (``params.sensor1.indexstr``);
+        - ``params.sensor1.kl`` and ``params.sensor1.kr`` (odometry error growth, 1/m);
+        - ``params.alpha`` (NNSF significance level) when some sensor has an
+          ``extractionfnc``;
+        - the parameters the extraction function of each sensor requires: the optional
+          attribute ``requires`` of the function registered in :mod:`navbook.extraction`,
+          a tuple of names, ``"windowsize"`` for ``params.windowsize`` (or a user field
+          ``params.windowsize``), ``"sensor.stdrho"`` for the sensor's own
+          ``params.sensorN.stdrho``. An extractor without ``requires`` is not checked.
+
+        Returns
+        -------
+        list of SetupFileError
+            Empty when the settings are complete for :func:`navbook.slam.run_slam`.
+        """
+        src = self._source()
+        out: list[SetupFileError] = []
+
+        def problem(path: str, message: str) -> None:
+            out.append(SetupFileError(message, file=src, line=self.lines.get(path),
+                                      field=f"params.{path}"))
+
+        enc = self.sensors.get(1)
+        if enc is not None:
+            sf = enc.index.scalar_fields
+            if len(sf) < 2 or not (sf[0] and sf[1]):
+                kinds = ", ".join("scalar" if f else "vector" for f in sf) or "none"
+                problem(
+                    "sensor1.indexstr",
+                    f"SLAM reads sensor 1 as the wheel encoders: its index string must map "
+                    f"two scalar data fields, data1 = phi_l and data2 = phi_r (left and right "
+                    f"wheel angles in rad), e.g. '1,2,4,3'; {enc.indexstr!r} maps "
+                    f"{len(sf)} data field{'s' if len(sf) != 1 else ''} ({kinds})",
+                )
+            for key, side in (("kl", "left"), ("kr", "right")):
+                if getattr(enc, key) is None:
+                    problem(
+                        f"sensor1.{key}",
+                        f"is missing: SLAM needs the odometry error growth factor of the "
+                        f"{side} wheel in 1/m (sensor 1, the wheel encoders), e.g. "
+                        f"params.sensor1.{key} = 0.00005;",
+                    )
+        users = [(i, s) for i, s in sorted(self.sensors.items()) if s.extractionfnc]
+        if users and self.params.alpha is None:
+            which = ", ".join(f"sensor {i} ({s.extractionfnc})" for i, s in users)
+            problem(
+                "alpha",
+                f"is missing: SLAM matches the observations of {which} with the "
+                "significance level alpha in (0, 1), e.g. params.alpha = 0.99;",
+            )
+        for i, s in users:
+            fn = _extractor(s.extractionfnc)
+            req = getattr(fn, "requires", None) if fn is not None else None
+            if not req:
+                continue
+            for name in req:
+                name = str(name)
+                if name.startswith("sensor."):
+                    key = name[len("sensor."):]
+                    present = getattr(s, key, None) is not None or s.extra.get(key) is not None
+                    path = f"sensor{i}.{key}"
+                else:
+                    key = name
+                    present = (getattr(self.params, key, None) is not None
+                               or self.params.extra.get(key) is not None)
+                    path = key
+                if not present:
+                    problem(
+                        path,
+                        f"is missing: the extraction function {s.extractionfnc!r} of sensor "
+                        f"{i} needs it",
+                    )
+        return out
+
+    def check_slam(self) -> None:
+        """Raise when the settings lack something SLAM needs (see :meth:`slam_problems`).
+
+        Raises
+        ------
+        SetupFileError
+            The first problem, naming the setup file, the field and its line when known;
+            the message lists the fields of any further problems.
+        """
+        problems = self.slam_problems()
+        if not problems:
+            return
+        first = problems[0]
+        more = [p.field for p in problems[1:]]
+        message = first.reason
+        if more:
+            message += f" (also: {', '.join(more)})"
+        raise SetupFileError(message, file=first.file, line=first.line, field=first.field)
 
     @classmethod
     def from_dict(
@@ -569,6 +748,7 @@ class Experiment:
         source: str | PathLike | None = None,
         lines: dict | None = None,
         check_files: bool = True,
+        require_slam: bool = False,
     ) -> Experiment:
         """Build and validate an experiment from setup fields given in code.
 
@@ -588,6 +768,8 @@ class Experiment:
             Line number of each dotted field path, for error messages.
         check_files : bool
             Raise :class:`DataFileError` at once when a data file does not exist.
+        require_slam : bool
+            Also run :meth:`check_slam`.
 
         Returns
         -------
@@ -597,11 +779,11 @@ class Experiment:
         ------
         SetupFileError, IndexStringError, DataFileError
         """
-        raw = _normalise(fields)
-        base = Path(base_dir)
         src = None if source is None else str(source)
+        raw = _normalise(fields, src if src is not None else "<in code>")
+        base = Path(base_dir)
         sensors, robot, master, prm = _build(raw, lines or {}, src, base, check_files)
-        return cls(
+        exp = cls(
             path=None if source is None else Path(source),
             sensors=sensors,
             robot=robot,
@@ -612,8 +794,18 @@ class Experiment:
             lines=dict(lines or {}),
             base_dir=base,
         )
+        if require_slam:
+            exp.check_slam()
+        return exp
 
-    def with_overrides(self, overrides: dict[str, Any], *, check_files: bool = False) -> Experiment:
+    def with_overrides(
+        self,
+        overrides: dict[str, Any],
+        *,
+        check_files: bool = False,
+        allow_new: bool = False,
+        require_slam: bool = False,
+    ) -> Experiment:
         """Return a validated copy with some fields replaced.
 
         Parameters
@@ -623,6 +815,12 @@ class Experiment:
             ``{"alpha": 0.99, "windowsize": 9, "sensor2.stdrho": 0.05, "robot.b": 0.5}``.
         check_files : bool
             Check that the data files exist.
+        allow_new : bool
+            Accept field paths that are neither fields the toolbox knows nor present in
+            the settings (new user fields, e.g. a parameter of your own extractor).
+            Without it such a path is taken for a typo and rejected.
+        require_slam : bool
+            Also run :meth:`check_slam` on the result.
 
         Returns
         -------
@@ -632,31 +830,46 @@ class Experiment:
         Raises
         ------
         SetupFileError
-            When the result does not validate (the message names the field).
+            When a path is unknown (``aplha``: the message suggests ``alpha``) or the
+            result does not validate (the message names the field).
         """
         raw = copy.deepcopy(self.fields)
         lines = dict(self.lines)
+        src = (f"{self.path} (with overrides)" if self.path is not None else "overrides")
         for key, value in overrides.items():
+            key = str(key)
             path = key[len("params."):] if key.startswith("params.") else key
             parts = path.split(".")
             if not all(parts):
-                raise SetupFileError(f"bad field name {key!r}", file="override", field=key)
+                raise SetupFileError(f"bad field name {key!r}", file=src, field=key)
+            value = _normalise_value(value, path, src)
+            if not allow_new:
+                for leaf in _leaf_paths(parts, value):
+                    if not (_is_known_path(leaf) or _has_path(self.fields, leaf)):
+                        raise SetupFileError(
+                            _unknown_field_message(".".join(leaf), self.fields),
+                            file=src, field="params." + ".".join(leaf),
+                        )
             node = raw
-            for part in parts[:-1]:
+            for j, part in enumerate(parts[:-1]):
                 child = node.setdefault(part, {})
                 if not isinstance(child, dict):
                     raise SetupFileError(
-                        f"params.{part} is a value, not a structure", file="override", field=key
+                        f"params.{'.'.join(parts[:j + 1])} is a value, not a structure",
+                        file=src, field="params." + path,
                     )
                 node = child
-            node[parts[-1]] = _normalise_value(value)
-            lines.pop(path, None)
-        src = f"{self.path} (with overrides)" if self.path is not None else "overrides"
+            node[parts[-1]] = value
+            for k in [k for k in lines if k == path or k.startswith(path + ".")]:
+                lines.pop(k)
         sensors, robot, master, prm = _build(raw, lines, src, self.base_dir, check_files)
-        return replace(
+        exp = replace(
             self, sensors=sensors, robot=robot, master=master, params=prm, fields=raw,
-            lines=lines, notes=list(self.notes),
+            lines=lines, notes=list(self.notes), source=src,
         )
+        if require_slam:
+            exp.check_slam()
+        return exp
 
     def summary(self) -> str:
         """A few lines describing the experiment (for the command line and notebooks)."""
@@ -674,9 +887,17 @@ class Experiment:
         return "\n".join(out)
 
 
-def _normalise_value(v: Any) -> Any:
+def _normalise_value(v: Any, path: str = "", source: str = "settings", depth: int = 0) -> Any:
+    """Settings values as the MATLAB reader gives them (floats, strings, arrays, dicts)."""
+    where = {"file": source, "field": f"params.{path}" if path else None}
+    if depth > _MAX_NESTING:
+        raise SetupFileError(f"structures nested more than {_MAX_NESTING} levels deep",
+                             **where)
     if isinstance(v, dict):
-        return {str(k): _normalise_value(x) for k, x in v.items()}
+        return {
+            str(k): _normalise_value(x, f"{path}.{k}" if path else str(k), source, depth + 1)
+            for k, x in v.items()
+        }
     if isinstance(v, bool):
         return float(v)
     if isinstance(v, (int, float)):
@@ -684,9 +905,17 @@ def _normalise_value(v: Any) -> Any:
     if isinstance(v, (str, np.ndarray)):
         return v
     if isinstance(v, (list, tuple)):
+        if _nesting(v) > 2:
+            raise SetupFileError("must be a number, a vector or a matrix (a list of rows), "
+                                 "not a deeper list", **where)
         if any(isinstance(x, str) for x in v):
-            raise SetupFileError(f"cannot use the list {v!r} as a value", file="settings")
-        a = np.array(v, dtype=float)
+            raise SetupFileError(f"cannot use the list {_clip(repr(v))} as a value", **where)
+        try:
+            a = np.array(v, dtype=float)
+        except (TypeError, ValueError):
+            raise SetupFileError(
+                f"cannot use the list {_clip(repr(v))} as a vector or matrix (rows of "
+                "different lengths, or values that are not numbers)", **where) from None
         return a if a.ndim >= 1 else float(a)
     if isinstance(v, PathLike):
         return str(v)
@@ -695,10 +924,80 @@ def _normalise_value(v: Any) -> Any:
     return v
 
 
-def _normalise(fields: dict) -> dict:
+def _nesting(v: Any) -> int:
+    """Depth of nested lists/tuples (``[[1]]`` is 2), without recursion."""
+    depth, level = 0, [v]
+    while level:
+        depth += 1
+        if depth > 3:
+            return depth
+        level = [x for item in level for x in item if isinstance(x, (list, tuple))]
+    return depth
+
+
+def _clip(text: str, limit: int = 80) -> str:
+    return text if len(text) <= limit else text[: limit - 5] + " ...]"
+
+
+def _normalise(fields: dict, source: str = "settings") -> dict:
     if not isinstance(fields, dict):
-        raise SetupFileError("the settings must be a dictionary of fields", file="settings")
-    return _normalise_value(fields)
+        raise SetupFileError("the settings must be a dictionary of fields", file=source)
+    return _normalise_value(fields, "", source)
+
+
+def _is_known_path(parts: list[str]) -> bool:
+    """Whether a field path (without ``params.``) is one the toolbox defines."""
+    head = parts[0]
+    if len(parts) == 1:
+        return head in _PARAM_FIELDS or head in ("mastersensid", "robot") or bool(
+            _SENSOR_KEY.match(head))
+    if len(parts) == 2:
+        if head == "robot":
+            return parts[1] in _ROBOT_FIELDS
+        if _SENSOR_KEY.match(head):
+            return parts[1] in _SENSOR_FIELDS or parts[1] == "isabsolute"
+    return False
+
+
+def _has_path(fields: dict, parts: list[str]) -> bool:
+    node: Any = fields
+    for part in parts:
+        if not isinstance(node, dict) or part not in node:
+            return False
+        node = node[part]
+    return True
+
+
+def _leaf_paths(parts: list[str], value: Any) -> list[list[str]]:
+    """The paths an override sets: ``parts`` itself, or each leaf of a structure value."""
+    if not isinstance(value, dict) or not value:
+        return [parts]
+    out: list[list[str]] = []
+    for k, v in value.items():
+        out.extend(_leaf_paths(parts + [str(k)], v))
+    return out
+
+
+def _all_paths(fields: dict, prefix: str = "") -> list[str]:
+    out = []
+    for k, v in fields.items():
+        p = f"{prefix}{k}"
+        out.append(p)
+        if isinstance(v, dict):
+            out.extend(_all_paths(v, p + "."))
+    return out
+
+
+def _unknown_field_message(path: str, fields: dict) -> str:
+    sensors = sorted({k for k in fields if _SENSOR_KEY.match(k)} | {"sensor1"})
+    known = (list(_PARAM_FIELDS) + ["mastersensid"] + [f"robot.{f}" for f in _ROBOT_FIELDS]
+             + [f"{s}.{f}" for s in sensors for f in _SENSOR_FIELDS])
+    candidates = list(dict.fromkeys(known + _all_paths(fields)))
+    same_case = [c for c in candidates if c.lower() == path.lower()]
+    close = same_case[:1] or difflib.get_close_matches(path, candidates, n=1, cutoff=0.6)
+    hint = f" (did you mean {close[0]!r}?)" if close else ""
+    return (f"unknown field {path!r}{hint}: it is neither a field the toolbox defines nor "
+            "in the setup; to add a new user field pass allow_new=True")
 
 
 # ----------------------------------------------------------------------------- TOML form
@@ -737,6 +1036,9 @@ def _read_toml(text: str, filename: str) -> tuple[dict, dict]:
         raise SetupFileError(
             f"cannot read the TOML ({e})", file=filename, line=int(m.group(1)) if m else None
         ) from None
+    except RecursionError:
+        raise SetupFileError("cannot read the TOML (arrays or tables nested too deeply)",
+                             file=filename) from None
     if set(data) == {"params"} and isinstance(data["params"], dict):
         data = data["params"]
     return data, _toml_lines(text)
@@ -745,7 +1047,9 @@ def _read_toml(text: str, filename: str) -> tuple[dict, dict]:
 # --------------------------------------------------------------------------- read_setup
 
 
-def read_setup(path: str | PathLike, *, check_files: bool = True) -> Experiment:
+def read_setup(
+    path: str | PathLike, *, check_files: bool = True, require_slam: bool = False
+) -> Experiment:
     """Read a setup file without executing it (toolbox ``openfiles``, first half).
 
     Parameters
@@ -756,6 +1060,9 @@ def read_setup(path: str | PathLike, *, check_files: bool = True) -> Experiment:
     check_files : bool
         Raise at once when a data file named in the setup file does not exist
         (data files are resolved relative to the setup file's folder).
+    require_slam : bool
+        Also check what SLAM needs beyond importing the data (:meth:`Experiment.check_slam`):
+        without it, partial setups (no ``alpha``, no ``kl``/``kr``) are accepted.
 
     Returns
     -------
@@ -767,8 +1074,10 @@ def read_setup(path: str | PathLike, *, check_files: bool = True) -> Experiment:
     FileNotFoundError
         When ``path`` does not exist.
     SetupFileError
-        Syntax (``setup file X, line N: cannot read '<text>'``) or validation failure
-        (``setup file X, line N, field params.alpha: must be in (0, 1), got 2``).
+        Syntax (``setup file X, line N: cannot read '<text>'``), validation failure
+        (``setup file X, line N, field params.alpha: must be in (0, 1), got 2``), a file
+        that cannot be read (``setup file X: cannot be read (Permission denied)``, also a
+        folder or any other operating-system error).
     IndexStringError
         An index string that does not parse or has no timestamp element.
     DataFileError
@@ -781,6 +1090,8 @@ def read_setup(path: str | PathLike, *, check_files: bool = True) -> Experiment:
         raise FileNotFoundError(f"setup file {p} not found") from None
     except IsADirectoryError:
         raise SetupFileError("is a folder, not a setup file", file=p) from None
+    except OSError as e:  # permissions, a file name used as a folder, I/O errors, ...
+        raise SetupFileError(f"cannot be read ({_os_reason(e)})", file=p) from None
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError:
@@ -794,5 +1105,5 @@ def read_setup(path: str | PathLike, *, check_files: bool = True) -> Experiment:
         raw, lines = parsed.fields, parsed.lines
     return Experiment.from_dict(
         raw, base_dir=p.absolute().parent, name=p.stem, source=p, lines=lines,
-        check_files=check_files,
+        check_files=check_files, require_slam=require_slam,
     )
