@@ -345,6 +345,7 @@ def _cmd_slam(args: argparse.Namespace) -> int:
         print(f"navbook: note: {w.message}", file=sys.stderr)
     if overrides:
         exp = exp.with_overrides(overrides)  # validated before anything runs
+    exp.check_slam()
     bar = None
     on_step = None
     if not args.quiet:

@@ -1390,6 +1390,14 @@ def _norm(name: str) -> str:
     return str(name).strip().lower()
 
 
+# The setup parameters each built-in extractor reads ("sensor.X" is the sensor's own
+# params.sensorN.X). Experiment.check_slam() reports missing ones before a run, naming
+# the setup file and the field; a user's extractor may declare ``requires`` the same way.
+extract_beacons.requires = ("beaconthreshdist", "minnpoints", "Cb")  # type: ignore[attr-defined]
+extract_lines.requires = ("windowsize", "threshfidel", "fusealpha",  # type: ignore[attr-defined]
+                          "minlength", "compensa", "compensr", "cyclic", "sensor.stdrho")
+
+
 def register_extractor(name: str, fn: Extractor, *, overwrite: bool = False) -> None:
     """Make an extraction function selectable by name (``params.sensor<i>.extractionfnc``).
 

@@ -763,11 +763,18 @@ def run_slam(experiment: Experiment | str | os.PathLike[str], start: int = 1,
     Returns
     -------
     SlamResult
+
+    Raises
+    ------
+    navbook.io.SetupFileError
+        When the settings lack something SLAM needs
+        (:meth:`navbook.io.Experiment.check_slam`).
     """
     from navbook import io
 
     t0 = _time.perf_counter()
     exp = resolve_experiment(experiment, overrides)
+    exp.check_slam()  # a missing alpha, kl, extraction parameter, ... named before step 1
     q = Compat.resolve(compat)
     m = initial_map(exp)
     history: list[StepResult] = []

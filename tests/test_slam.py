@@ -280,3 +280,17 @@ def test_compare_modes_differ_only_in_odometry(data_dir):
     assert 0 < c.robot_position < 0.5 and 0 < c.robot_heading < 0.1
     assert c.point_position is None and c.line_alpha is not None and c.line_r is not None
     assert c.sd_ratio is not None and c.sd_ratio > 0
+
+
+@pytest.mark.data
+def test_missing_extraction_parameter_is_named_before_the_run(data_dir, tmp_path):
+    from navbook.io import SetupFileError
+
+    src = data_dir / "bakery" / "bakery3setup.m"
+    text = "\n".join(l for l in src.read_text().splitlines()
+                     if not l.startswith("params.fusealpha"))
+    (tmp_path / "b3setup.m").write_text(text)
+    for f in ("bakery3.cnt", "bakery3.scn"):
+        (tmp_path / f).symlink_to(data_dir / "bakery" / f)
+    with pytest.raises(SetupFileError, match=r"b3setup\.m.*params\.fusealpha.*extractlines"):
+        run_slam(tmp_path / "b3setup.m", steps=1)
