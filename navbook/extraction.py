@@ -217,7 +217,8 @@ def _fit_one(G: NDArray, sig2: float) -> tuple[NDArray, NDArray]:
     The same formulas as :func:`_fit_batch` with ``u=None``; the per-point sums are
     matrix products and the scalar work is done on floats, which is several times
     cheaper than array code for one set of some hundred points. ``G``: ``(6, k)`` point
-    rows. An undefined direction gives NaN (the fusion then rejects the pair).
+    rows. An undefined direction gives NaN; the fusion's next distance then raises
+    ``ValueError`` (C1 + C2 not positive definite), as it did with the array code.
     """
     k = G.shape[1]
     m = G[:2].sum(axis=1) / k
