@@ -24,7 +24,7 @@ $(STAMP): pyproject.toml | $(BIN)/python
 	touch $(STAMP)
 
 lint: $(STAMP)
-	$(BIN)/ruff check navbook tests benchmarks exercises
+	$(BIN)/ruff check navbook tests benchmarks exercises chapters
 
 unit: $(STAMP)
 	$(BIN)/python -m pytest

@@ -13,6 +13,8 @@ parts:
       - file: chapters/05_data_association
       - file: chapters/06_ekf_slam
       - file: chapters/07_five_datasets
+      - file: chapters/08_own_data
+      - file: chapters/09_extending
   - caption: Exercises
     chapters:
       - file: chapters/exercises

@@ -2,7 +2,7 @@
 
 Usage (from the repository root)::
 
-    NAVBOOK_DATA=/path/to/cas .venv/bin/python chapters/_tools/run_chapters.py [chapters/02_*.ipynb ...]
+    NAVBOOK_DATA=/path/to/cas .venv/bin/python chapters/_tools/run_chapters.py [NOTEBOOK ...]
 
 Every notebook runs top to bottom in a fresh kernel with ``chapters/`` as working
 directory and ``NAVBOOK_STATIC=1``, exactly as ``make notebooks`` (nbval) and the book
@@ -10,8 +10,8 @@ build run it: non-interactive runs never create ipywidgets, because a kernel cli
 block on widget messages (nbclient issue #312); the live sliders are tested in
 ``tests/test_widgets.py``. Text outputs are kept; figure bitmaps (``image/png``) and the
 static animations' HTML, which nbval does not compare and which would bloat every diff,
-are dropped (the rendered book has them). Run it after a library change that changes what a chapter prints,
-then review the diff: it is the change readers will see.
+are dropped (the rendered book has them). Run it after a library change that changes
+what a chapter prints, then review the diff: it is the change readers will see.
 """
 
 from __future__ import annotations
