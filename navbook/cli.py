@@ -309,6 +309,8 @@ def _add_slam(subparsers: argparse._SubParsersAction) -> None:
                    help="reproduce the original's odometry quirks (matches its results)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="replace a setup parameter, e.g. --set alpha=0.99 (repeatable)")
+    p.add_argument("--allow-new", action="store_true",
+                   help="with --set: accept fields the setup file does not have (your own)")
     p.add_argument("--save-map", type=Path, metavar="MAP.json", help="write the final map")
     p.add_argument("--history", type=Path, metavar="STEPS.csv",
                    help="write one row per step (counts, updated robot pose and covariance)")
@@ -344,7 +346,7 @@ def _cmd_slam(args: argparse.Namespace) -> int:
     for w in caught:
         print(f"navbook: note: {w.message}", file=sys.stderr)
     if overrides:
-        exp = exp.with_overrides(overrides)  # validated before anything runs
+        exp = exp.with_overrides(overrides, allow_new=args.allow_new)  # validated now
     exp.check_slam()
     bar = None
     on_step = None

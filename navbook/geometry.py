@@ -225,7 +225,8 @@ def setangletorange(a: ArrayLike, m: float = 0.0) -> NDArray[np.float64] | float
     float or ndarray
         Same shape as ``a``.
     """
-    if np.ndim(a) == 0 and np.ndim(m) == 0:
+    if (isinstance(a, float) and isinstance(m, float | int)) or (np.ndim(a) == 0
+                                                                  and np.ndim(m) == 0):
         return _setangletorange_scalar(float(a), float(m))
     arr = _as_angles(a, "a")
     with np.errstate(invalid="ignore"):
@@ -268,16 +269,23 @@ def diffangleunwrap(a1: ArrayLike, a2: ArrayLike) -> NDArray[np.float64] | float
     ...                                        np.radians(-115.9741)))), 4)
     -136.4868
     """
-    if np.ndim(a1) == 0 and np.ndim(a2) == 0:
+    if (isinstance(a1, float) and isinstance(a2, float)) or (np.ndim(a1) == 0
+                                                              and np.ndim(a2) == 0):
         return _diffangleunwrap_scalar(float(a1), float(a2))
     x1 = _as_angles(a1, "a1")
     x2 = _as_angles(a2, "a2")
-    w1 = setangletorange(x1, 0.0)
-    w2 = setangletorange(x2, 0.0)
     with np.errstate(invalid="ignore"):
-        d = np.asarray(w1 - w2, dtype=float)
-    d = np.where(d > np.pi, d - TWO_PI, np.where(d < -np.pi, d + TWO_PI, d))
-    d = np.where(np.isinf(x1) | np.isinf(x2), np.inf, d)
+        w1 = np.mod(x1, TWO_PI)
+        w2 = np.mod(x2, TWO_PI)
+        # np.mod can round a tiny negative angle up to exactly 2*pi: fold that to 0
+        w1[w1 >= TWO_PI] -= TWO_PI
+        w2[w2 >= TWO_PI] -= TWO_PI
+        d = np.subtract(w1, w2, dtype=float)
+    d[d > np.pi] -= TWO_PI
+    d[d < -np.pi] += TWO_PI
+    inf = np.isinf(x1) | np.isinf(x2)
+    if inf.any():
+        d = np.where(inf, np.inf, d)
     return d if d.ndim else float(d)
 
 

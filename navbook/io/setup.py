@@ -997,7 +997,8 @@ def _unknown_field_message(path: str, fields: dict) -> str:
     close = same_case[:1] or difflib.get_close_matches(path, candidates, n=1, cutoff=0.6)
     hint = f" (did you mean {close[0]!r}?)" if close else ""
     return (f"unknown field {path!r}{hint}: it is neither a field the toolbox defines nor "
-            "in the setup; to add a new user field pass allow_new=True")
+            "in the setup; to add a new user field pass allow_new=True "
+            "(on the command line: --allow-new)")
 
 
 # ----------------------------------------------------------------------------- TOML form
