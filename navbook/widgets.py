@@ -3,9 +3,11 @@
 In Jupyter, :func:`interact_figure` shows sliders (ipywidgets) above a figure that is
 redrawn whenever a slider moves. A built book has no kernel behind it, so a slider there
 would be dead; when the environment variable ``NAVBOOK_STATIC`` is set (the book build
-sets it, see ``chapters/_ext/navbook_book.py``) the same call instead precomputes a
-sequence of frames and returns them as a self-contained JavaScript animation
-(``matplotlib.animation.FuncAnimation.to_jshtml``) with its own play/step controls.
+sets it, see ``chapters/_ext/navbook_book.py``, and so do the notebook tests, ``make
+notebooks``) the same call instead precomputes a sequence of frames and returns them as a
+self-contained JavaScript animation (``matplotlib.animation.FuncAnimation.to_jshtml``,
+its CDN icon stylesheet removed) with its own play/step controls. Non-interactive runs
+use the static form because a kernel client can block on widget messages.
 
 The drawing function is the same in both modes::
 
