@@ -278,11 +278,12 @@ def diffangleunwrap(a1: ArrayLike, a2: ArrayLike) -> NDArray[np.float64] | float
         w1 = np.mod(x1, TWO_PI)
         w2 = np.mod(x2, TWO_PI)
         # np.mod can round a tiny negative angle up to exactly 2*pi: fold that to 0
-        w1[w1 >= TWO_PI] -= TWO_PI
-        w2[w2 >= TWO_PI] -= TWO_PI
-        d = np.subtract(w1, w2, dtype=float)
+        w1 = np.where(w1 >= TWO_PI, w1 - TWO_PI, w1)
+        w2 = np.where(w2 >= TWO_PI, w2 - TWO_PI, w2)
+        d = np.atleast_1d(np.subtract(w1, w2, dtype=float))
     d[d > np.pi] -= TWO_PI
     d[d < -np.pi] += TWO_PI
+    d = d.reshape(np.broadcast_shapes(x1.shape, x2.shape))
     inf = np.isinf(x1) | np.isinf(x2)
     if inf.any():
         d = np.where(inf, np.inf, d)

@@ -613,7 +613,13 @@ def test_with_overrides_lines_and_source(tmp_path):
 
 # ------------------------------------------------------------------ SLAM prerequisites
 
-SLAM_OK = MINIMAL + "params.sensor1.kl = 0.0001;\nparams.sensor1.kr = 0.0001;\n"
+SLAM_OK = MINIMAL + (
+    "params.sensor1.kl = 0.0001;\nparams.sensor1.kr = 0.0001;\n"
+    # what extractlines declares it needs (navbook.extraction.extract_lines.requires)
+    "params.sensor2.stdrho = 0.02;\nparams.threshfidel = 0.2;\nparams.fusealpha = 0.999;\n"
+    "params.minlength = 0.5;\nparams.compensa = 0.01;\nparams.compensr = 0.01;\n"
+    "params.cyclic = 0;\n"
+)
 
 
 def _slam_case(tmp_path: Path, remove: str = "", extra: str = "") -> Path:
@@ -669,10 +675,13 @@ def test_all_slam_problems_are_listed(tmp_path):
     base = MINIMAL.replace("params.alpha = 0.99;\n", "")
     exp = read_setup(_write(tmp_path, "params.sensor1.indexstr = '1,2,3';\n", base=base))
     fields = [e.field for e in exp.slam_problems()]
+    # then what extractlines declares it needs and MINIMAL lacks
     assert fields == ["params.sensor1.indexstr", "params.sensor1.kl", "params.sensor1.kr",
-                      "params.alpha"]
+                      "params.alpha", "params.threshfidel", "params.fusealpha",
+                      "params.minlength", "params.compensa", "params.compensr",
+                      "params.cyclic", "params.sensor2.stdrho"]
     with pytest.raises(SetupFileError, match=r"\(also: params.sensor1.kl, params.sensor1.kr, "
-                                             r"params.alpha\)"):
+                                             r"params.alpha, params.threshfidel, "):
         exp.check_slam()
 
 
@@ -716,7 +725,9 @@ def test_builtin_extractor_requirements_are_looked_up_by_name(tmp_path, monkeypa
     fn = extraction.get_extractor("extractlines")
     monkeypatch.setattr(fn, "requires", ("windowsize", "threshfidel", "sensor.stdrho"),
                         raising=False)
-    exp = read_setup(_slam_case(tmp_path))
+    case = _slam_case(tmp_path, remove="params.threshfidel = 0.2;\n")
+    case.write_text(case.read_text().replace("params.sensor2.stdrho = 0.02;\n", ""))
+    exp = read_setup(case)
     assert [e.field for e in exp.slam_problems()] == ["params.threshfidel",
                                                        "params.sensor2.stdrho"]
 
