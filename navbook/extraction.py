@@ -244,7 +244,10 @@ def fit_line_polar(phi: ArrayLike, rho: ArrayLike | None = None,
     distances of the points to the line ``x cos α + y sin α = r`` (weights ``σ_i⁻²``);
     the covariance is the first-order propagation of the range uncertainties ``σ_i``
     through the closed-form solution (angles are taken as exact). ``r`` is made
-    non-negative, so ``α`` lies in ``(−π/2, 3π/2]``.
+    non-negative, so ``α`` lies in ``[−π/2, 3π/2]``: ``α = ½ atan2(N, D)`` is in
+    ``[−π/2, π/2]``, and exactly ``−π/2`` when ``N`` is a negative zero and ``D < 0``
+    (points on a horizontal line below the origin). IEEE arithmetic gives the original
+    the same signed zero, so the value is kept for compatibility.
 
     Parameters
     ----------
@@ -811,7 +814,7 @@ class LineRecord:
         Cluster id (the id of the first raw segment fused into it).
     nraw, npoints : int
     x : ndarray, shape (2,)
-        ``(α, r)``, α in ``(−π/2, 3π/2]``.
+        ``(α, r)``, α in ``[−π/2, 3π/2]`` (see :func:`fit_line_polar`).
     C : ndarray, shape (2, 2)
         Fit covariance plus the compensation terms (as in the local map).
     segments : tuple of int

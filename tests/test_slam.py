@@ -294,3 +294,19 @@ def test_missing_extraction_parameter_is_named_before_the_run(data_dir, tmp_path
         (tmp_path / f).symlink_to(data_dir / "bakery" / f)
     with pytest.raises(SetupFileError, match=r"b3setup\.m.*params\.fusealpha.*extractlines"):
         run_slam(tmp_path / "b3setup.m", steps=1)
+
+
+@pytest.mark.data
+def test_slam_step_by_step_equals_run_slam(data_dir):
+    from navbook import datasets
+    from navbook.io import iter_steps
+    from navbook.slam import initial_map, slam_step
+
+    exp = datasets.load("bakery3")
+    m = initial_map(exp)
+    rows = [slam_step(m, exp, step, compat=True).row() for step in iter_steps(exp, steps=15)]
+    ref = run_slam(exp, steps=15, compat=True)
+    np.testing.assert_array_equal(np.array(rows), ref.history_array())
+    np.testing.assert_array_equal(m.C, ref.map.C)
+    with pytest.raises(ValueError, match="holds the robot"):
+        slam_step(StochasticMap(), exp, next(iter(iter_steps(exp, steps=1))))
