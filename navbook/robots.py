@@ -185,8 +185,8 @@ def _wheel_angles(readings: Any) -> NDArray[np.float64]:
         a = np.asarray(readings, dtype=float)
         if a.ndim != 2 or a.shape[1] != 2:
             raise ValueError(f"encoder readings array must have shape (n, 2), got {a.shape}")
-        if np.isnan(a).any():
-            raise ValueError("encoder readings contain NaN")
+        if not np.isfinite(a).all():
+            raise ValueError("encoder readings contain NaN or inf")
         return a
     out: list[tuple[float, float]] = []
     for i, r in enumerate(readings):
@@ -197,7 +197,7 @@ def _wheel_angles(readings: Any) -> NDArray[np.float64]:
         left, right = pair[0], pair[1]
         # navbook.io delivers plain floats; anything else is checked field by field
         if not (isinstance(left, float) and isinstance(right, float)
-                and left == left and right == right):  # x == x is False only for NaN
+                and math.isfinite(left) and math.isfinite(right)):
             left, right = (_one_number(pair[j], i, j) for j in (0, 1))
         out.append((left, right))
     return np.array(out, dtype=float).reshape(-1, 2)
@@ -205,8 +205,9 @@ def _wheel_angles(readings: Any) -> NDArray[np.float64]:
 
 def _one_number(v: Any, i: int, j: int) -> float:
     a = np.asarray(v, dtype=float).reshape(-1)
-    if a.size != 1 or math.isnan(a[0]):
-        raise ValueError(f"encoder reading {i}: data{j + 1} must be one number, got {v!r}")
+    if a.size != 1 or not math.isfinite(a[0]):
+        raise ValueError(f"encoder reading {i}: data{j + 1} must be one finite number, "
+                         f"got {v!r}")
     return float(a[0])
 
 

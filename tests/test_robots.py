@@ -289,3 +289,13 @@ def test_draw_delegates_to_plotting(monkeypatch):
     fake.draw_robot = lambda rob, ax=None, **kw: [("robot", rob.name, ax, kw)]
     monkeypatch.setitem(sys.modules, "navbook.plotting", fake)
     assert robot().draw(ax="AX", color="k") == [("robot", "Piggy", "AX", {"color": "k"})]
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_non_finite_wheel_angles_are_rejected(bad):
+    r = DiffDriveRobot("r")
+    arr = np.array([[0.0, 0.0], [0.1, bad], [0.2, 0.2]])
+    with pytest.raises(ValueError, match="NaN or inf"):
+        r.predict(arr, 1e-3, 1e-3)
+    with pytest.raises(ValueError, match="finite number"):
+        r.predict([(0.0, 0.0), (0.1, bad), (0.2, 0.2)], 1e-3, 1e-3)
