@@ -40,6 +40,7 @@ NPM_STAMP := node_modules/.navbook-installed
 VENV_PATH := PATH="$(CURDIR)/$(BIN):$$PATH"
 
 $(NPM_STAMP): package.json package-lock.json
+	@command -v npm >/dev/null 2>&1 || (apt-get update && apt-get install -y nodejs npm)
 	npm ci --no-audit --no-fund
 	touch $(NPM_STAMP)
 
