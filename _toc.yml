@@ -2,10 +2,14 @@
 format: jb-book
 root: chapters/index
 parts:
+  # Getting started is chapter 0 of the text: unnumbered, so that "chapter 1" in the
+  # chapters' cross-references is Spatial relationships in the sidebar too.
+  - caption: Start here
+    chapters:
+      - file: chapters/00_getting_started
   - caption: The book
     numbered: true
     chapters:
-      - file: chapters/00_getting_started
       - file: chapters/01_spatial_relationships
       - file: chapters/02_odometry
       - file: chapters/03_beacons
