@@ -243,3 +243,30 @@ def test_cli_grade_subcommand(tmp_path, capsys):
     assert main(["grade", "--list"]) == 0
     assert "ex06_augment" in capsys.readouterr().out
     assert main(["grade", str(tmp_path / "nothing_here")]) == 2
+
+
+def test_without_fork_one_interpreter_per_attempt_gives_the_same_results(tmp_path):
+    """The fallback for platforms without os.fork (runner._run_spawn) grades alike:
+    a correct file passes, a hanging function is stopped and costs only its checks."""
+    from navbook.grading.core import get_exercise
+    from navbook.grading.runner import _run_spawn
+
+    ex = get_exercise("ex01_geometry")
+    good = tmp_path / "good" / "ex01_geometry.py"
+    good.parent.mkdir()
+    shutil.copy(MUTANTS / "solutions" / "ex01_geometry.py", good)
+    res = _run_spawn(ex, good, 2004, False, set())
+    assert sorted(res) == list(range(len(ex.checks)))
+    assert all(passed for passed, _ in res.values())
+    hang = tmp_path / "hang" / "ex01_geometry.py"
+    hang.parent.mkdir()
+    hang.write_text(good.read_text(encoding="utf-8") + "\n\n"
+                    + (MUTANTS / "ex01_geometry" / "jinv_infinite_loop.py").read_text(
+                        encoding="utf-8"), encoding="utf-8")
+    res = _run_spawn(ex, hang, 2004, False, set())
+    for i, c in enumerate(ex.checks):
+        passed, msg = res[i]
+        if c.function == "jinv":
+            assert not passed and "did not finish" in msg
+        else:
+            assert passed, (c.function, msg)

@@ -26,6 +26,7 @@ from typing import Any, TextIO
 import navbook
 from navbook.grading.core import Exercise, available_exercises, exercise_for_file, get_exercise
 from navbook.grading.flagging import find_forbidden_uses
+from navbook.grading.worker import read_records, settle
 
 __all__ = ["TestResult", "GradeReport", "grade", "grade_batch", "find_submission_files"]
 
@@ -234,7 +235,7 @@ def _run_spawn(ex: Exercise, file: Path, seed: int, allow_navbook: bool,
             import_budget = 30.0  # numpy, scipy, navbook and the student's own import
             while proc.poll() is None:
                 time.sleep(0.02)
-                recs = _read(out)
+                recs = read_records(out)
                 if len(recs) != n_seen:
                     n_seen, last = len(recs), time.monotonic()
                 pending = [i for i in todo if i not in {r.get("i") for r in recs}]
@@ -249,43 +250,10 @@ def _run_spawn(ex: Exercise, file: Path, seed: int, allow_navbook: bool,
             stderr = proc.stderr.read().decode(errors="replace") if proc.stderr else ""
             if proc.stderr:
                 proc.stderr.close()
-            recs = _read(out)
-            for r in recs:
-                if "import_error" in r:
-                    for i in todo:
-                        results[i] = (False, r["import_error"])
-                    return results
-                if "i" in r:
-                    results[r["i"]] = (bool(r["passed"]), r["output"])
-            todo = [i for i in todo if i not in results]
-            if todo:
-                culprit = todo.pop(0)
-                c = ex.checks[culprit]
-                if killed:
-                    why = (f"{c.function}() did not finish within {c.timeout:g} s and had to "
-                           "be stopped (an infinite loop?)")
-                else:
-                    tail = stderr.strip().splitlines()[-3:]
-                    why = (f"the grader's process ended while running {c.function}() "
-                           f"(exit code {proc.returncode}; does your code call exit()?)"
-                           + ("\n  " + "\n  ".join(tail) if tail else ""))
-                results[culprit] = (False, why)
+            todo = settle(ex, read_records(out), todo, results, killed=killed,
+                          exit_code=proc.returncode,
+                          stderr_tail=stderr.strip().splitlines()[-3:])
     return results
-
-
-def _read(path: Path) -> list[dict[str, Any]]:
-    recs = []
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError:
-        return recs
-    for line in text.splitlines():
-        if line.endswith("}"):
-            try:
-                recs.append(json.loads(line))
-            except json.JSONDecodeError:
-                pass
-    return recs
 
 
 def grade_exercise(ex: Exercise, file: Path | None, *, seed: int = DEFAULT_SEED,

@@ -238,7 +238,7 @@ def supervise(ex: Exercise, path: str, seed: int, skip: set[int], allow_navbook:
             if wpid:
                 break
             time.sleep(0.01)
-            recs = _read(out_path)
+            recs = read_records(out_path)
             if len(recs) != n_seen:  # the import record, then one per check
                 n_seen, last = len(recs), time.monotonic()
             seen = {r.get("i") for r in recs}
@@ -251,35 +251,50 @@ def supervise(ex: Exercise, path: str, seed: int, skip: set[int], allow_navbook:
                 os.waitpid(pid, 0)
                 killed = True
                 break
-        for r in _read(out_path):
-            if "import_error" in r:
-                for i in todo:
-                    results[i] = (False, r["import_error"])
-                return results
-            if "i" in r:
-                results[r["i"]] = (bool(r["passed"]), r["output"])
-        todo = [i for i in todo if i not in results]
-        if todo:
-            ci = todo.pop(0)
-            c = ex.checks[ci]
-            if killed:
-                why = (f"{c.function}() did not finish within {c.timeout:g} s and had to be "
-                       "stopped (an infinite loop?)")
-            else:
-                code = os.waitstatus_to_exitcode(status)
-                try:
-                    with open(err_path, encoding="utf-8", errors="replace") as fh:
-                        tail = fh.read().strip().splitlines()[-3:]
-                except OSError:
-                    tail = []
-                why = (f"the grader's process ended while running {c.function}() (exit code "
-                       f"{code}; does your code call exit() or crash the interpreter?)"
-                       + ("\n  " + "\n  ".join(tail) if tail else ""))
-            results[ci] = (False, why)
+        try:
+            with open(err_path, encoding="utf-8", errors="replace") as fh:
+                tail = fh.read().strip().splitlines()[-3:]
+        except OSError:
+            tail = []
+        todo = settle(ex, read_records(out_path), todo, results, killed=killed,
+                      exit_code=os.waitstatus_to_exitcode(status), stderr_tail=tail)
     return results
 
 
-def _read(path: str) -> list[dict[str, Any]]:
+def settle(ex: Exercise, records: list[dict[str, Any]], todo: list[int],
+           results: dict[int, tuple[bool, str]], *, killed: bool, exit_code: int | None,
+           stderr_tail: list[str]) -> list[int]:
+    """Fold one child's result records into ``results``; return the checks still to run.
+
+    When the student's module did not import, every remaining check fails with that
+    message. Otherwise the first check without a result is the one the child was running
+    when it was killed (a timeout) or died (``exit()``, a crash): it scores 0 with a
+    message saying which, and the next child goes on after it.
+    """
+    for r in records:
+        if "import_error" in r:
+            for i in todo:
+                results[i] = (False, r["import_error"])
+            return []
+        if "i" in r:
+            results[r["i"]] = (bool(r["passed"]), r["output"])
+    todo = [i for i in todo if i not in results]
+    if todo:
+        ci = todo.pop(0)
+        c = ex.checks[ci]
+        if killed:
+            why = (f"{c.function}() did not finish within {c.timeout:g} s and had to be "
+                   "stopped (an infinite loop?)")
+        else:
+            why = (f"the grader's process ended while running {c.function}() (exit code "
+                   f"{exit_code}; does your code call exit() or crash the interpreter?)"
+                   + ("\n  " + "\n  ".join(stderr_tail) if stderr_tail else ""))
+        results[ci] = (False, why)
+    return todo
+
+
+def read_records(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
+    """The complete JSON result lines a child has written to ``path`` so far."""
     recs: list[dict[str, Any]] = []
     try:
         with open(path, encoding="utf-8") as fh:
