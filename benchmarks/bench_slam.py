@@ -43,7 +43,10 @@ for name, n in runs.items():
     run_slam(name, steps=n, compat=True)
     times[name] = time.perf_counter() - t
     cpu[name] = time.process_time() - c
-rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+# VmHWM is this process's own peak; ru_maxrss would keep the parent's peak across exec
+hwm = [ln for ln in open("/proc/self/status") if ln.startswith("VmHWM:")]
+rss = (int(hwm[0].split()[1]) if hwm
+       else resource.getrusage(resource.RUSAGE_SELF).ru_maxrss) / 1024
 print(json.dumps({"import": t1 - t0, "times": times, "cpu": cpu, "rss_mb": rss}))
 """
 
