@@ -593,6 +593,8 @@ def slam_step(m: StochasticMap, experiment: Experiment, step: Step, *,
     if robot is None:
         raise ValueError("slam_step needs a map that holds the robot (see initial_map)")
     pred, F, _ = robot.predict(readings, enc.kl, enc.kr, compat=compat)
+    t = _step_time(step, experiment)
+    pred.time = m.time = t  # the map and its robot carry the master sensor's timestamp
     robot_displacement(m, pred, F)
     predicted = (m.x[0:3].copy(), m.C[0:3, 0:3].copy())
     local = observe(experiment, step)
@@ -603,7 +605,7 @@ def slam_step(m: StochasticMap, experiment: Experiment, step: Step, *,
     new_ids = integrate_new(m, local, matching.new)
     if check:
         check_map_covariance(m, step.k)
-    return StepResult(step.k, _step_time(step, experiment), len(readings), predicted,
+    return StepResult(step.k, t, len(readings), predicted,
                       (m.x[0:3].copy(), m.C[0:3, 0:3].copy()), local, matching, new_ids)
 
 

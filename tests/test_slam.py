@@ -310,3 +310,10 @@ def test_slam_step_by_step_equals_run_slam(data_dir):
     np.testing.assert_array_equal(m.C, ref.map.C)
     with pytest.raises(ValueError, match="holds the robot"):
         slam_step(StochasticMap(), exp, next(iter(iter_steps(exp, steps=1))))
+
+
+@pytest.mark.data
+def test_map_and_robot_carry_the_master_timestamp(data_dir):
+    res = run_slam("bakery3", steps=5)
+    assert res.map.time == res.history[-1].time == res.map.robot.time
+    assert [s.time for s in res.history] == sorted(s.time for s in res.history)
