@@ -29,6 +29,7 @@ registered with :mod:`navbook.features` is saved and loaded with no change here.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 from collections.abc import Iterator, Sequence
@@ -38,13 +39,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from navbook.features import Feature, get_feature_class
-from navbook.robots import DiffDriveRobot
+from navbook.robots import DiffDriveRobot, Robot, get_robot_class  # noqa: F401
 
 __all__ = ["StochasticMap", "MapEntry", "MapFileError"]
 
 FORMAT = "navbook-map"
 VERSION = 1
-_ROBOT_TYPES: dict[str, type[DiffDriveRobot]] = {DiffDriveRobot.kind: DiffDriveRobot}
 
 try:  # the input-error base class lives in navbook.io (a leaf module there)
     from navbook.io.errors import NavbookInputError as _InputError
@@ -260,7 +260,7 @@ class StochasticMap:
     # ------------------------------------------------------------------ entities
     @property
     def has_robot(self) -> bool:
-        return bool(self._recs) and issubclass(self._recs[0].cls, DiffDriveRobot)
+        return bool(self._recs) and issubclass(self._recs[0].cls, Robot)
 
     @property
     def n_entities(self) -> int:
@@ -294,13 +294,13 @@ class StochasticMap:
             raise ValueError("cross-covariance contains NaN")
         return cr
 
-    def add(self, entity: Feature | DiffDriveRobot, cross: ArrayLike | None = None,
+    def add(self, entity: Feature | Robot, cross: ArrayLike | None = None,
             id: int | None = None) -> int:
         """Append a feature, or put a robot first (toolbox ``addentity``).
 
         Parameters
         ----------
-        entity : Feature or DiffDriveRobot
+        entity : Feature or Robot
             Its ``x`` and ``C`` become the new state block (world frame).
         cross : array_like, shape (dim, n), optional
             Cross-covariance of the new entity with the existing state (zeros if omitted,
@@ -318,10 +318,10 @@ class StochasticMap:
         ValueError
             On a duplicate id, a second robot, or a wrong shape.
         """
-        if isinstance(entity, DiffDriveRobot):
+        if isinstance(entity, Robot):
             return self._add_robot(entity, cross, id)
         if not isinstance(entity, Feature):
-            raise TypeError(f"can only add a Feature or a DiffDriveRobot, got {entity!r}")
+            raise TypeError(f"can only add a Feature or a Robot, got {entity!r}")
         return self.add_many([entity], cross=cross,
                              ids=None if id is None else [id])[0]
 
@@ -411,7 +411,7 @@ class StochasticMap:
         self._groups = None
         return new_ids
 
-    def _add_robot(self, r: DiffDriveRobot, cross: ArrayLike | None, id: int | None) -> int:
+    def _add_robot(self, r: Robot, cross: ArrayLike | None, id: int | None) -> int:
         if self.has_robot:
             raise ValueError("map already holds a robot; use set_robot to replace it")
         rid = self._check_id(r.id if id is None else id)
@@ -437,18 +437,15 @@ class StochasticMap:
         return rid
 
     @property
-    def robot(self) -> DiffDriveRobot | None:
+    def robot(self) -> Robot | None:
         """The robot with its current pose and covariance (a copy), or ``None``
         (toolbox ``getrobot``)."""
         if not self.has_robot:
             return None
         rec = self._recs[0]
-        p = rec.extras
-        return rec.cls(name=p.get("name", ""), x=self._xb[0:3], C=self._Cb[0:3, 0:3],
-                       rl=p.get("rl", 0.08), rr=p.get("rr", 0.08), b=p.get("b", 0.4),
-                       formtype=p.get("formtype", 0), time=p.get("time", 0.0), id=rec.id)
+        return rec.cls(x=self._xb[0:3], C=self._Cb[0:3, 0:3], id=rec.id, **rec.extras)
 
-    def set_robot(self, r: DiffDriveRobot) -> None:
+    def set_robot(self, r: Robot) -> None:
         """Replace the robot: its pose, pose covariance and parameters (toolbox
         ``setrobot``). Cross-covariances with the features are kept.
 
@@ -460,8 +457,8 @@ class StochasticMap:
         """
         if not self.has_robot:
             raise ValueError("map holds no robot; use add() to add one")
-        if not isinstance(r, DiffDriveRobot):
-            raise TypeError(f"expected a DiffDriveRobot, got {r!r}")
+        if not isinstance(r, Robot):
+            raise TypeError(f"expected a navbook.robots.Robot, got {r!r}")
         old = self._recs[0]
         if r.id != old.id:
             self._check_id(r.id)
@@ -664,8 +661,12 @@ class StochasticMap:
             if not isinstance(e, dict):
                 raise fail(where, "must be an object with type, id, index, extras")
             kind = e.get("type")
-            if kind in _ROBOT_TYPES:
-                ecls: type = _ROBOT_TYPES[kind]
+            robot_cls = None
+            if isinstance(kind, str):
+                with contextlib.suppress(KeyError):
+                    robot_cls = get_robot_class(kind)
+            if robot_cls is not None:
+                ecls: type = robot_cls
                 if k != 0:
                     raise fail(f"{where}.type", "the robot must be the first entity")
             else:
@@ -687,7 +688,7 @@ class StochasticMap:
             if not isinstance(extras, dict):
                 raise fail(f"{where}.extras", "must be an object")
             try:
-                if issubclass(ecls, DiffDriveRobot):
+                if issubclass(ecls, Robot):
                     probe = ecls(x=x[pos:pos + 3], C=C[pos:pos + 3, pos:pos + 3], id=eid,
                                  **extras)
                     extras = probe.params()

@@ -8,6 +8,12 @@ signs, and a prediction from two readings on. The original toolbox has three qui
 ``robotdd/predict``; ``compat=True`` (or a :class:`Compat` with some of them switched on)
 reproduces them, so that results match the original to rounding. Nothing else differs
 between the modes.
+
+A robot *type* is a subclass of :class:`Robot` (toolbox ``@robot``) with a ``kind`` — the
+setup file's ``params.robot.class`` — and the few methods the map and the SLAM loop use
+(:meth:`Robot.predict_step`, :meth:`Robot.params`, :meth:`Robot.from_settings`); defining
+one with a ``kind`` registers it, so ``params.robot.class = 'mykind'`` selects it with no
+change to :mod:`navbook.slam`. :class:`DiffDriveRobot` (``robotdd``) is the toolbox's.
 """
 
 from __future__ import annotations
@@ -22,7 +28,10 @@ from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
     "Compat",
+    "Robot",
     "DiffDriveRobot",
+    "register_robot",
+    "get_robot_class",
     "Path",
     "odometry_step",
     "odometry_jacobians",
@@ -224,7 +233,105 @@ def _accumulate(start: float, terms: Sequence[NDArray[np.float64]]) -> NDArray[n
     return np.cumsum(seq)[::len(terms)]
 
 
-class DiffDriveRobot:
+_ROBOTS: dict[str, type[Robot]] = {}
+
+
+def register_robot(cls: type[Robot], kind: str | None = None) -> type[Robot]:
+    """Register a robot class under ``kind`` (default ``cls.kind``); usable as a decorator.
+
+    Subclasses of :class:`Robot` that set ``kind`` in their class body are registered
+    automatically.
+    """
+    if not (isinstance(cls, type) and issubclass(cls, Robot)):
+        raise TypeError(f"{cls!r} is not a subclass of navbook.robots.Robot")
+    name = kind if kind is not None else getattr(cls, "kind", None)
+    if not isinstance(name, str) or not name:
+        raise ValueError(f"robot class {cls.__name__} needs a non-empty string kind")
+    _ROBOTS[name] = cls
+    return cls
+
+
+def get_robot_class(kind: str) -> type[Robot]:
+    """The robot class registered under ``kind`` (e.g. the setup's ``'robotdd'``).
+
+    Raises
+    ------
+    KeyError
+        If none is; the message lists the known kinds.
+    """
+    try:
+        return _ROBOTS[kind]
+    except KeyError:
+        raise KeyError(f"unknown robot class {kind!r}; known: {sorted(_ROBOTS)}") from None
+
+
+class Robot:
+    """Base class of the robots a map can hold (toolbox ``@robot``).
+
+    A robot has a pose ``x`` ``(3,)`` = ``(x, y, θ)`` [m, m, rad] with covariance ``C``
+    ``(3, 3)``, an ``id`` and further attributes returned by :meth:`params`; the
+    constructor must accept ``x=``, ``C=``, ``id=`` and the keys of :meth:`params` as
+    keywords (that is how a map rebuilds its robot, also from a JSON file). A subclass
+    sets ``kind`` and implements :meth:`params`, :meth:`from_settings` and
+    :meth:`predict_step`.
+    """
+
+    kind: ClassVar[str]
+    dim: ClassVar[int] = 3
+    typename: ClassVar[str] = "robot"
+    x: NDArray[np.float64]
+    C: NDArray[np.float64]
+    id: int
+
+    def __init_subclass__(cls, **kw: Any) -> None:
+        super().__init_subclass__(**kw)
+        if "kind" in cls.__dict__:
+            register_robot(cls)
+
+    def params(self) -> dict[str, Any]:
+        """The non-state attributes, JSON-serialisable (map files keep them)."""
+        raise NotImplementedError
+
+    @classmethod
+    def from_settings(cls, settings: Any, time: float = 0.0) -> Robot:
+        """The robot of a setup file's ``params.robot`` (a :class:`navbook.io.RobotSettings`)."""
+        raise NotImplementedError
+
+    def predict_step(self, readings: Any, sensor: Any, compat: bool | Compat = False
+                     ) -> tuple[Robot, NDArray[np.float64], Path]:
+        """Dead-reckon over one step: what the SLAM loop calls.
+
+        Parameters
+        ----------
+        readings : ndarray, shape (n, k), or list of navbook.io.Reading
+            The step's readings of sensor 1 (an array of its data fields when they are
+            all scalar, e.g. from :meth:`navbook.io.Step.array`).
+        sensor : navbook.io.SensorSettings
+            Sensor 1's settings (e.g. the error model's ``kl``, ``kr``).
+        compat : bool or Compat
+
+        Returns
+        -------
+        robot : Robot
+            The predicted robot (``self`` unchanged).
+        F : ndarray, shape (3, 3)
+            Process Jacobian of the step.
+        path : Path
+            Pose and covariance after every reading.
+        """
+        raise NotImplementedError
+
+    def draw(self, ax: Any = None, **kw: Any) -> Any:
+        """Draw the robot (delegates to :func:`navbook.plotting.draw_robot`).
+
+        Returns the matplotlib artists created.
+        """
+        from navbook.plotting import draw_robot
+
+        return draw_robot(self, ax=ax, **kw)
+
+
+class DiffDriveRobot(Robot):
     """Differential-drive robot with pose, covariance and kinematics (toolbox ``robotdd``).
 
     Parameters
@@ -351,6 +458,14 @@ class DiffDriveRobot:
                     formtype=self.formtype, time=self.time)
 
     # ------------------------------------------------------------------ odometry
+    def predict_step(self, readings: Any, sensor: Any, compat: bool | Compat = False
+                     ) -> tuple[DiffDriveRobot, NDArray[np.float64], Path]:
+        """:meth:`predict` with sensor 1's settings: ``data1 = φ_l``, ``data2 = φ_r`` and
+        the error growth ``sensor.kl``, ``sensor.kr`` (see :meth:`Robot.predict_step`)."""
+        if isinstance(readings, np.ndarray) and readings.ndim == 2:
+            readings = readings[:, :2]
+        return self.predict(readings, sensor.kl, sensor.kr, compat=compat)
+
     def predict(self, readings: Sequence[Any] | NDArray[np.float64] | Iterable[Any],
                 kl: float, kr: float, compat: bool | Compat = False
                 ) -> tuple[DiffDriveRobot, NDArray[np.float64], Path]:
@@ -470,15 +585,6 @@ class DiffDriveRobot:
         return self.copy(x=px[-1], C=pC[-1]), F, Path(px, pC)
 
     # ------------------------------------------------------------------ display
-    def draw(self, ax: Any = None, **kw: Any) -> Any:
-        """Draw the robot (delegates to :func:`navbook.plotting.draw_robot`).
-
-        Returns the matplotlib artists created.
-        """
-        from navbook.plotting import draw_robot
-
-        return draw_robot(self, ax=ax, **kw)
-
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, DiffDriveRobot):
             return NotImplemented

@@ -39,7 +39,7 @@ from numpy.typing import NDArray
 
 from navbook.features import ArLineFeature, Feature, PointFeature
 from navbook.map import StochasticMap
-from navbook.robots import Compat, DiffDriveRobot
+from navbook.robots import Compat, Robot, get_robot_class
 from navbook.stats import chi2inv
 
 if TYPE_CHECKING:
@@ -78,7 +78,7 @@ class CovarianceError(ArithmeticError):
 
 
 # ---------------------------------------------------------------------------- step 1
-def robot_displacement(m: StochasticMap, robot: DiffDriveRobot,
+def robot_displacement(m: StochasticMap, robot: Robot,
                        F: NDArray[np.float64]) -> None:
     """Put the predicted robot into the map and propagate its cross-covariances.
 
@@ -90,7 +90,7 @@ def robot_displacement(m: StochasticMap, robot: DiffDriveRobot,
     ----------
     m : StochasticMap
         Changed in place.
-    robot : DiffDriveRobot
+    robot : navbook.robots.Robot
         The predicted robot (pose ``(3,)`` and covariance ``(3, 3)``).
     F : ndarray, shape (3, 3)
         Process Jacobian of the prediction.
@@ -587,12 +587,11 @@ def slam_step(m: StochasticMap, experiment: Experiment, step: Step, *,
     -------
     StepResult
     """
-    enc = experiment.sensors[1]
     readings = _encoder_readings(step)
     robot = m.robot
     if robot is None:
         raise ValueError("slam_step needs a map that holds the robot (see initial_map)")
-    pred, F, _ = robot.predict(readings, enc.kl, enc.kr, compat=compat)
+    pred, F, _ = robot.predict_step(readings, experiment.sensors[1], compat=compat)
     t = _step_time(step, experiment)
     pred.time = m.time = t  # the map and its robot carry the master sensor's timestamp
     robot_displacement(m, pred, F)
@@ -610,10 +609,10 @@ def slam_step(m: StochasticMap, experiment: Experiment, step: Step, *,
 
 
 def _encoder_readings(step: Step) -> Any:
-    """Sensor 1's readings: the fast ``(n, 2)`` array of (φ_l, φ_r) when the step offers
-    one (:meth:`navbook.io.Step.array`), else the list of readings."""
+    """Sensor 1's readings: the fast ``(n, k)`` array of its data fields when they are all
+    scalar (:meth:`navbook.io.Step.array`), else the list of readings."""
     try:
-        return step.array(1)[:, :2]
+        return step.array(1)
     except (AttributeError, ValueError, KeyError):
         return step.sensors.get(1, [])
 
@@ -724,9 +723,22 @@ def resolve_experiment(experiment: Experiment | str | os.PathLike[str],
 
 
 def initial_map(experiment: Experiment) -> StochasticMap:
-    """A map holding only the robot at the experiment's initial pose (toolbox ``initmap``)."""
+    """A map holding only the robot at the experiment's initial pose (toolbox ``initmap``).
+
+    The robot class is the setup's ``params.robot.class`` (``'robotdd'``:
+    :class:`~navbook.robots.DiffDriveRobot`), looked up with
+    :func:`navbook.robots.get_robot_class`, so a registered robot type of your own is
+    used without any change here.
+
+    Raises
+    ------
+    KeyError
+        When no robot class of that name is registered (:meth:`run_slam` reports it
+        earlier, through :meth:`navbook.io.Experiment.check_slam`).
+    """
+    cls = get_robot_class(experiment.robot.cls)
     m = StochasticMap("global map", 0.0)
-    m.add(DiffDriveRobot.from_settings(experiment.robot))
+    m.add(cls.from_settings(experiment.robot))
     return m
 
 

@@ -317,3 +317,49 @@ def test_map_and_robot_carry_the_master_timestamp(data_dir):
     res = run_slam("bakery3", steps=5)
     assert res.map.time == res.history[-1].time == res.map.robot.time
     assert [s.time for s in res.history] == sorted(s.time for s in res.history)
+
+
+class ScaledDiffDrive(DiffDriveRobot):
+    """Test-only robot type: a differential drive whose encoders count in degrees.
+
+    Registered as ``params.robot.class = 'test-degrees'`` by its ``kind``; nothing in
+    navbook knows it, so running it proves a robot type plugs in like a feature type.
+    """
+
+    kind = "test-degrees"
+    typename = "test robot (encoders in degrees)"
+
+    def predict_step(self, readings, sensor, compat=False):
+        if isinstance(readings, np.ndarray):
+            readings = np.radians(readings[:, :2])
+        return self.predict(readings, sensor.kl, sensor.kr, compat=compat)
+
+
+@pytest.mark.data
+def test_a_new_robot_type_runs_with_no_change_to_the_slam_code(data_dir, tmp_path):
+    from navbook.io import SetupFileError
+
+    src = data_dir / "bakery" / "bakery3setup.m"
+    lines = src.read_text().splitlines()
+    text = "\n".join(l.replace("'robotdd'", "'test-degrees'") for l in lines)
+    (tmp_path / "b3setup.m").write_text(text)
+    (tmp_path / "bakery3.scn").symlink_to(data_dir / "bakery" / "bakery3.scn")
+    # the same encoder file with the wheel angles in degrees
+    enc = []
+    for line in (data_dir / "bakery" / "bakery3.cnt").read_text().splitlines():
+        tok = line.split()
+        deg = [repr(float(np.degrees(float(t)))) for t in tok[2:4]]
+        enc.append(" ".join([tok[0], tok[1], *deg]))
+    (tmp_path / "bakery3.cnt").write_text("\n".join(enc) + "\n")
+    ours = run_slam(tmp_path / "b3setup.m", steps=25, compat=True)
+    ref = run_slam("bakery3", steps=25, compat=True)
+    assert type(ours.map.robot) is ScaledDiffDrive
+    np.testing.assert_array_equal(ours.history_array()[:, :4], ref.history_array()[:, :4])
+    np.testing.assert_allclose(ours.map.x, ref.map.x, rtol=1e-9, atol=1e-12)
+    # the map file keeps the robot type
+    m = StochasticMap.from_dict(ours.map.to_dict())
+    assert type(m.robot) is ScaledDiffDrive
+    # an unknown robot class is named before the run
+    (tmp_path / "bad.m").write_text(text.replace("'test-degrees'", "'hovercraft'"))
+    with pytest.raises(SetupFileError, match=r"params\.robot\.class.*hovercraft"):
+        run_slam(tmp_path / "bad.m", steps=1)

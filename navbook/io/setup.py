@@ -643,6 +643,8 @@ class Experiment:
         Checked, in this order, each naming the setup file, the field and (when the field
         is in the file) its line:
 
+        - ``params.robot.class`` is a registered robot class
+          (:func:`navbook.robots.get_robot_class`; ``'robotdd'`` is the toolbox's);
         - sensor 1 is the wheel encoders: its index string maps at least two data
           fields and the first two, ``data1 = φ_l`` and ``data2 = φ_r`` (rad), are scalar
           (``params.sensor1.indexstr``);
@@ -667,6 +669,12 @@ class Experiment:
             out.append(SetupFileError(message, file=src, line=self.lines.get(path),
                                       field=f"params.{path}"))
 
+        from navbook.robots import get_robot_class
+
+        try:
+            get_robot_class(self.robot.cls)
+        except KeyError as exc:
+            problem("robot.class", str(exc).strip('"'))
         enc = self.sensors.get(1)
         if enc is not None:
             sf = enc.index.scalar_fields
