@@ -36,6 +36,7 @@ EXERCISE_MODULES: tuple[str, ...] = (
     "ex04_beacons",
     "ex05_gating",
     "ex06_augment",
+    "ex07_update",
 )
 
 
