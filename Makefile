@@ -6,7 +6,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: book test lint unit notebooks browser chromium benchmarks clean help
+.PHONY: book test lint unit notebooks browser chromium benchmarks clean help data
 
 help:
 	@echo "make book   - build the rendered book into _build/html (creates .venv if needed)"
@@ -14,6 +14,7 @@ help:
 	@echo "make benchmarks - print the speed and memory tables"
 	@echo "make notebooks - check the chapters' committed outputs against the library (nbval)"
 	@echo "make browser - open every built page in headless Chromium (after make book)"
+	@echo "make data   - fetch the CAS datasets when NAVBOOK_DATA is unset and data/cas/ is absent"
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -26,10 +27,23 @@ $(STAMP): pyproject.toml | $(BIN)/python
 lint: $(STAMP)
 	$(BIN)/ruff check navbook tests benchmarks exercises chapters
 
-unit: $(STAMP)
+unit: $(STAMP) data
 	$(BIN)/python -m pytest
 
-test: lint unit notebooks book browser
+test: data lint unit notebooks book browser
+
+# --- the datasets -----------------------------------------------------------------------
+# Without NAVBOOK_DATA (CI sets it, so CI never downloads) and without data/cas/, get the CAS
+# toolbox data into the user data folder: `navbook datasets fetch` downloads what is missing
+# and verifies every file (nothing when all are there). If that fails, stop here with its
+# message rather than in eleven chapters.
+data: $(STAMP)
+	@if [ -z "$(NAVBOOK_DATA)" ] && [ ! -d data/cas ]; then \
+	  $(BIN)/navbook datasets fetch || { \
+	    echo "make: stopped: the CAS datasets are not here and could not be fetched (see above)." >&2; \
+	    echo "make: run 'navbook datasets fetch --from DIR' with a folder holding them, or set NAVBOOK_DATA to it." >&2; \
+	    exit 1; }; \
+	fi
 
 # --- the book ---------------------------------------------------------------------------
 # The chapters (exercise and instructor notebooks are checked by their own targets).
@@ -46,12 +60,12 @@ $(NPM_STAMP): package.json package-lock.json
 
 # Every chapter runs in a kernel and its outputs must match the committed ones. Static
 # widgets, as in the book: non-interactive runs create no ipywidgets (see run_chapters.py).
-notebooks: $(STAMP)
+notebooks: $(STAMP) data
 	$(VENV_PATH) NAVBOOK_STATIC=1 $(BIN)/python -m pytest -p no:cacheprovider --nbval --nbval-current-env \
 	  --nbval-sanitize-with chapters/nbval_sanitize.cfg --nbval-cell-timeout=600 $(CHAPTERS)
 
 # A clean build that executes every notebook; any warning fails it.
-book: $(STAMP) $(NPM_STAMP)
+book: $(STAMP) $(NPM_STAMP) data
 	rm -rf _build
 	@start=$$(date +%s); \
 	$(VENV_PATH) NAVBOOK_STATIC=1 $(BIN)/jupyter-book build . -W -n --keep-going || exit 1; \

@@ -2,8 +2,11 @@
 
 Subcommands
 -----------
-``navbook datasets``
-    Table of the experiments: setup file, files present/verified, steps.
+``navbook datasets [--root DIR]``
+    Table of the experiments (setup file, files present/verified, steps) and of every
+    data file: verified, modified, unverified or missing, and where it was found.
+``navbook datasets fetch [NAME ...] [--from URL|DIR] [--to DIR]``
+    Download (or copy) the missing data files and verify them (:func:`navbook.fetch.fetch`).
 ``navbook import SETUP|EXPERIMENT [--start N] [--steps M] [--json]``
     The steps the importer reads (a summary, or with ``--json`` a JSON list with one
     object ``{"step": k, "sensors": {"1": [reading, ...], ...}}`` per step).
@@ -90,25 +93,50 @@ def _check_steps(args: argparse.Namespace) -> None:
 @subcommand
 def _add_datasets(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
-        "datasets", help="list the CAS experiments and the state of their files",
-        description="List the CAS experiments: setup file, data files present and verified "
-        "(SHA-256), and the number of steps the data provide.",
+        "datasets", help="list the CAS experiments and the state of their files; fetch them",
+        description="List the CAS experiments (setup file, data files present and verified, "
+        "the number of steps the data provide) and every data file: verified, modified, "
+        "unverified or missing, and where it was found. The data folder is the first that "
+        "exists of: --root, $NAVBOOK_DATA, the repository's data/cas/, the user data folder. "
+        "'navbook datasets fetch' downloads the missing files and verifies them.",
     )
-    p.add_argument("--root", help="data folder (default: $NAVBOOK_DATA, else data/cas/)")
+    p.add_argument("--root", help="data folder (default: the lookup above)")
     p.add_argument("--no-steps", action="store_true", help="do not count steps (faster)")
     p.set_defaults(handler=_cmd_datasets)
+    sub = p.add_subparsers(title="actions", metavar="fetch")
+    f = sub.add_parser(
+        "fetch", help="download the missing data files and verify them",
+        description="Download (or copy) the CAS toolbox's data files that are missing and "
+        "verify each against data/SHA256SUMS and data/GITBLOBSUMS before it is kept: written "
+        "to a temporary name, verified, renamed; a file that fails is deleted and the others "
+        "are kept. Files already in place and verified are not downloaded again.",
+    )
+    f.add_argument("names", nargs="*", metavar="NAME",
+                   help="experiments (bakery1, atrium, ...) or files (bakery/bakery1map.tif); "
+                   "default: all files")
+    f.add_argument("--from", dest="source", metavar="URL|DIR",
+                   help="base URL with the layout <folder>/<file>, or a local folder with that "
+                   "layout (default: $NAVBOOK_DATA_URL, else the toolbox's data folder on "
+                   "GitHub, MichaelBeechan/SLAM-for-Matlab at a pinned commit)")
+    f.add_argument("--to", dest="dest", metavar="DIR",
+                   help="data folder to fill (default: $NAVBOOK_DATA, else the repository's "
+                   "data/cas/ when it exists, else the user data folder)")
+    f.add_argument("--retries", type=int, default=2,
+                   help="further attempts per file after a network error (default 2)")
+    f.add_argument("--no-progress", action="store_true", help="no progress bars")
+    f.set_defaults(handler=_cmd_datasets_fetch)
 
 
 def _cmd_datasets(args: argparse.Namespace) -> int:
     from navbook import datasets
 
     rows = datasets.status(args.root, count=not args.no_steps)
-    try:
-        root = str(datasets.data_root(args.root))
-    except NavbookInputError as e:
-        root = f"(none: {e})"
-    print(f"data folder: {root}")
-    head = ("experiment", "setup file", "files present", "verified", "steps", "notes")
+    tried = datasets.lookup_order(args.root)
+    found = next(((p, why) for p, why in tried if p.is_dir()), None)
+    print("data folder: " + (f"{found[0]} ({found[1]})" if found else
+                             "none found; 'navbook datasets fetch' downloads the data"))
+    print("looked in: " + "; ".join(f"{why}: {p}" + ("" if p.is_dir() else " (absent)")
+                                    for p, why in tried))
     table = []
     for st in rows:
         ds = st.dataset
@@ -133,12 +161,41 @@ def _cmd_datasets(args: argparse.Namespace) -> int:
             "-" if st.steps is None else str(st.steps),
             "; ".join(notes),
         ))
+    _print_table(("experiment", "setup file", "files present", "verified", "steps", "notes"),
+                 table)
+    print()
+    files = datasets.file_status(args.root)
+    _print_table(("file", "state", "where"), [
+        (f.rel, f.state, (str(f.path) if f.path else "-") + (f" ({f.detail})" if f.detail else ""))
+        for f in files])
+    counts = {s: sum(f.state == s for f in files) for s in ("verified", "missing")}
+    print(f"{len(files)} files: {counts['verified']} verified, {counts['missing']} missing, "
+          f"{len(files) - counts['verified'] - counts['missing']} other"
+          + ("; 'navbook datasets fetch' gets the missing ones" if counts["missing"] else ""))
+    return 0
+
+
+def _print_table(head: tuple[str, ...], table: list[tuple[str, ...]]) -> None:
     widths = [max(len(r[i]) for r in (head, *table)) for i in range(len(head))]
     line = "  ".join(f"{{:<{w}}}" for w in widths)
     print(line.format(*head).rstrip())
     print(line.format(*("-" * w for w in widths)).rstrip())
     for r in table:
         print(line.format(*r).rstrip())
+
+
+def _cmd_datasets_fetch(args: argparse.Namespace) -> int:
+    from navbook import fetch
+
+    rels = fetch.files_for(args.names)  # an unknown name fails here, before any output
+    dest, why = (Path(args.dest), "--to") if args.dest else fetch.default_destination()
+    source = args.source or fetch.default_source()
+    print(f"fetching {len(rels)} files from {source}\ninto {dest} ({why})", flush=True)
+    report = fetch.fetch(args.names, source=source, dest=dest, retries=args.retries,
+                         progressbar=not args.no_progress and sys.stderr.isatty(),
+                         log=lambda line: print(line, flush=True))
+    print(f"{len(report.fetched)} fetched, {len(report.present)} already present; all "
+          f"{len(report.fetched) + len(report.present)} verified in {dest}")
     return 0
 
 

@@ -6,14 +6,19 @@
 ['atrium', 'bakery1', 'bakery3', 'sjursflat-beacons', 'sjursflat-lines', 'testdata']
 
 Where the files are looked for, in this order: the ``root`` argument, the environment
-variable ``NAVBOOK_DATA``, the git-ignored folder ``data/cas/`` of the repository. Each
-holds the toolbox's ``data`` folders ``atrium/``, ``bakery/``, ``sjursflat/``,
-``testdata/``. The files are distributed with the toolbox under the GNU GPL (cas.kth.se
-/toolbox, openslam.org project "cas-rnt"; a copy of its ``toolbox/data/`` folder is in the
-GitHub repository ``MichaelBeechan/SLAM-for-Matlab``). ``data/SHA256SUMS`` in the repository
-identifies them: a file whose checksum differs is refused; a file with no recorded
-checksum (``atrium.scn``, absent from the copy the checksums were made from) is accepted
-with a note (a :class:`DatasetNoteWarning` and ``Experiment.notes``).
+variable ``NAVBOOK_DATA``, the git-ignored folder ``data/cas/`` of the repository, the
+user data folder (:func:`user_data_folder`, e.g. ``~/.local/share/navbook/cas``, where
+``navbook datasets fetch`` puts them); the first that is a folder is used. Each holds the
+toolbox's ``data`` folders ``atrium/``, ``bakery/``, ``sjursflat/``, ``testdata/``. The
+files are distributed with the toolbox under the GNU GPL (cas.kth.se/toolbox, openslam.org
+project "cas-rnt"; a copy of its ``toolbox/data/`` folder is in the GitHub repository
+``MichaelBeechan/SLAM-for-Matlab``; :mod:`navbook.fetch` downloads them from there).
+
+Two lists in the repository identify them: ``data/SHA256SUMS`` (SHA-256, ``sha256sum``
+format) and ``data/GITBLOBSUMS`` (git blob ids, the SHA-1 ``git hash-object`` computes).
+Every recorded hash of a file must match, else the file is refused; ``atrium.scn`` is
+known only by its git blob id. A file with no recorded hash at all is accepted with a
+note (a :class:`DatasetNoteWarning` and ``Experiment.notes``).
 """
 
 from __future__ import annotations
@@ -24,6 +29,8 @@ import warnings
 from dataclasses import dataclass, field
 from os import PathLike
 from pathlib import Path
+
+import platformdirs
 
 from navbook.io import Experiment, read_setup
 from navbook.io.errors import DatasetChecksumError, DatasetNotFoundError, NavbookInputError
@@ -37,7 +44,17 @@ __all__ = [
     "names",
     "data_root",
     "checksums",
+    "blob_ids",
+    "known_files",
+    "sha256",
+    "git_blob_sha1",
+    "mismatch",
+    "user_data_folder",
+    "lookup_order",
     "status",
+    "FileStatus",
+    "file_status",
+    "fetch",
     "testdata_experiment",
     "DatasetNotFoundError",
     "DatasetChecksumError",
@@ -45,10 +62,12 @@ __all__ = [
 
 _REPO = Path(__file__).resolve().parent.parent
 CHECKSUM_FILE = _REPO / "data" / "SHA256SUMS"
+BLOB_FILE = _REPO / "data" / "GITBLOBSUMS"
 SOURCE_HINT = (
-    "get the CAS Robot Navigation Toolbox data (folder toolbox/data/ of the GitHub "
-    "repository MichaelBeechan/SLAM-for-Matlab, or cas.kth.se/toolbox) and either set "
-    "NAVBOOK_DATA to the folder holding atrium/ bakery/ sjursflat/ testdata/ or copy them "
+    "run 'navbook datasets fetch' to download and verify the CAS Robot Navigation Toolbox "
+    "data (folder toolbox/data/ of the GitHub repository MichaelBeechan/SLAM-for-Matlab), "
+    "or 'navbook datasets fetch --from DIR' to copy them from a folder, or set "
+    "NAVBOOK_DATA to the folder holding atrium/ bakery/ sjursflat/ testdata/, or copy them "
     "into data/cas/ of the navbook repository"
 )
 
@@ -139,7 +158,24 @@ def _candidates(root: str | PathLike | None) -> list[tuple[Path, str]]:
     if env:
         out.append((Path(env), "NAVBOOK_DATA"))
     out.append((_REPO / "data" / "cas", "the repository's data/cas/"))
+    out.append((user_data_folder(), "the user data folder"))
     return out
+
+
+def lookup_order(root: str | PathLike | None = None) -> list[tuple[Path, str]]:
+    """The folders :func:`data_root` tries, in order, each with why (``"NAVBOOK_DATA"``)."""
+    return _candidates(root)
+
+
+def user_data_folder() -> Path:
+    """The user's data folder for the CAS datasets (``platformdirs.user_data_dir``).
+
+    ``~/.local/share/navbook/cas`` on Linux (``$XDG_DATA_HOME/navbook/cas`` when that is
+    set), ``~/Library/Application Support/navbook/cas`` on macOS,
+    ``%LOCALAPPDATA%\\navbook\\cas`` on Windows. ``navbook datasets fetch`` downloads into it
+    when ``NAVBOOK_DATA`` is unset and the repository has no ``data/cas/``.
+    """
+    return Path(platformdirs.user_data_dir("navbook", appauthor=False)) / "cas"
 
 
 def data_root(root: str | PathLike | None = None) -> Path:
@@ -148,7 +184,8 @@ def data_root(root: str | PathLike | None = None) -> Path:
     Parameters
     ----------
     root : path-like, optional
-        Use this folder (else ``NAVBOOK_DATA``, else ``data/cas/`` of the repository).
+        Use this folder (else ``NAVBOOK_DATA``, else ``data/cas/`` of the repository, else
+        the user data folder).
 
     Returns
     -------
@@ -168,20 +205,16 @@ def data_root(root: str | PathLike | None = None) -> Path:
     raise DatasetNotFoundError(f"no dataset folder found (looked in {looked}); {SOURCE_HINT}")
 
 
-def checksums() -> dict[str, str]:
-    """The recorded SHA-256 of each dataset file, ``{"sjursflat/sjursflat.enc": hex}``.
-
-    Read from ``data/SHA256SUMS`` of the repository (``sha256sum`` format); empty when
-    that file is not available (an installed copy without the repository).
-    """
+def _read_sums(path: Path, hexlen: int) -> dict[str, str]:
+    """``{"folder/file": hex}`` from a ``sha256sum``-style list (``#`` starts a comment)."""
     out: dict[str, str] = {}
     try:
-        text = CHECKSUM_FILE.read_text()
+        text = path.read_text()
     except OSError:
         return out
     for line in text.splitlines():
         parts = line.split(None, 1)
-        if len(parts) == 2 and len(parts[0]) == 64:
+        if len(parts) == 2 and len(parts[0]) == hexlen and not line.startswith("#"):
             name = parts[1].strip().lstrip("*")
             if name.startswith("./"):
                 name = name[2:]
@@ -189,43 +222,116 @@ def checksums() -> dict[str, str]:
     return out
 
 
-_HASHES: dict[tuple[str, int, int], str] = {}
+def checksums() -> dict[str, str]:
+    """The recorded SHA-256 of each dataset file, ``{"sjursflat/sjursflat.enc": hex}``.
+
+    Read from ``data/SHA256SUMS`` of the repository (``sha256sum`` format); empty when
+    that file is not available (an installed copy without the repository).
+    """
+    return _read_sums(CHECKSUM_FILE, 64)
 
 
-def sha256(path: str | PathLike) -> str:
-    """SHA-256 of a file as hex (cached per path, size and modification time)."""
+def blob_ids() -> dict[str, str]:
+    """The recorded git blob id of each dataset file, ``{"atrium/atrium.scn": hex}``.
+
+    Read from ``data/GITBLOBSUMS`` (``sha1sum`` layout, but each hash is the SHA-1 of
+    ``b"blob <size>\\0" + content``, as ``git hash-object`` prints it): the ids of the files
+    at the pinned commit of the toolbox's GitHub copy. Empty when the file is not available.
+    """
+    return _read_sums(BLOB_FILE, 40)
+
+
+def known_files() -> list[str]:
+    """Every dataset file with a recorded hash (either kind), sorted: ``folder/file``."""
+    return sorted(set(checksums()) | set(blob_ids()))
+
+
+_HASHES: dict[tuple[str, int, int], tuple[str, str]] = {}
+
+
+def _hashes(path: str | PathLike) -> tuple[str, str]:
+    """SHA-256 and git blob id of a file in one pass (cached per path, size and mtime)."""
     p = Path(path)
     st = p.stat()
     key = (str(p.resolve()), st.st_size, st.st_mtime_ns)
     got = _HASHES.get(key)
     if got is None:
         h = hashlib.sha256()
+        g = hashlib.sha1(f"blob {st.st_size}\0".encode())
+        n = 0
         with p.open("rb") as f:
             for chunk in iter(lambda: f.read(1 << 20), b""):
                 h.update(chunk)
-        got = _HASHES[key] = h.hexdigest()
+                g.update(chunk)
+                n += len(chunk)
+        if n != st.st_size:  # changed while being read: hash it again next time
+            raise OSError(f"{p} changed while it was read")
+        got = _HASHES[key] = (h.hexdigest(), g.hexdigest())
     return got
 
 
-def _verify(ds: Dataset, root: Path, file: str, sums: dict[str, str]) -> str | None:
+def sha256(path: str | PathLike) -> str:
+    """SHA-256 of a file as hex (cached per path, size and modification time)."""
+    return _hashes(path)[0]
+
+
+def git_blob_sha1(path: str | PathLike) -> str:
+    """The git blob id of a file: SHA-1 of ``b"blob <size>\\0" + content`` (hex), as
+    ``git hash-object`` computes it (without any git filters)."""
+    return _hashes(path)[1]
+
+
+def mismatch(path: str | PathLike, rel: str, *, sums: dict[str, str] | None = None,
+             blobs: dict[str, str] | None = None) -> str | None:
+    """Check a file against every hash recorded for ``rel`` (``"folder/file"``).
+
+    Returns
+    -------
+    str or None
+        ``None`` when every recorded hash matches; else what differs, e.g. ``"SHA-256 is
+        …, expected … (data/SHA256SUMS)"``.
+
+    Raises
+    ------
+    OSError
+        The file cannot be read.
+    KeyError
+        No hash of ``rel`` is recorded.
+    """
+    sums = checksums() if sums is None else sums
+    blobs = blob_ids() if blobs is None else blobs
+    if rel not in sums and rel not in blobs:
+        raise KeyError(rel)
+    if rel in sums:
+        got = sha256(path)
+        if got != sums[rel]:
+            return f"SHA-256 is {got}, expected {sums[rel]} (data/SHA256SUMS)"
+    if rel in blobs:
+        got = git_blob_sha1(path)
+        if got != blobs[rel]:
+            return f"git blob id is {got}, expected {blobs[rel]} (data/GITBLOBSUMS)"
+    return None
+
+
+def _verify(ds: Dataset, root: Path, file: str, sums: dict[str, str],
+            blobs: dict[str, str] | None = None) -> str | None:
     """Check one file; returns a note when it could not be verified."""
     rel = f"{ds.folder}/{file}"
     path = root / ds.folder / file
-    want = sums.get(rel)
-    if want is None:
-        if not sums:
+    blobs = {} if blobs is None else blobs
+    if rel not in sums and rel not in blobs:
+        if not sums and not blobs:
             return f"{rel}: not verified (data/SHA256SUMS is not available)"
         return (f"{rel}: accepted without verification (its checksum is unknown to navbook; "
                 "make sure it is the toolbox's original file)")
     try:
-        got = sha256(path)
+        bad = mismatch(path, rel, sums=sums, blobs=blobs)
     except OSError as e:
         raise DatasetNotFoundError(f"cannot be read ({e.strerror or type(e).__name__})",
                                    file=path) from None
-    if got != want:
+    if bad:
         raise DatasetChecksumError(
-            f"SHA-256 is {got}, expected {want} (data/SHA256SUMS): the file differs from the "
-            f"toolbox's; {SOURCE_HINT}",
+            f"{bad}: the file differs from the toolbox's; {SOURCE_HINT}",
             file=path,
         )
     return None
@@ -262,7 +368,8 @@ def load(name: str, *, root: str | PathLike | None = None, verify: bool = True) 
     root : path-like, optional
         Data folder (default: ``NAVBOOK_DATA``, else ``data/cas/`` of the repository).
     verify : bool
-        Check every file's SHA-256 against ``data/SHA256SUMS``.
+        Check every file against its recorded hashes (``data/SHA256SUMS``,
+        ``data/GITBLOBSUMS``).
 
     Returns
     -------
@@ -287,7 +394,8 @@ def load(name: str, *, root: str | PathLike | None = None, verify: bool = True) 
             extra = ""
             if ds.name == "atrium" and file == "atrium.scn":
                 extra = (" (the atrium laser scans, >= 4 MiB, are not in every copy of the "
-                         "toolbox data; without them only the odometry can be replayed)")
+                         "toolbox data; without them only the odometry can be replayed; "
+                         "'navbook datasets fetch atrium' gets them)")
             where = ", ".join(f"{p} ({why})" for p, why in _candidates(root))
             raise DatasetNotFoundError(
                 f"file {file} of experiment {ds.name!r} not found: looked for {path}{extra} "
@@ -296,9 +404,9 @@ def load(name: str, *, root: str | PathLike | None = None, verify: bool = True) 
             )
     notes: list[str] = []
     if verify:
-        sums = checksums()
+        sums, blobs = checksums(), blob_ids()
         for file in ds.all_files:
-            note = _verify(ds, base, file, sums)
+            note = _verify(ds, base, file, sums, blobs)
             if note:
                 notes.append(note)
                 warnings.warn(note, DatasetNoteWarning, stacklevel=2)
@@ -341,7 +449,7 @@ def status(root: str | PathLike | None = None, *, count: bool = True) -> list[Da
         base: Path | None = data_root(root)
     except DatasetNotFoundError:
         base = None
-    sums = checksums()
+    sums, blobs = checksums(), blob_ids()
     out = []
     for ds in DATASETS.values():
         st = DatasetStatus(ds, None if base is None else base / ds.folder)
@@ -351,9 +459,10 @@ def status(root: str | PathLike | None = None, *, count: bool = True) -> list[Da
                 st.missing.append(file)
                 continue
             st.present.append(file)
-            want = sums.get(f"{ds.folder}/{file}")
+            rel = f"{ds.folder}/{file}"
             try:
-                ok = None if want is None else sha256(path) == want
+                ok = (None if rel not in sums and rel not in blobs
+                      else mismatch(path, rel, sums=sums, blobs=blobs) is None)
             except OSError as e:  # present but unreadable: report it, do not stop
                 st.present.remove(file)
                 st.missing.append(file)
@@ -377,3 +486,83 @@ def status(root: str | PathLike | None = None, *, count: bool = True) -> list[Da
                 st.error = str(e)
         out.append(st)
     return out
+
+
+# ------------------------------------------------------------------- per-file inventory
+
+
+@dataclass(frozen=True)
+class FileStatus:
+    """One dataset file as :func:`file_status` found it (``navbook datasets``).
+
+    Attributes
+    ----------
+    rel : str
+        ``"folder/file"``, e.g. ``"bakery/bakery1.scn"``.
+    state : str
+        ``"verified"`` (every recorded hash matches), ``"unverified"`` (present, no hash
+        recorded), ``"modified"`` (a recorded hash differs), ``"unreadable"`` or
+        ``"missing"``.
+    path : pathlib.Path or None
+        Where it was found (``None`` when missing or no data folder exists).
+    detail : str
+        What differs, or why it cannot be read; empty otherwise.
+    """
+
+    rel: str
+    state: str
+    path: Path | None
+    detail: str = ""
+
+
+def _all_files() -> list[str]:
+    """The recorded files and every experiment's files, ``folder/file``, sorted."""
+    rels = set(known_files())
+    for ds in DATASETS.values():
+        rels.update(f"{ds.folder}/{f}" for f in ds.all_files)
+    return sorted(rels)
+
+
+def file_status(root: str | PathLike | None = None) -> list[FileStatus]:
+    """Every dataset file: present and verified, modified, unverified or missing.
+
+    Parameters
+    ----------
+    root : path-like, optional
+        Data folder (see :func:`data_root`; the lookup's first folder when omitted).
+
+    Returns
+    -------
+    list of FileStatus
+        Sorted by ``rel``: the files of ``data/SHA256SUMS`` and ``data/GITBLOBSUMS`` and
+        those of every experiment.
+    """
+    try:
+        base: Path | None = data_root(root)
+    except DatasetNotFoundError:
+        base = None
+    sums, blobs = checksums(), blob_ids()
+    out = []
+    for rel in _all_files():
+        path = None if base is None else base / rel
+        if path is None or not path.is_file():
+            out.append(FileStatus(rel, "missing", None))
+            continue
+        try:
+            bad = mismatch(path, rel, sums=sums, blobs=blobs)
+        except KeyError:
+            out.append(FileStatus(rel, "unverified", path, "no hash recorded"))
+            continue
+        except OSError as e:
+            out.append(FileStatus(rel, "unreadable", path, e.strerror or type(e).__name__))
+            continue
+        out.append(FileStatus(rel, "modified", path, bad) if bad
+                   else FileStatus(rel, "verified", path))
+    return out
+
+
+def fetch(names=None, **kwargs):
+    """Download the missing dataset files and verify them: :func:`navbook.fetch.fetch`."""
+    from navbook.fetch import fetch as _fetch
+
+    return _fetch(names, **kwargs)

@@ -1,6 +1,7 @@
 """Shared fixtures: where the CAS datasets and the original toolbox's reference outputs are.
 
-``NAVBOOK_DATA`` points at the datasets (default: the git-ignored ``data/cas/``),
+``NAVBOOK_DATA`` points at the datasets (default: the git-ignored ``data/cas/``, else the
+user data folder ``navbook datasets fetch`` fills),
 ``NAVBOOK_REFERENCE`` at the reference outputs. Tests that need them skip with the
 reason when they are absent, unless ``NAVBOOK_REQUIRE_DATA=1`` (as in CI), where a
 missing dataset or reference is a failure.
@@ -31,7 +32,13 @@ def _missing(what: str, path: Path, var: str) -> None:
 def data_dir() -> Path:
     """Folder holding the CAS datasets (``atrium/``, ``bakery/``, ``sjursflat/``, ``testdata/``)."""
     env = os.environ.get("NAVBOOK_DATA")
-    path = Path(env) if env else ROOT / "data" / "cas"
+    if env:
+        path = Path(env)
+    else:
+        from navbook.datasets import user_data_folder
+
+        path = next((p for p in (ROOT / "data" / "cas", user_data_folder())
+                     if (p / "sjursflat").is_dir()), ROOT / "data" / "cas")
     if not (path / "sjursflat").is_dir():
         _missing("CAS datasets", path, "NAVBOOK_DATA")
     return path
@@ -45,6 +52,26 @@ def reference_dir() -> Path:
     if not (path / "README.md").is_file():
         _missing("reference outputs", path, "NAVBOOK_REFERENCE")
     return path
+
+
+@pytest.fixture
+def record_blob_id(monkeypatch, tmp_path_factory):
+    """``record(rel, path)``: record the git blob id of a stand-in file (e.g. a synthetic
+    ``atrium.scn``) for ``rel`` in a copy of ``data/GITBLOBSUMS`` used for this test only,
+    as a mirror with a different file would need; returns the id."""
+    from navbook import datasets
+
+    out = tmp_path_factory.mktemp("manifest") / "GITBLOBSUMS"
+
+    def record(rel: str, path: Path) -> str:
+        blob = datasets.git_blob_sha1(path)
+        lines = [ln for ln in datasets.BLOB_FILE.read_text().splitlines()
+                 if not ln.endswith(f"  ./{rel}")]
+        out.write_text("\n".join([*lines, f"{blob}  ./{rel}"]) + "\n")
+        monkeypatch.setattr(datasets, "BLOB_FILE", out)
+        return blob
+
+    return record
 
 
 @pytest.fixture

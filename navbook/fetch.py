@@ -1,0 +1,445 @@
+"""Get the CAS toolbox's data files: download (or copy) the missing ones and verify them.
+
+``navbook datasets fetch [NAME ...] [--from URL|DIR] [--to DIR]`` runs :func:`fetch`. The
+original toolbox shipped its data in its archive; this replaces finding, downloading and
+placing some twenty files by hand.
+
+Source
+    By default the ``toolbox/data/`` folder of the public GitHub repository
+    ``MichaelBeechan/SLAM-for-Matlab`` at the pinned commit :data:`PINNED_COMMIT`, fetched
+    as raw files (:data:`DEFAULT_URL`; the environment variable ``NAVBOOK_DATA_URL``
+    replaces it, e.g. with a course mirror). ``source=`` may be another base URL with the
+    same layout ``<base>/<folder>/<file>`` (``bakery/bakery1.scn``) or a local folder with
+    that layout. HTTP(S) downloads go through :class:`pooch.HTTPDownloader` (streaming,
+    progress bar).
+Destination
+    :func:`default_destination`: ``$NAVBOOK_DATA`` when set, else the repository's
+    ``data/cas/`` when it exists, else the user data folder
+    (:func:`navbook.datasets.user_data_folder`) — the folders the dataset lookup searches.
+Verification
+    Each file is written to a temporary name beside its place, checked against every hash
+    recorded for it (``data/SHA256SUMS``, ``data/GITBLOBSUMS``; ``atrium.scn`` is known
+    only by its git blob id) and only then renamed into place. A file that fails is
+    deleted (nothing unverified is kept) and the others are kept; a file already in place
+    and verified is not downloaded again. A file with no recorded hash is never fetched.
+
+>>> from navbook.fetch import fetch
+>>> report = fetch(["bakery1"], source="/path/to/cas", dest="/tmp/cas")   # doctest: +SKIP
+>>> report.fetched                                                          # doctest: +SKIP
+['bakery/bakery1setup.m', 'bakery/bakery1.cnt', 'bakery/bakery1.scn']
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from urllib.parse import quote, unquote, urlsplit
+
+from navbook import datasets
+from navbook.io.errors import DatasetNotFoundError
+
+__all__ = [
+    "PINNED_COMMIT",
+    "DEFAULT_URL",
+    "URL_ENV",
+    "FetchReport",
+    "DatasetFetchError",
+    "SourceUnreachableError",
+    "default_source",
+    "default_destination",
+    "files_for",
+    "fetch",
+]
+
+PINNED_COMMIT = "4269e66f20933137e8a222d3d01179ee1e5b3127"
+DEFAULT_URL = ("https://raw.githubusercontent.com/MichaelBeechan/SLAM-for-Matlab/"
+               f"{PINNED_COMMIT}/toolbox/data/")
+URL_ENV = "NAVBOOK_DATA_URL"
+WAYS_OUT = (
+    "two ways out: copy the files from a folder that holds them with "
+    "'navbook datasets fetch --from DIR', or set NAVBOOK_DATA to such a folder (the one "
+    "holding atrium/ bakery/ sjursflat/ testdata/)"
+)
+
+
+class DatasetFetchError(DatasetNotFoundError):
+    """Some dataset files could not be fetched; ``report`` says which and why."""
+
+    kind = ""
+
+    def __init__(self, message: str, *, report: FetchReport | None = None) -> None:
+        super().__init__(message)
+        self.report = report
+
+
+class SourceUnreachableError(DatasetFetchError):
+    """The source cannot be reached at all (offline, wrong host, connection refused)."""
+
+
+@dataclass
+class FetchReport:
+    """What :func:`fetch` did.
+
+    Attributes
+    ----------
+    source : str
+        Base URL or folder the files came from.
+    destination : pathlib.Path
+        The data folder they are in.
+    fetched : list of str
+        Files downloaded or copied and verified (``folder/file``).
+    present : list of str
+        Files already in place and verified (not downloaded again).
+    replaced : list of str
+        Those of ``fetched`` that replaced a file failing verification.
+    failed : dict of str to str
+        File → why it was not kept.
+    """
+
+    source: str
+    destination: Path
+    fetched: list[str] = field(default_factory=list)
+    present: list[str] = field(default_factory=list)
+    replaced: list[str] = field(default_factory=list)
+    failed: dict[str, str] = field(default_factory=dict)
+
+
+def default_source() -> str:
+    """``$NAVBOOK_DATA_URL`` when set, else :data:`DEFAULT_URL`."""
+    return os.environ.get(URL_ENV) or DEFAULT_URL
+
+
+def default_destination() -> tuple[Path, str]:
+    """Where :func:`fetch` puts the files by default, and why.
+
+    Returns
+    -------
+    (pathlib.Path, str)
+        ``$NAVBOOK_DATA`` when set; else the repository's ``data/cas/`` when it is a folder
+        (the lookup would find it before the user data folder); else the user data folder.
+    """
+    env = os.environ.get("NAVBOOK_DATA")
+    if env:
+        return Path(env), "NAVBOOK_DATA"
+    repo = datasets._REPO / "data" / "cas"
+    if repo.is_dir():
+        return repo, "the repository's data/cas/"
+    return datasets.user_data_folder(), "the user data folder"
+
+
+def files_for(names: Sequence[str] | None = None) -> list[str]:
+    """The files (``folder/file``) to fetch for experiment names or file paths.
+
+    Parameters
+    ----------
+    names : sequence of str, optional
+        Experiment names (``"bakery1"``, see :func:`navbook.datasets.names`) or recorded
+        file paths (``"bakery/bakery1map.tif"``). Default: every recorded file.
+
+    Raises
+    ------
+    DatasetNotFoundError
+        An unknown name.
+    """
+    if not names:
+        return datasets.known_files()
+    known = set(datasets.known_files())
+    out: dict[str, None] = {}
+    for name in names:
+        rel = name.strip().replace("\\", "/").removeprefix("./")
+        if rel in known:
+            out[rel] = None
+            continue
+        ds = datasets.DATASETS[datasets._canonical(name)]
+        for f in ds.all_files:
+            out[f"{ds.folder}/{f}"] = None
+    return list(out)
+
+
+# --------------------------------------------------------------------------- sources
+
+
+class _Failed(Exception):
+    """One file could not be obtained or failed verification (``retry``: worth another
+    attempt)."""
+
+    def __init__(self, reason: str, *, retry: bool) -> None:
+        super().__init__(reason)
+        self.retry = retry
+
+
+class _Unreachable(_Failed):
+    """The source does not answer at all (a refused connection or an unknown host is not
+    retried; a timeout or a reset is)."""
+
+    def __init__(self, reason: str) -> None:
+        low = reason.lower()
+        final = "refused" in low or "name or service" in low or "name resolution" in low
+        super().__init__(reason, retry=not final)
+
+
+def _short(text: str, n: int = 80) -> str:
+    text = "".join(c if c.isprintable() else "?" for c in " ".join(text.split()))
+    return text if len(text) <= n else text[: n - 3] + "..."
+
+
+def _network_reason(exc: BaseException) -> str:
+    """The innermost cause of a requests error in a few words (``Connection refused``)."""
+    text = str(exc)
+    m = re.search(r"\[Errno -?\d+\] ([^'\")\]]+)", text)
+    if m:
+        return _short(m.group(1).strip())
+    m = re.search(r"IncompleteRead\([^)]*\)", text)
+    if m:
+        return _short(m.group(0))
+    for key in ("timed out", "Connection refused", "Connection reset", "Connection aborted"):
+        if key in text:
+            return key
+    return type(exc).__name__
+
+
+class _URLSource:
+    """Files under a base URL, downloaded with pooch's HTTP downloader."""
+
+    def __init__(self, base: str, *, progressbar: bool, timeout: float) -> None:
+        self.base = base if base.endswith("/") else base + "/"
+        self.progressbar = progressbar
+        self.timeout = timeout
+
+    def where(self, rel: str) -> str:
+        return self.base + quote(rel)
+
+    def get(self, rel: str, tmp: Path) -> None:
+        import pooch
+        import requests
+
+        url = self.where(rel)
+        downloader = pooch.HTTPDownloader(progressbar=self.progressbar, timeout=self.timeout)
+        try:
+            downloader(url, str(tmp), None)
+        except (requests.ConnectionError, requests.Timeout) as e:
+            raise _Unreachable(_network_reason(e)) from None
+        except requests.HTTPError as e:
+            code = e.response.status_code if e.response is not None else 0
+            why = _short(e.response.reason or "") if e.response is not None else ""
+            raise _Failed(f"HTTP {code} {why}".rstrip(), retry=code >= 500) from None
+        except requests.RequestException as e:  # ChunkedEncodingError: a truncated transfer
+            raise _Failed(f"the transfer was cut short ({_network_reason(e)})",
+                          retry=True) from None
+
+
+class _DirSource:
+    """Files in a local folder with the same layout."""
+
+    def __init__(self, folder: Path) -> None:
+        self.base = str(folder)
+        self.folder = folder
+
+    def where(self, rel: str) -> str:
+        return str(self.folder / rel)
+
+    def get(self, rel: str, tmp: Path) -> None:
+        src = self.folder / rel
+        if not src.is_file():
+            raise _Failed(f"not in {self.folder}", retry=False)
+        try:
+            shutil.copyfile(src, tmp)
+        except OSError as e:
+            raise _Failed(f"cannot be read ({e.strerror or type(e).__name__})",
+                          retry=False) from None
+
+
+def _make_source(source: str | os.PathLike, *, progressbar: bool, timeout: float):
+    text = os.fspath(source)
+    scheme = urlsplit(text).scheme.lower() if "://" in text else ""
+    if scheme in ("http", "https"):
+        return _URLSource(text, progressbar=progressbar, timeout=timeout)
+    if scheme == "file":
+        text = unquote(urlsplit(text).path)
+    elif scheme:
+        raise DatasetFetchError(f"--from {_short(text)}: only http://, https:// and file:// "
+                                "URLs or a local folder are supported")
+    folder = Path(text).expanduser()
+    if not folder.is_dir():
+        raise DatasetFetchError(f"--from {_short(text)}: not a folder (nor an http(s) URL)")
+    return _DirSource(folder)
+
+
+# ---------------------------------------------------------------------------- fetching
+
+
+def _looks_like_html(path: Path) -> bool:
+    try:
+        with path.open("rb") as f:
+            head = f.read(512).lstrip().lower()
+    except OSError:
+        return False
+    return head.startswith((b"<!doctype html", b"<html", b"<head", b"<?xml"))
+
+
+def _fetch_one(src, rel: str, final: Path, sums: dict[str, str], blobs: dict[str, str],
+               retries: int) -> int:
+    """Download ``rel`` to a temporary name beside ``final``, verify, rename; the size."""
+    final.parent.mkdir(parents=True, exist_ok=True)
+    for attempt in range(retries + 1):
+        fd, name = tempfile.mkstemp(dir=final.parent, prefix=f".{final.name}.", suffix=".part")
+        os.close(fd)
+        tmp = Path(name)
+        try:
+            src.get(rel, tmp)
+            bad = datasets.mismatch(tmp, rel, sums=sums, blobs=blobs)
+            if bad:
+                size = tmp.stat().st_size
+                html = ", an HTML page, not the file" if _looks_like_html(tmp) else ""
+                raise _Failed(f"{bad}; got {size} bytes{html}", retry=True)
+            size = tmp.stat().st_size
+            os.replace(tmp, final)
+            return size
+        except _Failed as e:
+            if attempt == retries or not e.retry:
+                raise
+            time.sleep(attempt + 1)
+        finally:
+            tmp.unlink(missing_ok=True)
+    raise AssertionError("unreachable")  # pragma: no cover
+
+
+def _remove_empty(dirs: list[Path]) -> None:
+    """Remove the folders this fetch created and left empty (deepest first)."""
+    for d in sorted(dirs, key=lambda p: len(p.parts), reverse=True):
+        try:
+            d.rmdir()
+        except OSError:
+            pass
+
+
+def _new_dirs(dest: Path, rels: list[str]) -> list[Path]:
+    """The folders :func:`fetch` may create: ``dest``, its missing parents, sub-folders."""
+    out = [p for p in (dest, *dest.parents) if not p.exists()]
+    out += [dest / r.split("/")[0] for r in rels
+            if "/" in r and not (dest / r.split("/")[0]).exists()]
+    return sorted(set(out))
+
+
+def fetch(
+    names: Sequence[str] | None = None,
+    *,
+    source: str | os.PathLike | None = None,
+    dest: str | os.PathLike | None = None,
+    retries: int = 2,
+    progressbar: bool = False,
+    timeout: float = 60.0,
+    log: Callable[[str], None] | None = None,
+) -> FetchReport:
+    """Download (or copy) the missing dataset files and verify each before it is kept.
+
+    Parameters
+    ----------
+    names : sequence of str, optional
+        Experiments or files (:func:`files_for`); default: every recorded file.
+    source : str or path-like, optional
+        Base URL (``http(s)://``, layout ``<base>/<folder>/<file>``) or local folder with
+        that layout. Default: :func:`default_source`.
+    dest : path-like, optional
+        Data folder to fill. Default: :func:`default_destination`.
+    retries : int
+        Further attempts per file after a network error, a 5xx answer or a failed
+        verification (waiting 1 s, 2 s, ...); a 404 is not retried.
+    progressbar : bool
+        A progress bar per download on stderr (pooch's, with tqdm).
+    timeout : float
+        Seconds to wait for the server (connection and each read).
+    log : callable, optional
+        Called with one line per file (``"fetched  bakery/bakery1.scn (1051687 bytes,
+        verified)"``).
+
+    Returns
+    -------
+    FetchReport
+
+    Raises
+    ------
+    SourceUnreachableError
+        The source cannot be reached: the message names the URL, the reason and the two
+        ways out (``--from DIR``, ``NAVBOOK_DATA``). The files fetched before are kept.
+    DatasetFetchError
+        Some files failed (mismatch, truncated, HTTP error, HTML page, absent from the
+        folder): the message names each file, its URL and what was expected; the others are
+        kept. Also for a ``source`` that is neither an http(s) URL nor a folder.
+    DatasetNotFoundError
+        An unknown experiment name.
+    """
+    say = log or (lambda line: None)
+    if retries < 0:
+        raise DatasetFetchError(f"retries must be >= 0, got {retries}")
+    rels = files_for(names)
+    src = _make_source(default_source() if source is None else source,
+                       progressbar=progressbar, timeout=timeout)
+    dest = default_destination()[0] if dest is None else Path(dest).expanduser()
+    report = FetchReport(source=src.base, destination=dest)
+    sums, blobs = datasets.checksums(), datasets.blob_ids()
+    created = _new_dirs(dest, rels)
+    try:
+        for rel in rels:
+            _fetch_or_keep(src, rel, dest, sums, blobs, retries, report, say)
+    except _Unreachable as e:
+        rel = list(report.failed)[-1]
+        before = (f"; {len(report.fetched) + len(report.present)} files are in {dest}"
+                  if report.fetched or report.present else "")
+        raise SourceUnreachableError(
+            f"cannot reach {src.base} ({e}; while fetching {rel}){before}; {WAYS_OUT}",
+            report=report) from None
+    finally:
+        _remove_empty(created)
+    if report.failed:
+        n_ok = len(report.fetched) + len(report.present)
+        what = "; ".join(f"{rel} from {src.where(rel)}: {why}"
+                         for rel, why in report.failed.items())
+        raise DatasetFetchError(
+            f"{len(report.failed)} of {len(rels)} files could not be fetched and were not "
+            f"kept: {what}. The other {n_ok} are verified in {dest}; rerun "
+            "'navbook datasets fetch' to retry, or use --from URL (a mirror) or --from DIR "
+            "(a local copy), or set NAVBOOK_DATA",
+            report=report)
+    return report
+
+
+def _fetch_or_keep(src, rel: str, dest: Path, sums: dict[str, str], blobs: dict[str, str],
+                   retries: int, report: FetchReport, say: Callable[[str], None]) -> None:
+    """One file: keep it when in place and verified, else fetch it (updates ``report``)."""
+    final = dest / rel
+    replacing = False
+    if rel not in sums and rel not in blobs:
+        report.failed[rel] = "no hash is recorded for it, so it cannot be verified"
+        say(f"FAILED   {rel}: {report.failed[rel]}")
+        return
+    if final.is_file():
+        try:
+            bad = datasets.mismatch(final, rel, sums=sums, blobs=blobs)
+        except OSError as e:
+            bad = f"cannot be read ({e.strerror or type(e).__name__})"
+        if bad is None:
+            report.present.append(rel)
+            say(f"present  {rel} (verified)")
+            return
+        replacing = True
+    try:
+        size = _fetch_one(src, rel, final, sums, blobs, retries)
+    except _Unreachable as e:
+        report.failed[rel] = f"cannot reach the source ({e})"
+        raise
+    except _Failed as e:
+        report.failed[rel] = str(e)
+        say(f"FAILED   {rel} from {src.where(rel)}: {e}; not kept")
+        return
+    report.fetched.append(rel)
+    if replacing:
+        report.replaced.append(rel)
+    say(f"fetched  {rel} ({size} bytes, verified)"
+        + (" - replaced a file that failed verification" if replacing else ""))
