@@ -283,6 +283,12 @@ def _looks_like_html(path: Path) -> bool:
     return head.startswith((b"<!doctype html", b"<html", b"<head", b"<?xml"))
 
 
+def _expected(rel: str, sums: dict[str, str], blobs: dict[str, str]) -> str:
+    if rel in sums:
+        return f"SHA-256 {sums[rel]} (data/SHA256SUMS)"
+    return f"git blob id {blobs[rel]} (data/GITBLOBSUMS)"
+
+
 def _fetch_one(src, rel: str, final: Path, sums: dict[str, str], blobs: dict[str, str],
                retries: int) -> int:
     """Download ``rel`` to a temporary name beside ``final``, verify, rename; the size."""
@@ -292,7 +298,13 @@ def _fetch_one(src, rel: str, final: Path, sums: dict[str, str], blobs: dict[str
         os.close(fd)
         tmp = Path(name)
         try:
-            src.get(rel, tmp)
+            try:
+                src.get(rel, tmp)
+            except _Unreachable:
+                raise
+            except _Failed as e:  # name what the file should have been
+                raise _Failed(f"{e}; expected {_expected(rel, sums, blobs)}",
+                              retry=e.retry) from None
             bad = datasets.mismatch(tmp, rel, sums=sums, blobs=blobs)
             if bad:
                 size = tmp.stat().st_size
@@ -403,9 +415,10 @@ def fetch(
                          for rel, why in report.failed.items())
         raise DatasetFetchError(
             f"{len(report.failed)} of {len(rels)} files could not be fetched and were not "
-            f"kept: {what}. The other {n_ok} are verified in {dest}; rerun "
-            "'navbook datasets fetch' to retry, or use --from URL (a mirror) or --from DIR "
-            "(a local copy), or set NAVBOOK_DATA",
+            f"kept: {what}. "
+            + (f"The other {n_ok} are verified in {dest}; " if n_ok else "")
+            + "rerun 'navbook datasets fetch' to retry, or use --from URL (a mirror) or "
+            "--from DIR (a local copy), or set NAVBOOK_DATA",
             report=report)
     return report
 

@@ -3,8 +3,11 @@
 The copy of the datasets here lacks the atrium's laser scans. This test supplies a
 synthetic ``atrium.scn`` — scans of a rectangular hall ray-cast from the odometry path of
 the real ``atrium.cnt``, in the toolbox's format — next to the real setup and encoder
-files, and runs the whole pipeline on it: dataset loading (the unknown checksum accepted
-with a note), the master sensor's temporal downsampling by 5, line extraction and SLAM.
+files, in a data folder found through the same lookup as the real one (``NAVBOOK_DATA``),
+and runs the whole pipeline on it: dataset loading and verification (the real file is
+known by its git blob id only: the stand-in is refused against it, and verified once its
+own blob id is recorded, as for a mirror's file), the master sensor's temporal
+downsampling by 5, line extraction and SLAM, in the library and as ``navbook slam atrium``.
 """
 
 from __future__ import annotations
@@ -15,12 +18,13 @@ import numpy as np
 import pytest
 
 from navbook import datasets
+from navbook.cli import main
 from navbook.io import iter_steps
 from navbook.robots import DiffDriveRobot
 from navbook.slam import run_slam
 
 pytestmark = [pytest.mark.data,
-              pytest.mark.filterwarnings("ignore::navbook.datasets.DatasetNoteWarning")]
+              pytest.mark.filterwarnings("error::navbook.datasets.DatasetNoteWarning")]
 
 # the hall: x in [-6, 30], y in [-20, 8] (walls as (normal angle, distance) lines)
 WALLS = [(0.0, 30.0), (np.pi, 6.0), (np.pi / 2, 8.0), (-np.pi / 2, 20.0)]
@@ -63,28 +67,48 @@ def atrium_root(data_dir, tmp_path_factory):
     return root, enc[:, 0], path.x
 
 
-def test_supplied_scan_file_is_accepted_with_a_note(atrium_root):
-    atrium_root, _, _ = atrium_root
+@pytest.fixture
+def supplied(atrium_root, monkeypatch, record_blob_id):
+    """The stand-in in the data folder the lookup finds, its blob id recorded."""
+    root = atrium_root[0]
+    monkeypatch.setenv("NAVBOOK_DATA", str(root))
+    record_blob_id("atrium/atrium.scn", root / "atrium" / "atrium.scn")
+    return atrium_root
+
+
+def test_stand_in_is_refused_against_the_pinned_blob_id(atrium_root, monkeypatch):
+    root = atrium_root[0]
+    monkeypatch.setenv("NAVBOOK_DATA", str(root))
+    with pytest.raises(datasets.DatasetChecksumError,
+                       match="atrium.scn: git blob id is .*, expected be58caae"):
+        datasets.load("atrium")
+
+
+def test_supplied_scan_file_is_found_and_verified(supplied):
+    root = supplied[0]
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        exp = datasets.load("atrium", root=atrium_root)
-    assert any("atrium.scn" in str(w.message) for w in caught)
-    assert any("atrium.scn" in n for n in exp.notes)
+        exp = datasets.load("atrium")
+    assert caught == [] and exp.notes == []
+    assert exp.sensors[2].datafile == root / "atrium" / "atrium.scn"
     assert exp.sensors[2].tdownsample == 5
+    st = {f.rel: f for f in datasets.file_status()}
+    assert st["atrium/atrium.scn"].state == "verified"
+    assert st["atrium/atrium.scn"].path == root / "atrium" / "atrium.scn"
 
 
-def test_master_downsampling_reads_every_fifth_scan(atrium_root):
-    atrium_root, _, _ = atrium_root
-    exp = datasets.load("atrium", root=atrium_root)
+def test_master_downsampling_reads_every_fifth_scan(supplied):
+    atrium_root, _, _ = supplied
+    exp = datasets.load("atrium")
     steps = list(iter_steps(exp, steps=6))
     scan_times = np.loadtxt(atrium_root / "atrium" / "atrium.scn", usecols=1)
     # the master skips n-1 raw lines before each line it reads, also before the first
     np.testing.assert_array_equal([s.time for s in steps], scan_times[4::5][:6])
 
 
-def test_slam_on_supplied_atrium_maps_the_walls(atrium_root):
-    atrium_root, enc_times, truth = atrium_root
-    exp = datasets.load("atrium", root=atrium_root)
+def test_slam_on_supplied_atrium_maps_the_walls(supplied):
+    _, enc_times, truth = supplied
+    exp = datasets.load("atrium")
     res = run_slam(exp, steps=120)
     assert res.n_steps == 120
     assert res.n_pairings > 100
@@ -100,3 +124,12 @@ def test_slam_on_supplied_atrium_maps_the_walls(atrium_root):
     last = res.history[-1]
     i = int(np.searchsorted(enc_times, last.time))
     assert np.linalg.norm(res.map.x[:2] - truth[i, :2]) < 0.1
+
+
+def test_navbook_slam_atrium_runs_like_the_others(supplied, tmp_path, capsys):
+    """``navbook slam atrium`` (the command the README and chapter 7 use) on the stand-in."""
+    hist = tmp_path / "h.csv"
+    assert main(["slam", "atrium", "--steps", "60", "--quiet", "--history", str(hist)]) == 0
+    rows = np.loadtxt(hist, delimiter=",", skiprows=1, ndmin=2)
+    assert rows.shape[0] == 60
+    assert capsys.readouterr().err == ""  # no note: the file was verified
