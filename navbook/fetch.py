@@ -417,7 +417,7 @@ def fetch(
             f"{len(report.failed)} of {len(rels)} files could not be fetched and were not "
             f"kept: {what}. "
             + (f"The other {n_ok} are verified in {dest}; " if n_ok else "")
-            + "rerun 'navbook datasets fetch' to retry, or use --from URL (a mirror) or "
+            + "Rerun 'navbook datasets fetch' to retry, or use --from URL (a mirror) or "
             "--from DIR (a local copy), or set NAVBOOK_DATA",
             report=report)
     return report

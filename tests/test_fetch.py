@@ -301,6 +301,7 @@ def test_fetched_into_the_user_data_folder_the_lookup_finds_it(data_dir, tmp_pat
 # ----------------------------------------------- make book / make test on a fresh clone
 
 _VENV = Path(sys.prefix)
+_MAKE_VARS = ("MAKEFLAGS", "MAKELEVEL", "MFLAGS")  # when the suite itself runs under make
 
 
 @pytest.mark.skipif(shutil.which("make") is None or not (_VENV / "bin" / "navbook").exists(),
@@ -313,7 +314,7 @@ def test_fresh_clone_without_data_stops_early_with_the_message(tmp_path, target)
     clone = tmp_path / "clone"
     clone.mkdir()
     shutil.copy(ROOT / "Makefile", clone / "Makefile")
-    env = {k: v for k, v in os.environ.items() if k not in ("NAVBOOK_DATA", "MAKEFLAGS")}
+    env = {k: v for k, v in os.environ.items() if k not in ("NAVBOOK_DATA", *_MAKE_VARS)}
     env.update(HOME=str(tmp_path / "home"), XDG_DATA_HOME=str(tmp_path / "xdg"))
     with closed_port() as port:
         env[fetch.URL_ENV] = f"http://127.0.0.1:{port}/"
@@ -337,7 +338,7 @@ def test_with_navbook_data_set_make_never_downloads(tmp_path):
     clone = tmp_path / "clone"
     clone.mkdir()
     shutil.copy(ROOT / "Makefile", clone / "Makefile")
-    env = {k: v for k, v in os.environ.items() if k != "MAKEFLAGS"}
+    env = {k: v for k, v in os.environ.items() if k not in _MAKE_VARS}
     env.update(NAVBOOK_DATA=str(tmp_path / "somewhere"), XDG_DATA_HOME=str(tmp_path / "xdg"))
     r = subprocess.run(["make", "--no-print-directory", f"VENV={_VENV}",
                         "-o", f"{_VENV}/.installed", "data"],
