@@ -19,7 +19,10 @@ def test_datasets_table(data_dir, capsys):
     out = capsys.readouterr().out
     for name in datasets.names():
         assert name in out
-    rows = {line.split()[0]: line for line in out.splitlines()[3:]}
+    table = out.split("\n\n")[0].splitlines()  # the experiments; then the files
+    first = next(i for i, line in enumerate(table) if line.startswith("---")) + 1
+    rows = {line.split()[0]: line for line in table[first:]}
+    assert set(rows) == set(datasets.names())
     assert rows["bakery1"].split()[2:5] == ["3/3", "3/3", "156"]
     assert "sjursflat/sjursflatbeaconsetup.m" in rows["sjursflat-beacons"]
     if not (data_dir / "atrium" / "atrium.scn").exists():
