@@ -65,7 +65,7 @@ notebooks: $(STAMP) data
 	  --nbval-sanitize-with chapters/nbval_sanitize.cfg --nbval-cell-timeout=600 $(CHAPTERS)
 
 # A clean build that executes every notebook; any warning fails it.
-book: $(STAMP) $(NPM_STAMP) data
+book: $(STAMP) data $(NPM_STAMP)
 	rm -rf _build
 	@start=$$(date +%s); \
 	$(VENV_PATH) NAVBOOK_STATIC=1 $(BIN)/jupyter-book build . -W -n --keep-going || exit 1; \

@@ -416,7 +416,7 @@ def fetch(
         raise DatasetFetchError(
             f"{len(report.failed)} of {len(rels)} files could not be fetched and were not "
             f"kept: {what}. "
-            + (f"The other {n_ok} are verified in {dest}; " if n_ok else "")
+            + (f"The other {n_ok} are verified in {dest}. " if n_ok else "")
             + "Rerun 'navbook datasets fetch' to retry, or use --from URL (a mirror) or "
             "--from DIR (a local copy), or set NAVBOOK_DATA",
             report=report)
@@ -451,6 +451,10 @@ def _fetch_or_keep(src, rel: str, dest: Path, sums: dict[str, str], blobs: dict[
         report.failed[rel] = str(e)
         say(f"FAILED   {rel} from {src.where(rel)}: {e}; not kept")
         return
+    except OSError as e:  # the destination: not writable, full, a file in the way
+        raise DatasetFetchError(
+            f"cannot write {final} ({e.strerror or type(e).__name__}); choose a folder you "
+            "can write to with --to DIR", report=report) from None
     report.fetched.append(rel)
     if replacing:
         report.replaced.append(rel)

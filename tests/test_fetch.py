@@ -34,7 +34,9 @@ HTML = b"<!DOCTYPE html>\n<html><head><title>Rate limit</title></head><body>Try 
 
 @pytest.fixture(autouse=True)
 def _isolated(tmp_path, monkeypatch):
-    """No test touches the real user data folder or uses the real default URL."""
+    """No test writes into the real NAVBOOK_DATA or user data folder, or uses the real
+    default URL (``data_dir``, session-scoped, has read NAVBOOK_DATA before)."""
+    monkeypatch.delenv("NAVBOOK_DATA", raising=False)
     monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path / "xdg"))
     monkeypatch.setenv(fetch.URL_ENV, "http://127.0.0.1:9/not-used/")
 
@@ -268,6 +270,18 @@ def test_bad_arguments_are_one_line_errors(tmp_path, capsys):
     assert not (tmp_path / "xdg").exists()
 
 
+@pytest.mark.data
+def test_a_destination_that_cannot_be_written_is_a_one_line_error(data_dir, tmp_path,
+                                                                   capsys):
+    (tmp_path / "cas").mkdir()
+    (tmp_path / "cas" / "testdata").write_text("a file where a folder should be")
+    rc, _, err = _run(["datasets", "fetch", "testdata", "--from", str(data_dir),
+                       "--to", str(tmp_path / "cas")], capsys)
+    assert rc == 2
+    assert err.startswith(f"navbook: error: cannot write {tmp_path / 'cas' / 'testdata'}")
+    assert "--to DIR" in err and err.count("\n") == 1
+
+
 def test_default_source_and_destination(tmp_path, monkeypatch):
     monkeypatch.delenv(fetch.URL_ENV)
     assert fetch.default_source() == fetch.DEFAULT_URL == (
@@ -289,7 +303,6 @@ def test_default_source_and_destination(tmp_path, monkeypatch):
 def test_fetched_into_the_user_data_folder_the_lookup_finds_it(data_dir, tmp_path,
                                                                monkeypatch):
     monkeypatch.setattr(datasets, "_REPO", tmp_path / "repo")
-    monkeypatch.delenv("NAVBOOK_DATA", raising=False)
     report = fetch.fetch(["testdata"], source=f"file://{data_dir}")
     user = tmp_path / "xdg" / "navbook" / "cas"
     assert report.destination == user and len(report.fetched) == 3
@@ -306,7 +319,7 @@ _MAKE_VARS = ("MAKEFLAGS", "MAKELEVEL", "MFLAGS")  # when the suite itself runs 
 
 @pytest.mark.skipif(shutil.which("make") is None or not (_VENV / "bin" / "navbook").exists(),
                     reason="needs make and the navbook command in this environment")
-@pytest.mark.parametrize("target", ["book", "test", "unit", "notebooks"])
+@pytest.mark.parametrize("target", ["book", "test"])  # the README's two commands
 def test_fresh_clone_without_data_stops_early_with_the_message(tmp_path, target):
     """A clone without data/cas/, no NAVBOOK_DATA, the default URL unreachable: the target
     stops at the fetch step, before building anything (only the Makefile is copied: the
