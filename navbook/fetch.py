@@ -274,6 +274,15 @@ def _make_source(source: str | os.PathLike, *, progressbar: bool, timeout: float
 # ---------------------------------------------------------------------------- fetching
 
 
+_LFS_POINTER = b"version https://git-lfs.github.com/spec/"
+
+
+def _is_lfs_pointer(path: Path) -> bool:
+    """A Git LFS pointer (what a raw URL serves for a file kept in LFS), not the file."""
+    with path.open("rb") as f:
+        return f.read(len(_LFS_POINTER)) == _LFS_POINTER
+
+
 def _looks_like_html(path: Path) -> bool:
     try:
         with path.open("rb") as f:
@@ -310,6 +319,9 @@ def _fetch_one(src, rel: str, final: Path, sums: dict[str, str], blobs: dict[str
                 size = tmp.stat().st_size
                 html = ", an HTML page, not the file" if _looks_like_html(tmp) else ""
                 raise _Failed(f"{bad}; got {size} bytes{html}", retry=True)
+            if _is_lfs_pointer(tmp):  # even if a list recorded the pointer's hash
+                raise _Failed("the source sent a Git LFS pointer, not the file; expected "
+                              f"{_expected(rel, sums, blobs)}", retry=False)
             size = tmp.stat().st_size
             os.replace(tmp, final)
             return size

@@ -245,6 +245,19 @@ def test_a_failed_transfer_is_retried(mirror, tmp_path):
     assert srv.requests == ["testdata/testdata.enc"]
 
 
+def test_a_git_lfs_pointer_is_never_kept(tmp_path, record_blob_id):
+    """A raw URL serves a pointer for a file kept in Git LFS: refused even when a list
+    records the pointer's own hash."""
+    src = tmp_path / "src" / "atrium" / "atrium.scn"
+    src.parent.mkdir(parents=True)
+    src.write_text("version https://git-lfs.github.com/spec/v1\noid sha256:4d7a\n"
+                   "size 4500000\n")
+    record_blob_id("atrium/atrium.scn", src)
+    with pytest.raises(fetch.DatasetFetchError, match="a Git LFS pointer, not the file"):
+        fetch.fetch(["atrium/atrium.scn"], source=tmp_path / "src", dest=tmp_path / "cas")
+    assert not (tmp_path / "cas").exists()
+
+
 def test_unreachable_source_says_what_failed_and_the_two_ways_out(tmp_path, capsys,
                                                                    monkeypatch):
     dest = tmp_path / "new" / "cas"
