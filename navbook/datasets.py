@@ -112,8 +112,29 @@ DATASETS: dict[str, Dataset] = {
 
 
 def names() -> list[str]:
-    """The experiment names :func:`load` accepts."""
+    """The CAS experiment names :func:`load` accepts (it also accepts :func:`sim_names`)."""
     return list(DATASETS)
+
+
+# -- simulated experiments (navbook.sim): generated on first use, no download ----------
+def sim_names() -> list[str]:
+    """The simulated experiments (``"sim-corridor"``, ``"sim-beacons"``)."""
+    from navbook.sim import SIM_DATASETS
+
+    return list(SIM_DATASETS)
+
+
+def _simulated(name: str) -> Experiment | None:
+    """The simulated experiment ``name`` (generated into a cache folder on first use by
+    :func:`navbook.sim.sim_dataset`), or ``None`` when ``name`` is not a ``sim-*`` name."""
+    key = name.strip().lower().replace("_", "-")
+    if key not in sim_names():
+        return None
+    from navbook.sim import sim_dataset
+
+    exp = read_setup(sim_dataset(key))
+    exp.name = key
+    return exp
 
 
 def _canonical(name: str) -> str:
@@ -278,6 +299,9 @@ def load(name: str, *, root: str | PathLike | None = None, verify: bool = True) 
     DatasetChecksumError
         A file differs from the toolbox's.
     """
+    sim = _simulated(name)
+    if sim is not None:
+        return sim
     ds = DATASETS[_canonical(name)]
     base = data_root(root)
     folder = base / ds.folder

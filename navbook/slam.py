@@ -65,6 +65,8 @@ __all__ = [
     "compare_modes",
     "ModeComparison",
     "HISTORY_HEADER",
+    "Innovation",
+    "innovation",
 ]
 
 #: Column names of :meth:`SlamResult.write_history_csv` (the quantities of the original's
@@ -442,6 +444,65 @@ def _update_filterpy(m: StochasticMap, observations: Sequence[Feature],
     m.set_state(ekf.x, ekf.P)
 
 
+@dataclass
+class Innovation:
+    """The stacked innovation of one update, for NIS (normalised innovation squared).
+
+    Attributes
+    ----------
+    nu : ndarray, shape (p,)
+        Stacked innovation ``ν``, pairings in observation order (what :func:`estimate`
+        returns).
+    S : ndarray, shape (p, p)
+        Its covariance ``H C Hᵀ + R`` before the update.
+    pairings : list of Pairing
+        The pairings stacked, in order.
+    dims : list of int
+        Rows of ``ν`` per pairing.
+    """
+
+    nu: NDArray[np.float64]
+    S: NDArray[np.float64]
+    pairings: list[Pairing]
+    dims: list[int]
+
+    @property
+    def dof(self) -> int:
+        """Degrees of freedom ``p`` of the NIS."""
+        return int(self.nu.shape[0])
+
+    def nis(self) -> float:
+        """``νᵀ S⁻¹ ν`` (0 when nothing was matched)."""
+        if self.dof == 0:
+            return 0.0
+        return float(self.nu @ scipy.linalg.solve(self.S, self.nu, assume_a="sym"))
+
+
+def innovation(m: StochasticMap, prediction: MeasurementPrediction,
+               observations: Sequence[Feature],
+               matching: Matching | Sequence[Pairing]) -> Innovation:
+    """The stacked innovation ``ν`` and its covariance ``S`` that :func:`estimate` uses.
+
+    Call it *before* :func:`estimate` (which changes the map). ``S = H C Hᵀ + R`` over
+    the non-zero columns of ``H``, ``O(p² q)`` for ``q`` such columns. :func:`slam_step`
+    stores it in :attr:`StepResult.innovation` (navbook's addition; the original keeps
+    no innovation).
+    """
+    pairings = matching.pairings if isinstance(matching, Matching) else list(matching)
+    if not pairings:
+        return Innovation(np.zeros(0), np.zeros((0, 0)), [], [])
+    nu, R, Hc, cols, _ = _stack(m, prediction, observations, pairings)
+    S = Hc @ m.C[np.ix_(cols, cols)] @ Hc.T + R
+    dims = [type(observations[p.observation]).dim for p in pairings]
+    return Innovation(nu, 0.5 * (S + S.T), list(pairings), dims)
+
+
+#: ``associate(map, prediction, observations, step, alpha) -> Matching``: a data
+#: association to use instead of :func:`match_nnsf` (e.g. the simulator's known one,
+#: :class:`navbook.sim.KnownAssociation`).
+Associate = Callable[..., Matching]
+
+
 # ---------------------------------------------------------------------------- step 6
 def integrate_new(m: StochasticMap, observations: Sequence[Feature],
                   new: Iterable[int]) -> list[int]:
@@ -529,6 +590,8 @@ class StepResult:
     matching : Matching
     new_ids : list of int
         Ids of the features added in this step.
+    innovation : Innovation or None
+        ``ν``, ``S`` and the pairings of the step's update (for NIS).
     """
 
     k: int
@@ -539,6 +602,7 @@ class StepResult:
     observations: list[Feature]
     matching: Matching
     new_ids: list[int]
+    innovation: Innovation | None = None
 
     @property
     def n_obs(self) -> int:
@@ -566,7 +630,7 @@ class StepResult:
 def slam_step(m: StochasticMap, experiment: Experiment, step: Step, *,
               compat: bool | Compat = False,
               update: Literal["navbook", "filterpy"] = "navbook",
-              check: bool = False) -> StepResult:
+              check: bool = False, associate: Associate | None = None) -> StepResult:
     """Run one SLAM step (spec §8) on map ``m`` in place.
 
     Parameters
@@ -582,6 +646,9 @@ def slam_step(m: StochasticMap, experiment: Experiment, step: Step, *,
     check : bool
         Debug mode: raise :class:`CovarianceError` naming the step when the covariance
         is no longer symmetric positive semi-definite.
+    associate : callable, optional
+        ``associate(m, prediction, observations, step, alpha) -> Matching`` replaces
+        :func:`match_nnsf` (see :data:`Associate`).
 
     Returns
     -------
@@ -598,14 +665,19 @@ def slam_step(m: StochasticMap, experiment: Experiment, step: Step, *,
     predicted = (m.x[0:3].copy(), m.C[0:3, 0:3].copy())
     local = observe(experiment, step)
     prediction = predict_measurements(m)
-    matching = match_nnsf(prediction, local, experiment.params.alpha)
+    if associate is None:
+        matching = match_nnsf(prediction, local, experiment.params.alpha)
+    else:
+        matching = associate(m, prediction, local, step, experiment.params.alpha)
+    innov = innovation(m, prediction, local, matching)
     estimate(m, prediction, local, matching, method=update)
     _track_segments(m, local, matching.pairings)
     new_ids = integrate_new(m, local, matching.new)
     if check:
         check_map_covariance(m, step.k)
     return StepResult(step.k, t, len(readings), predicted,
-                      (m.x[0:3].copy(), m.C[0:3, 0:3].copy()), local, matching, new_ids)
+                      (m.x[0:3].copy(), m.C[0:3, 0:3].copy()), local, matching, new_ids,
+                      innovation=innov)
 
 
 def _encoder_readings(step: Step) -> Any:
@@ -747,7 +819,8 @@ def run_slam(experiment: Experiment | str | os.PathLike[str], start: int = 1,
              compat: bool | Compat = False, overrides: dict[str, Any] | None = None,
              on_step: Callable[[StepResult, StochasticMap], Any] | None = None, *,
              update: Literal["navbook", "filterpy"] = "navbook",
-             check: bool = False) -> SlamResult:
+             check: bool = False,
+             associate: Associate | Literal["nnsf", "labels"] | None = None) -> SlamResult:
     """Build a stochastic map from an experiment's data (toolbox ``slam``).
 
     Parameters
@@ -773,6 +846,10 @@ def run_slam(experiment: Experiment | str | os.PathLike[str], start: int = 1,
         ``"filterpy"`` runs every EKF update through filterpy (a cross-check).
     check : bool
         Debug mode: check the covariance after every step (see :func:`slam_step`).
+    associate : callable, "nnsf" or "labels", optional
+        Data association instead of NNSF: ``"labels"`` pairs observations by a simulated
+        experiment's known association (:class:`navbook.sim.KnownAssociation`, from the
+        ``labels.csv`` beside the setup file), or pass your own :data:`Associate`.
 
     Returns
     -------
@@ -791,13 +868,28 @@ def run_slam(experiment: Experiment | str | os.PathLike[str], start: int = 1,
     exp.check_slam()  # a missing alpha, kl, extraction parameter, ... named before step 1
     q = Compat.resolve(compat)
     m = initial_map(exp)
+    assoc = _resolve_associate(associate, exp)
     history: list[StepResult] = []
     for step in io.iter_steps(exp, start=start, steps=steps):
-        res = slam_step(m, exp, step, compat=q, update=update, check=check)
+        res = slam_step(m, exp, step, compat=q, update=update, check=check,
+                        associate=assoc)
         history.append(res)
         if on_step is not None:
             on_step(res, m)
     return SlamResult(m, history, exp, q, _time.perf_counter() - t0)
+
+
+def _resolve_associate(associate: Any, exp: Experiment) -> Associate | None:
+    if associate is None or associate == "nnsf":
+        return None
+    if associate == "labels":
+        from navbook.sim import KnownAssociation
+
+        return KnownAssociation(exp)
+    if callable(associate):
+        return associate
+    raise ValueError(f"associate must be None, 'nnsf', 'labels' or a callable, "
+                     f"got {associate!r}")
 
 
 # ---------------------------------------------------------------------------- modes

@@ -1,0 +1,915 @@
+"""A simulated robot with ground truth: worlds, odometry, laser scans and beacons.
+
+The toolbox's manual lists simulation as future work; navbook needs it to check that its
+filters are *consistent* (:mod:`navbook.consistency`) and to run without the GPL data.
+
+A **world** is a JSON file ``{"walls": [[x1, y1, x2, y2], ...], "beacons": [[x, y], ...],
+"path": [[x, y], ...], "start": [x, y, θ]}`` (m, m, rad, world frame; ``start`` optional,
+default: the first waypoint, heading to the second). :func:`simulate` drives a
+differential-drive robot through the waypoints and writes a complete experiment in the
+toolbox's own format (:func:`write_experiment`):
+
+- ``<name>.enc`` — absolute wheel angles ``E t φ_l φ_r`` [s, rad, rad]. The encoders count
+  the *commanded* wheel displacements ``s_l, s_r``; the wheels really roll
+  ``s + N(0, k·|s|)`` — exactly the Chong–Kleeman model (``U = diag(k_l|s_l|, k_r|s_r|)``,
+  variance in m², ``k`` in m) that :meth:`navbook.robots.DiffDriveRobot.predict` assumes;
+- ``<name>.scn`` — one laser scan per step ``S t n x₁ y₁ … x_n y_n`` in the sensor frame:
+  rays every ``anglereso`` over ``fov``, cast against the walls, range noise
+  ``N(0, stdrho²)``, rays beyond ``rs`` dropped; the sensor sits at ``xs`` in the robot
+  frame;
+- ``<name>.bcn`` — the reflector hits ``B t n x₁ y₁ …``: every visible beacon gives
+  ``beacon_hits`` points, each the beacon plus ``N(0, Cb)``, so that
+  :func:`navbook.extraction.extract_beacons` finds it with exactly the covariance
+  ``Cb / n`` it assumes;
+- ``<name>setup.m`` — the setup, with the noise parameters that were simulated and line
+  compensation terms ``compensa = compensr = 0`` (the simulator has no systematic error);
+- ``truth.csv`` — ``step,time,x,y,theta``: the true pose at every master-sensor step
+  (the steps of ``navbook slam --history``);
+- ``world.json`` — the true features as a :class:`navbook.map.StochasticMap` (the format
+  of ``--save-map``, zero covariance): the robot at its true start, then one line per wall
+  (ids ``1 … W``), one point per beacon (ids ``W+1 …``);
+- ``labels.csv`` — ``step,sensor,features``: for each scan line, the world feature id that
+  produced each point (``0``: none), space-separated in the order of the points. This is
+  the known data association (:func:`known_association`).
+
+All randomness comes from one :class:`numpy.random.Generator` (``seed``).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import shutil
+import tempfile
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, field, fields, replace
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from navbook.features import ArLineFeature, PointFeature
+from navbook.geometry import compound, wrap_angle
+from navbook.io.errors import NavbookInputError
+from navbook.map import StochasticMap
+from navbook.robots import DiffDriveRobot, odometry_step
+
+if TYPE_CHECKING:
+    from navbook.io import Experiment, Step
+    from navbook.slam import Matching, MeasurementPrediction
+
+__all__ = [
+    "World",
+    "WorldFileError",
+    "SimConfig",
+    "Simulation",
+    "read_world",
+    "world_from_dict",
+    "corridor_world",
+    "beacon_world",
+    "SHIPPED_WORLDS",
+    "shipped_world",
+    "simulate",
+    "write_experiment",
+    "read_truth",
+    "read_labels",
+    "known_association",
+    "sim_dataset",
+    "SIM_DATASETS",
+    "TRUTH_HEADER",
+]
+
+#: Header of ``truth.csv``.
+TRUTH_HEADER = ("step", "time", "x", "y", "theta")
+
+_WORLD_DIR = Path(__file__).resolve().parent / "worlds"
+
+
+class WorldFileError(NavbookInputError):
+    """A world file (JSON) is malformed; the message names the file and the field."""
+
+    kind = "world file"
+
+
+# ---------------------------------------------------------------------------- worlds
+@dataclass(frozen=True)
+class World:
+    """Walls, beacons and the path a simulated robot drives.
+
+    Attributes
+    ----------
+    walls : ndarray, shape (W, 4)
+        Segments ``(x1, y1, x2, y2)`` [m].
+    beacons : ndarray, shape (B, 2)
+        Point beacons ``(x, y)`` [m].
+    path : ndarray, shape (P, 2)
+        Waypoints, ``P >= 2``; a closed path (last point = first) can be driven again.
+    start : ndarray, shape (3,)
+        True start pose ``(x, y, θ)``.
+    name : str
+    """
+
+    walls: NDArray[np.float64]
+    beacons: NDArray[np.float64]
+    path: NDArray[np.float64]
+    start: NDArray[np.float64]
+    name: str = "world"
+
+    def to_dict(self) -> dict[str, Any]:
+        """The world as the JSON object :func:`world_from_dict` reads."""
+        return {"name": self.name, "walls": self.walls.tolist(),
+                "beacons": self.beacons.tolist(), "path": self.path.tolist(),
+                "start": self.start.tolist()}
+
+    def save(self, path: str | os.PathLike[str]) -> None:
+        """Write the world as JSON."""
+        Path(path).write_text(json.dumps(self.to_dict(), indent=1) + "\n", encoding="utf-8")
+
+    @property
+    def closed(self) -> bool:
+        """Whether the path ends where it starts (it can be driven repeatedly)."""
+        return bool(np.hypot(*(self.path[-1] - self.path[0])) < 1e-9)
+
+    def wall_lines(self) -> NDArray[np.float64]:
+        """Each wall as an infinite line ``(α, r)``, ``r >= 0``, α in ``[0, 2π)``; (W, 2)."""
+        out = np.zeros((len(self.walls), 2))
+        for k, (x1, y1, x2, y2) in enumerate(self.walls):
+            a = math.atan2(x2 - x1, -(y2 - y1))           # normal of the segment
+            r = x1 * math.cos(a) + y1 * math.sin(a)
+            if r < 0:
+                a, r = a + math.pi, -r
+            out[k] = (a % (2 * math.pi), r)
+        return out
+
+    def feature_map(self) -> StochasticMap:
+        """The true features as a map (robot at the start, zero covariance).
+
+        Ids: robot 0, walls ``1 … W`` (lines with their segment as ``endpoints``),
+        beacons ``W + 1 … W + B`` (points).
+        """
+        m = StochasticMap(f"{self.name} (true features)", 0.0)
+        m.add(DiffDriveRobot("truth", self.start, np.zeros((3, 3))))
+        for (a, r), w in zip(self.wall_lines(), self.walls, strict=True):
+            m.add(ArLineFeature(None, [a, r], np.zeros((2, 2)),
+                                endpoints=np.asarray(w).reshape(1, 2, 2)), id=m.next_id())
+        for b in self.beacons:
+            m.add(PointFeature(None, b, np.zeros((2, 2))), id=m.next_id())
+        return m
+
+
+def _matrix(d: Mapping[str, Any], key: str, cols: int, source: str, *,
+            required: bool, min_rows: int = 0) -> NDArray[np.float64]:
+    if key not in d:
+        if required:
+            raise WorldFileError("missing", file=source, field=key)
+        return np.zeros((0, cols))
+    v = d[key]
+    if not isinstance(v, list):
+        raise WorldFileError(f"must be a list of [{cols} numbers] rows", file=source, field=key)
+    rows = []
+    for i, row in enumerate(v):
+        ok = (isinstance(row, list) and len(row) == cols
+              and all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in row))
+        if not ok or not all(math.isfinite(c) for c in row):
+            shown = json.dumps(row)[:60]
+            raise WorldFileError(f"must be {cols} finite numbers, got {shown}",
+                                 file=source, field=f"{key}[{i}]")
+        rows.append([float(c) for c in row])
+    if len(rows) < min_rows:
+        raise WorldFileError(f"needs at least {min_rows} points, got {len(rows)}",
+                             file=source, field=key)
+    return np.array(rows, dtype=float).reshape(-1, cols)
+
+
+def world_from_dict(d: Any, source: str = "<dict>", name: str | None = None) -> World:
+    """Build a :class:`World` from its JSON object; errors name ``source`` and the field.
+
+    Raises
+    ------
+    WorldFileError
+        Not an object, a missing ``path``, a wall that is not four finite numbers, a
+        zero-length wall, a path of fewer than two points, a bad ``start``.
+    """
+    if not isinstance(d, dict):
+        raise WorldFileError("expected a JSON object", file=source, field="<top>")
+    unknown = sorted(set(d) - {"name", "walls", "beacons", "path", "start", "comment"})
+    if unknown:
+        raise WorldFileError(f"unknown field(s) {', '.join(unknown)[:60]}; known: walls, "
+                             "beacons, path, start, name", file=source, field=unknown[0][:40])
+    walls = _matrix(d, "walls", 4, source, required=False)
+    for i, (x1, y1, x2, y2) in enumerate(walls):
+        if math.hypot(x2 - x1, y2 - y1) < 1e-6:
+            raise WorldFileError("has zero length", file=source, field=f"walls[{i}]")
+    beacons = _matrix(d, "beacons", 2, source, required=False)
+    path = _matrix(d, "path", 2, source, required=True, min_rows=2)
+    steps = np.hypot(*np.diff(path, axis=0).T)
+    if (steps < 1e-6).any():
+        i = int(np.flatnonzero(steps < 1e-6)[0]) + 1
+        raise WorldFileError("repeats the previous waypoint", file=source, field=f"path[{i}]")
+    if "start" in d:
+        s = _matrix({"start": [d["start"]]}, "start", 3, source, required=True)[0]
+    else:
+        d0 = path[1] - path[0]
+        s = np.array([path[0, 0], path[0, 1], math.atan2(d0[1], d0[0]) % (2 * math.pi)])
+    nm = name or str(d.get("name") or Path(source).stem or "world")
+    return World(walls, beacons, path, s, nm)
+
+
+def read_world(path: str | os.PathLike[str]) -> World:
+    """Read a world JSON file (see the module docstring).
+
+    Raises
+    ------
+    WorldFileError
+        Unreadable file, invalid JSON (with line), or an invalid field.
+    """
+    src = os.fspath(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as e:
+        raise WorldFileError(f"cannot be read ({e.strerror or type(e).__name__})",
+                             file=src) from None
+    except UnicodeDecodeError:
+        raise WorldFileError("is not UTF-8 text", file=src) from None
+    try:
+        d = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise WorldFileError(f"not valid JSON (column {e.colno}): {e.msg}", file=src,
+                             line=e.lineno) from None
+    return world_from_dict(d, src, name=None if isinstance(d, dict) and d.get("name")
+                           else Path(src).stem)
+
+
+def corridor_world() -> World:
+    """A rectangular corridor loop: an outer 12 m × 8 m wall, an inner 8 m × 4 m block,
+    a 2 m wide corridor between them, the robot driving its centre line once around."""
+    outer = [(-2, -2), (10, -2), (10, 6), (-2, 6)]
+    inner = [(0, 0), (8, 0), (8, 4), (0, 4)]
+    walls = []
+    for poly in (outer, inner):
+        for a, b in zip(poly, poly[1:] + poly[:1], strict=True):
+            walls.append([*a, *b])
+    path = [(-1, -1), (9, -1), (9, 5), (-1, 5), (-1, -1)]
+    return World(np.array(walls, float), np.zeros((0, 2)), np.array(path, float),
+                 np.array([-1.0, -1.0, 0.0]), "corridor")
+
+
+def beacon_world() -> World:
+    """A 10 m × 8 m room with eight beacons on posts, the robot driving a 6 m × 4 m loop."""
+    walls = [[-1, -1, 9, -1], [9, -1, 9, 7], [9, 7, -1, 7], [-1, 7, -1, -1]]
+    beacons = [(0, 0), (4, -0.3), (8, 0), (8.3, 3), (8, 6), (4, 6.3), (0, 6), (-0.3, 3)]
+    path = [(1, 1), (7, 1), (7, 5), (1, 5), (1, 1)]
+    return World(np.array(walls, float), np.array(beacons, float), np.array(path, float),
+                 np.array([1.0, 1.0, 0.0]), "beacons")
+
+
+#: The worlds that ship with navbook (package data ``navbook/worlds/*.json``, written by
+#: these functions), by name.
+SHIPPED_WORLDS = {"corridor": corridor_world, "beacons": beacon_world}
+
+
+def shipped_world(name: str) -> World:
+    """A shipped world by name (``"corridor"``, ``"beacons"``), read from package data."""
+    if name not in SHIPPED_WORLDS:
+        raise WorldFileError(f"unknown world {name[:40]!r}; shipped: "
+                             f"{', '.join(SHIPPED_WORLDS)} (or give a .json file)",
+                             file=None, field="--world")
+    p = _WORLD_DIR / f"{name}.json"
+    return read_world(p) if p.is_file() else SHIPPED_WORLDS[name]()
+
+
+# ---------------------------------------------------------------------------- settings
+@dataclass(frozen=True)
+class SimConfig:
+    """What is simulated (and written into the setup file). Units: m, s, rad.
+
+    ``--set FIELD=VALUE`` of ``navbook simulate`` replaces a field.
+    """
+
+    dt: float = 0.05            # encoder period [s]
+    scan_every: int = 10        # encoder periods per laser scan (one step)
+    v: float = 0.4              # cruise speed [m/s]
+    w_max: float = 0.8          # largest turn rate [rad/s]
+    k_heading: float = 2.0      # heading gain of the waypoint follower [1/s]
+    reach: float = 0.1          # a waypoint is reached within this distance [m]
+    b: float = 0.4              # wheelbase [m]
+    rl: float = 0.05            # wheel radii [m]
+    rr: float = 0.05
+    kl: float = 1e-5            # Chong-Kleeman error growth: var(s_l) = kl |s_l| [m]
+    kr: float = 1e-5
+    C0: float = 1e-6            # initial pose variance (each of x, y, θ)
+    stdrho: float = 0.01        # laser range noise [m]
+    anglereso: float = math.pi / 180   # angle between rays [rad]
+    fov: float = math.pi        # field of view, centred on the sensor's x axis [rad]
+    rs: float = 8.0             # maximum range [m]
+    xs: tuple[float, float, float] = (0.2, 0.0, 0.0)   # robot-to-sensor transform
+    beacon_hits: int = 4        # reflector hits per visible beacon
+    Cb: float = 1e-4            # variance of one hit in x and in y [m²]
+    beaconthreshdist: float = 0.15
+    minnpoints: int = 2
+    alpha: float = 0.99
+    windowsize: int = 7
+    threshfidel: float = 0.3
+    fusealpha: float = 0.999
+    minlength: float = 0.4
+
+    def with_fields(self, values: Mapping[str, Any], source: str = "--set") -> SimConfig:
+        """A copy with ``values`` replaced; an unknown field or a bad value is an error."""
+        known = {f.name: f for f in fields(self)}
+        out: dict[str, Any] = {}
+        for k, v in values.items():
+            if k not in known:
+                raise NavbookInputError(f"unknown simulation field {k[:40]!r}; known: "
+                                        + ", ".join(known), file=None, field=f"{source} {k}")
+            cur = getattr(self, k)
+            try:
+                if isinstance(cur, tuple):
+                    a = np.asarray(v, dtype=float).reshape(-1)
+                    if a.size != len(cur):
+                        raise ValueError
+                    out[k] = tuple(float(c) for c in a)
+                elif isinstance(cur, int):
+                    if float(v) != int(float(v)):
+                        raise ValueError
+                    out[k] = int(float(v))
+                else:
+                    out[k] = float(v)
+            except (TypeError, ValueError):
+                raise NavbookInputError(f"must be like {cur!r}, got {str(v)[:40]!r}",
+                                        file=None, field=f"{source} {k}") from None
+        cfg = replace(self, **out)
+        cfg.check(source)
+        return cfg
+
+    def check(self, source: str = "settings") -> None:
+        """Raise :class:`NavbookInputError` on a non-physical value."""
+        for k in ("dt", "v", "w_max", "k_heading", "reach", "b", "rl", "rr", "C0",
+                  "stdrho", "anglereso", "fov", "rs", "Cb", "beaconthreshdist"):
+            v = getattr(self, k)
+            if not (math.isfinite(v) and v > 0):
+                raise NavbookInputError(f"must be a positive number, got {v!r}", file=None,
+                                        field=f"{source} {k}")
+        for k in ("kl", "kr"):
+            v = getattr(self, k)
+            if not (math.isfinite(v) and v >= 0):
+                raise NavbookInputError(f"must be >= 0, got {v!r}", file=None,
+                                        field=f"{source} {k}")
+        for k in ("scan_every", "beacon_hits", "minnpoints"):
+            if getattr(self, k) < 1:
+                raise NavbookInputError("must be >= 1", file=None, field=f"{source} {k}")
+        if self.fov > 2 * math.pi + 1e-12:
+            raise NavbookInputError("must be at most 2π", file=None, field=f"{source} fov")
+        if not 0 < self.alpha < 1:
+            raise NavbookInputError("must lie in (0, 1)", file=None, field=f"{source} alpha")
+
+    @property
+    def cyclic(self) -> bool:
+        """A full-circle scanner (its first and last rays are neighbours)."""
+        return self.fov >= 2 * math.pi - 1.5 * self.anglereso
+
+    def ray_angles(self) -> NDArray[np.float64]:
+        """Ray directions in the sensor frame [rad], ``(n_rays,)``, in scan order."""
+        if self.cyclic:
+            n = int(round(2 * math.pi / self.anglereso))
+            return -math.pi + self.anglereso * np.arange(n)
+        n = int(math.floor(self.fov / self.anglereso + 1e-9)) + 1
+        return -0.5 * self.fov + self.anglereso * np.arange(n)
+
+
+# ---------------------------------------------------------------------------- the run
+@dataclass
+class Simulation:
+    """Everything :func:`simulate` produced (in memory).
+
+    Attributes
+    ----------
+    world : World
+    config : SimConfig
+    seed : int or None
+    enc : ndarray, shape (n_enc, 3)
+        ``(t, φ_l, φ_r)`` as written.
+    truth : ndarray, shape (steps, 5)
+        ``(step, t, x, y, θ)`` at each scan.
+    scans, beacon_hits : list of ndarray, shape (k, 2)
+        Sensor-frame points of each step.
+    scan_labels, beacon_labels : list of ndarray of int, shape (k,)
+        World feature id that produced each point (0: none).
+    """
+
+    world: World
+    config: SimConfig
+    seed: int | None
+    enc: NDArray[np.float64]
+    truth: NDArray[np.float64]
+    scans: list[NDArray[np.float64]] = field(default_factory=list)
+    scan_labels: list[NDArray[np.int64]] = field(default_factory=list)
+    beacon_hits: list[NDArray[np.float64]] = field(default_factory=list)
+    beacon_labels: list[NDArray[np.int64]] = field(default_factory=list)
+
+    @property
+    def n_steps(self) -> int:
+        return len(self.truth)
+
+
+class _Follower:
+    """Differential-drive waypoint follower: turn towards the next waypoint (turning on
+    the spot when it lies more than 90° off), drive at ``v`` otherwise."""
+
+    def __init__(self, world: World, cfg: SimConfig) -> None:
+        self.path = world.path
+        self.cfg = cfg
+        self.i = 1
+        self.done = False
+
+    def command(self, pose: NDArray[np.float64]) -> tuple[float, float]:
+        """``(s_l, s_r)`` commanded for the next period [m]."""
+        cfg = self.cfg
+        while True:
+            tgt = self.path[self.i]
+            dx, dy = tgt[0] - pose[0], tgt[1] - pose[1]
+            if math.hypot(dx, dy) > cfg.reach:
+                break
+            self.i += 1
+            if self.i >= len(self.path):
+                if np.hypot(*(self.path[-1] - self.path[0])) < 1e-9:
+                    self.i = 1
+                else:
+                    self.done = True
+                    return 0.0, 0.0
+        e = float(wrap_angle(math.atan2(dy, dx) - pose[2]))
+        w = max(-cfg.w_max, min(cfg.w_max, cfg.k_heading * e))
+        v = cfg.v * max(0.0, math.cos(e)) ** 2 if abs(e) < math.pi / 2 else 0.0
+        v = min(v, math.hypot(dx, dy) / cfg.dt)
+        return ((v - 0.5 * w * cfg.b) * cfg.dt, (v + 0.5 * w * cfg.b) * cfg.dt)
+
+
+def _ray_cast(origin: NDArray[np.float64], angles: NDArray[np.float64],
+              walls: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    """Distance to the nearest wall along each ray and the wall's 1-based index (0: none);
+    ``inf`` where nothing is hit. ``O(rays × walls)``."""
+    n = angles.size
+    if len(walls) == 0 or n == 0:
+        return np.full(n, np.inf), np.zeros(n, np.int64)
+    d = np.stack([np.cos(angles), np.sin(angles)], axis=1)         # (n, 2)
+    p1 = walls[:, 0:2]
+    e = walls[:, 2:4] - p1                                         # (W, 2)
+    w0 = p1 - origin                                               # (W, 2)
+    den = d[:, 0:1] * e[None, :, 1] - d[:, 1:2] * e[None, :, 0]    # d × e, (n, W)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (w0[None, :, 0] * e[None, :, 1] - w0[None, :, 1] * e[None, :, 0]) / den
+        u = (w0[None, :, 0] * d[:, 1:2] - w0[None, :, 1] * d[:, 0:1]) / den
+    ok = (np.abs(den) > 1e-12) & (t > 1e-9) & (u >= 0) & (u <= 1)
+    t = np.where(ok, t, np.inf)
+    j = np.argmin(t, axis=1)
+    dist = t[np.arange(n), j]
+    lab = np.where(np.isfinite(dist), j + 1, 0).astype(np.int64)
+    return dist, lab
+
+
+def _sensor_pose(pose: NDArray[np.float64], xs: Sequence[float]) -> NDArray[np.float64]:
+    return np.asarray(compound(pose, np.asarray(xs, dtype=float)), dtype=float).reshape(3)
+
+
+def _laser(pose: NDArray[np.float64], world: World, cfg: SimConfig,
+           rng: np.random.Generator) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    sp = _sensor_pose(pose, cfg.xs)
+    a = cfg.ray_angles()
+    dist, lab = _ray_cast(sp[:2], sp[2] + a, world.walls)
+    rho = dist + cfg.stdrho * rng.standard_normal(a.size)
+    keep = np.isfinite(dist) & (dist <= cfg.rs) & (rho > 0)
+    pts = np.column_stack([rho * np.cos(a), rho * np.sin(a)])[keep]
+    return pts, lab[keep]
+
+
+def _beacons(pose: NDArray[np.float64], world: World, cfg: SimConfig,
+             rng: np.random.Generator) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    nb = len(world.beacons)
+    if nb == 0:
+        return np.zeros((0, 2)), np.zeros(0, np.int64)
+    sp = _sensor_pose(pose, cfg.xs)
+    c, s = math.cos(sp[2]), math.sin(sp[2])
+    rel = world.beacons - sp[:2]
+    local = np.column_stack([c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1]])
+    dist = np.hypot(local[:, 0], local[:, 1])
+    bearing = np.arctan2(local[:, 1], local[:, 0])
+    seen = (dist <= cfg.rs) & (dist > 1e-6)
+    if not cfg.cyclic:
+        seen &= np.abs(bearing) <= 0.5 * cfg.fov
+    if len(world.walls):
+        wd, _ = _ray_cast(sp[:2], sp[2] + bearing, world.walls)
+        seen &= ~(wd < dist - 1e-6)            # a wall in front of the beacon hides it
+    order = [int(i) for i in np.argsort(bearing, kind="stable") if seen[i]]
+    base = len(world.walls)
+    pts, labs = [], []
+    sd = math.sqrt(cfg.Cb)
+    for i in order:
+        pts.append(local[i] + sd * rng.standard_normal((cfg.beacon_hits, 2)))
+        labs.append(np.full(cfg.beacon_hits, base + 1 + i, np.int64))
+    if not pts:
+        return np.zeros((0, 2)), np.zeros(0, np.int64)
+    return np.concatenate(pts), np.concatenate(labs)
+
+
+def simulate(world: World, steps: int | None = None, *, seed: int | None = 0,
+             config: SimConfig | None = None,
+             rng: np.random.Generator | None = None) -> Simulation:
+    """Drive the robot through the world's waypoints and record what it senses.
+
+    Parameters
+    ----------
+    world : World
+    steps : int, optional
+        Number of laser scans (SLAM steps). Default: until the path is driven once.
+        A closed path is driven again as long as needed; an open one ends the run.
+    seed : int or None
+        Seed of the one :class:`numpy.random.Generator` (ignored when ``rng`` is given).
+    config : SimConfig, optional
+    rng : numpy.random.Generator, optional
+
+    Returns
+    -------
+    Simulation
+    """
+    cfg = config or SimConfig()
+    cfg.check()
+    if steps is not None and (isinstance(steps, bool) or int(steps) != steps or steps < 1):
+        raise NavbookInputError(f"must be an integer >= 1, got {steps!r}", file=None,
+                                field="--steps")
+    rng = rng if rng is not None else np.random.default_rng(seed)
+    pose = world.start + math.sqrt(cfg.C0) * rng.standard_normal(3)
+    pose[2] %= 2 * math.pi
+    follow = _Follower(world, cfg)
+    phi = np.zeros(2)
+    t_i = 0
+    sim = Simulation(world, cfg, seed, np.zeros((0, 3)), np.zeros((0, 5)))
+    enc: list[tuple[float, float, float]] = []
+    truth: list[tuple[float, ...]] = []
+    limit = steps if steps is not None else 10 ** 7
+    max_ticks = 10 ** 7
+    laps = 0
+    while len(truth) < limit and t_i < max_ticks:
+        t = round(t_i * cfg.dt, 9)
+        enc.append((t, float(phi[0]), float(phi[1])))
+        if t_i % cfg.scan_every == 0:
+            truth.append((len(truth) + 1, t, *pose))
+            p, lab = _laser(pose, world, cfg, rng)
+            sim.scans.append(p)
+            sim.scan_labels.append(lab)
+            p, lab = _beacons(pose, world, cfg, rng)
+            sim.beacon_hits.append(p)
+            sim.beacon_labels.append(lab)
+            if follow.done or (steps is None and laps > 0):
+                break
+        i_before = follow.i
+        s_l, s_r = follow.command(pose)
+        if follow.i < i_before:                 # wrapped around a closed path
+            laps += 1
+        # the encoders count the commanded displacement; the wheels roll it with the
+        # Chong-Kleeman error the filter assumes
+        phi[0] += s_l / cfg.rl
+        phi[1] += s_r / cfg.rr
+        tl = s_l + math.sqrt(cfg.kl * abs(s_l)) * rng.standard_normal()
+        tr = s_r + math.sqrt(cfg.kr * abs(s_r)) * rng.standard_normal()
+        pose = odometry_step(pose, tl, tr, cfg.b)
+        t_i += 1
+    sim.enc = np.array(enc, dtype=float).reshape(-1, 3)
+    sim.truth = np.array(truth, dtype=float).reshape(-1, 5)
+    return sim
+
+
+# ---------------------------------------------------------------------------- files
+def _num(v: float) -> str:
+    return repr(float(v))
+
+
+def _scan_line(label: str, t: float, pts: NDArray[np.float64]) -> str:
+    body = " ".join(f"{x:.6f} {y:.6f}" for x, y in pts)
+    return f"{label} {_num(t)} {len(pts)}" + (f" {body}" if body else "") + "\n"
+
+
+def _setup_text(name: str, sim: Simulation) -> str:
+    cfg, w = sim.config, sim.world
+    xs = "; ".join(_num(v) for v in cfg.xs)
+    x0 = "; ".join(_num(v) for v in w.start)
+    lo = np.vstack([w.walls[:, 0:2], w.walls[:, 2:4], w.beacons, w.path]).min(axis=0) - 1
+    hi = np.vstack([w.walls[:, 0:2], w.walls[:, 2:4], w.beacons, w.path]).max(axis=0) + 1
+    lines = [
+        f"% navbook simulation of world '{w.name}', seed {sim.seed}: {sim.n_steps} steps.",
+        "% Noise parameters are those simulated; no systematic errors, so compensa =",
+        "% compensr = 0. Written by navbook.sim; the true poses are in truth.csv.",
+        "params.sensor1.name = 'simulated wheel encoders';",
+        f"params.sensor1.datafile = '{name}.enc';",
+        "params.sensor1.label = 'E';",
+        "params.sensor1.isrelative = 1;",
+        "params.sensor1.indexstr = '1,2,3,4';",
+        f"params.sensor1.kl = {_num(cfg.kl)};",
+        f"params.sensor1.kr = {_num(cfg.kr)};",
+        "params.sensor2.name = 'simulated laser';",
+        f"params.sensor2.datafile = '{name}.scn';",
+        "params.sensor2.label = 'S';",
+        "params.sensor2.indexstr = '1,2,3,4:2:end,5:2:end';",
+        f"params.sensor2.rs = {_num(cfg.rs)};",
+        f"params.sensor2.anglereso = {_num(cfg.anglereso)};",
+        f"params.sensor2.stdrho = {_num(cfg.stdrho)};",
+        f"params.sensor2.xs = [{xs}];",
+    ]
+    if len(w.walls):
+        lines.append("params.sensor2.extractionfnc = 'extractlines';")
+    if len(w.beacons):
+        lines += [
+            "params.sensor3.name = 'simulated beacon reflections';",
+            f"params.sensor3.datafile = '{name}.bcn';",
+            "params.sensor3.label = 'B';",
+            "params.sensor3.indexstr = '1,2,3,4:2:end,5:2:end';",
+            "params.sensor3.extractionfnc = 'extractbeacons';",
+            f"params.sensor3.xs = [{xs}];",
+        ]
+    lines += [
+        "params.mastersensid = 2;",
+        f"params.robot.name = 'simulated ({w.name})';",
+        "params.robot.class = 'robotdd';",
+        "params.robot.formtype = 0;",
+        f"params.robot.b = {_num(cfg.b)};",
+        f"params.robot.rl = {_num(cfg.rl)};",
+        f"params.robot.rr = {_num(cfg.rr)};",
+        f"params.robot.x = [{x0}];",
+        f"params.robot.C = {_num(cfg.C0)}*eye(3);",
+        f"params.windowsize = {cfg.windowsize};",
+        f"params.threshfidel = {_num(cfg.threshfidel)};",
+        f"params.fusealpha = {_num(cfg.fusealpha)};",
+        f"params.minlength = {_num(cfg.minlength)};",
+        "params.compensa = 0;",
+        "params.compensr = 0;",
+        f"params.cyclic = {int(cfg.cyclic)};",
+        f"params.beaconthreshdist = {_num(cfg.beaconthreshdist)};",
+        "params.ignoredist = 0.1;",
+        f"params.minnpoints = {cfg.minnpoints};",
+        f"params.Cb = {_num(cfg.Cb)}*eye(2);",
+        f"params.alpha = {_num(cfg.alpha)};",
+        f"params.axisvec = [{lo[0]:g} {hi[0]:g} {lo[1]:g} {hi[1]:g}];",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def write_experiment(sim: Simulation, folder: str | os.PathLike[str],
+                     name: str | None = None) -> Path:
+    """Write a simulation as an experiment in the toolbox's format; returns the setup path.
+
+    Files (see the module docstring): ``<name>setup.m``, ``<name>.enc``, ``<name>.scn``,
+    ``<name>.bcn`` (when the world has beacons), ``truth.csv``, ``world.json``,
+    ``labels.csv``, ``world_input.json`` (the world as simulated) and ``simconfig.json``.
+    Everything is written into a temporary folder beside ``folder`` and moved in at the
+    end, so nothing is half-written.
+    """
+    folder = Path(folder)
+    name = name or f"sim{sim.world.name}"
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    if folder.exists() and (not folder.is_dir() or any(folder.iterdir())):
+        raise NavbookInputError("exists and is not an empty folder", file=str(folder))
+    tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", dir=folder.parent))
+    try:
+        with open(tmp / f"{name}.enc", "w") as f:
+            f.writelines(f"E {_num(t)} {_num(a)} {_num(b)}\n" for t, a, b in sim.enc)
+        times = sim.truth[:, 1]
+        with open(tmp / f"{name}.scn", "w") as f:
+            f.writelines(_scan_line("S", t, p) for t, p in zip(times, sim.scans, strict=True))
+        if len(sim.world.beacons):
+            with open(tmp / f"{name}.bcn", "w") as f:
+                f.writelines(_scan_line("B", t, p)
+                             for t, p in zip(times, sim.beacon_hits, strict=True))
+        (tmp / f"{name}setup.m").write_text(_setup_text(name, sim))
+        with open(tmp / "truth.csv", "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(TRUTH_HEADER)
+            for k, t, x, y, th in sim.truth:
+                w.writerow([int(k), _num(t), _num(x), _num(y), _num(th)])
+        with open(tmp / "labels.csv", "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(("step", "sensor", "features"))
+            for k in range(sim.n_steps):
+                w.writerow([k + 1, 2, " ".join(map(str, sim.scan_labels[k].tolist()))])
+                if len(sim.world.beacons):
+                    w.writerow([k + 1, 3, " ".join(map(str, sim.beacon_labels[k].tolist()))])
+        sim.world.feature_map().save(tmp / "world.json")
+        sim.world.save(tmp / "world_input.json")
+        cfg = asdict(sim.config)
+        cfg["seed"] = sim.seed
+        (tmp / "simconfig.json").write_text(json.dumps(cfg, indent=1) + "\n")
+        if folder.exists():
+            folder.rmdir()
+        os.replace(tmp, folder)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return folder / f"{name}setup.m"
+
+
+def _csv_rows(path: Path, header: Sequence[str], what: type[NavbookInputError]
+              ) -> list[list[str]]:
+    try:
+        with open(path, newline="", encoding="utf-8") as f:
+            rows = list(csv.reader(f))
+    except OSError as e:
+        raise what(f"cannot be read ({e.strerror or type(e).__name__})",
+                   file=str(path)) from None
+    except (UnicodeDecodeError, csv.Error) as e:
+        raise what(f"is not a CSV text file ({type(e).__name__})", file=str(path)) from None
+    if not rows or [c.strip() for c in rows[0]] != list(header):
+        got = ",".join(rows[0])[:60] if rows else "an empty file"
+        raise what(f"expected the header {','.join(header)}, got {got!r}", file=str(path),
+                   line=1, field="header")
+    return rows[1:]
+
+
+class TruthFileError(NavbookInputError):
+    """A ``truth.csv`` (or ``labels.csv``) is malformed."""
+
+    kind = "truth file"
+
+
+def read_truth(path: str | os.PathLike[str]) -> NDArray[np.float64]:
+    """Read ``truth.csv``: an array ``(steps, 5)`` of ``step, time, x, y, θ``.
+
+    Raises
+    ------
+    TruthFileError
+        Wrong header, a row that is not five finite numbers, steps not increasing.
+    """
+    p = Path(path)
+    rows = _csv_rows(p, TRUTH_HEADER, TruthFileError)
+    out = np.zeros((len(rows), 5))
+    for i, r in enumerate(rows):
+        try:
+            vals = [float(c) for c in r]
+            if len(vals) != 5 or not all(map(math.isfinite, vals)):
+                raise ValueError
+        except ValueError:
+            raise TruthFileError(f"expected five finite numbers, got {','.join(r)[:60]!r}",
+                                 file=str(p), line=i + 2, field="row") from None
+        out[i] = vals
+    if len(out) > 1 and (np.diff(out[:, 0]) <= 0).any():
+        i = int(np.flatnonzero(np.diff(out[:, 0]) <= 0)[0]) + 3
+        raise TruthFileError("steps must increase", file=str(p), line=i, field="step")
+    return out
+
+
+def read_labels(path: str | os.PathLike[str]) -> dict[tuple[int, int], NDArray[np.int64]]:
+    """Read ``labels.csv``: ``{(step, sensor): feature ids of the points (k,)}``."""
+    p = Path(path)
+    rows = _csv_rows(p, ("step", "sensor", "features"), TruthFileError)
+    out: dict[tuple[int, int], NDArray[np.int64]] = {}
+    for i, r in enumerate(rows):
+        try:
+            if len(r) != 3:
+                raise ValueError
+            out[(int(r[0]), int(r[1]))] = np.array([int(v) for v in r[2].split()], np.int64)
+        except ValueError:
+            raise TruthFileError(f"expected step,sensor,ids, got {','.join(r)[:60]!r}",
+                                 file=str(p), line=i + 2, field="row") from None
+    return out
+
+
+# ---------------------------------------------------------------------------- known DA
+class KnownAssociation:
+    """Pair observations with map features by the simulator's labels (not NNSF).
+
+    Use as ``run_slam(exp, associate=KnownAssociation(exp))`` (or ``associate="labels"``).
+    In each step the world features that produced points (``labels.csv``) are the
+    candidates; each extracted observation is given the candidate of its type whose
+    measurement from the *true* pose (``truth.csv``, ``world.json``) is nearest in the
+    observation's Mahalanobis distance (an observation no candidate explains within
+    ``chi2inv(0.99999, dim)`` is dropped). The first observation of a world feature adds
+    it to the map; later ones are paired with that map feature, whatever the gate says.
+    """
+
+    def __init__(self, experiment: Experiment | str | os.PathLike[str]) -> None:
+        folder = (Path(experiment) if isinstance(experiment, (str, os.PathLike))
+                  else Path(experiment.base_dir))
+        if folder.is_file():
+            folder = folder.parent
+        self.truth = {int(r[0]): r[2:5] for r in read_truth(folder / "truth.csv")}
+        self.labels = read_labels(folder / "labels.csv")
+        self._seen: dict[int, set[int]] = {}
+        for (kk, _sid), ids in self.labels.items():
+            self._seen.setdefault(kk, set()).update(int(i) for i in ids if i > 0)
+        self.world = StochasticMap.load(folder / "world.json")
+        self.to_map: dict[int, int] = {}      # world feature id -> map feature id
+
+    def world_feature(self, k: int, obs: Any) -> int | None:
+        """The world feature id observation ``obs`` of step ``k`` comes from, or None."""
+        from navbook.stats import chi2inv
+
+        cands = self._seen.get(k, set())
+        pose = self.truth.get(k)
+        if pose is None:
+            return None
+        best, best_d = None, chi2inv(0.99999, type(obs).dim)
+        for fid in sorted(cands):
+            e = self.world.entity(fid)
+            if e.cls is not type(obs):
+                continue
+            z, _, _ = e.cls.predict(e.x, pose)
+            if issubclass(e.cls, ArLineFeature) and z[1] < 0:   # (α, −r) ≡ (α + π, r)
+                z = np.array([z[0] + math.pi, -z[1]])
+            nu = e.cls.innovation(obs.x, z)
+            d = float(nu @ np.linalg.solve(obs.C, nu))
+            if d < best_d:
+                best, best_d = fid, d
+        return best
+
+    def __call__(self, m: StochasticMap, prediction: MeasurementPrediction,
+                 observations: Sequence[Any], step: Step, alpha: float) -> Matching:
+        from navbook.slam import Matching, Pairing, match_nnsf
+
+        nn = match_nnsf(prediction, observations, alpha)      # for the distance table
+        pos = {fid: j for j, fid in enumerate(prediction.ids)}
+        pairings, new, dropped = [], [], []
+        used: set[int] = set()
+        next_id = m.next_id()
+        for i, obs in enumerate(observations):
+            wf = self.world_feature(step.k, obs)
+            if wf is None or wf in used:
+                dropped.append(i)
+                continue
+            used.add(wf)
+            mid = self.to_map.get(wf)
+            if mid is not None and mid in pos:
+                j = pos[mid]
+                pairings.append(Pairing(i, j, mid, float(nn.distances[i, j])))
+            else:
+                new.append(i)
+                self.to_map[wf] = next_id
+                next_id += 1
+        return Matching(pairings, new, dropped, nn.distances, nn.candidates, nn.gates)
+
+
+def known_association(experiment: Experiment | str | os.PathLike[str]) -> KnownAssociation:
+    """A :class:`KnownAssociation` for a simulated experiment (its folder or setup)."""
+    return KnownAssociation(experiment)
+
+
+# ---------------------------------------------------------------------------- datasets
+#: The simulated experiments that :func:`navbook.datasets.load` knows by name:
+#: ``{name: (world, seed)}``. Generated on first use into :func:`cache_dir`.
+SIM_DATASETS = {"sim-corridor": ("corridor", 1), "sim-beacons": ("beacons", 1)}
+_SIM_VERSION = 1
+
+
+def cache_dir() -> Path:
+    """Where generated simulated experiments live: ``$NAVBOOK_CACHE``, else
+    ``$XDG_CACHE_HOME/navbook`` (default ``~/.cache/navbook``), else a temporary folder."""
+    env = os.environ.get("NAVBOOK_CACHE")
+    if env:
+        return Path(env)
+    xdg = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(xdg) / "navbook"
+
+
+def sim_dataset(name: str) -> Path:
+    """The setup file of the simulated experiment ``name`` (``"sim-corridor"``, …),
+    generating it deterministically on first use.
+
+    Raises
+    ------
+    navbook.io.DatasetNotFoundError
+        Unknown name.
+    """
+    from navbook.io.errors import DatasetNotFoundError
+
+    key = name.strip().lower()
+    if key not in SIM_DATASETS:
+        raise DatasetNotFoundError(f"unknown simulated experiment {name[:40]!r}; known: "
+                                   + ", ".join(SIM_DATASETS), file=None)
+    world_name, seed = SIM_DATASETS[key]
+    stem = f"sim{world_name}"
+    for base in (cache_dir(), Path(tempfile.gettempdir()) / f"navbook-{os.getuid()}"):
+        folder = base / "sim" / f"{key}-v{_SIM_VERSION}"
+        setup = folder / f"{stem}setup.m"
+        if setup.is_file():
+            return setup
+        try:
+            sim = simulate(shipped_world(world_name), seed=seed)
+            try:
+                return write_experiment(sim, folder, stem)
+            except NavbookInputError:            # another process was quicker
+                if setup.is_file():
+                    return setup
+                raise
+        except OSError:
+            continue
+    raise DatasetNotFoundError(f"cannot write the simulated experiment {key} into "
+                               f"{cache_dir()} (set NAVBOOK_CACHE to a writable folder)",
+                               file=None)
+
+
+def write_shipped_worlds(folder: str | os.PathLike[str] = _WORLD_DIR) -> list[Path]:
+    """(Re)write ``navbook/worlds/*.json`` from :data:`SHIPPED_WORLDS` (maintainers)."""
+    out = []
+    for name, fn in SHIPPED_WORLDS.items():
+        p = Path(folder) / f"{name}.json"
+        fn().save(p)
+        out.append(p)
+    return out
