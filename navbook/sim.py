@@ -134,12 +134,20 @@ class World:
         return bool(np.hypot(*(self.path[-1] - self.path[0])) < 1e-9)
 
     def wall_lines(self) -> NDArray[np.float64]:
-        """Each wall as an infinite line ``(α, r)``, ``r >= 0``, α in ``[0, 2π)``; (W, 2)."""
+        """Each wall as an infinite line ``(α, r)``, (W, 2), α in ``[0, 2π)``.
+
+        The sign is chosen as SLAM would see the wall: the normal ``(cos α, sin α)``
+        points from the path point nearest to the wall's midpoint towards the wall, so
+        the line predicted from the robot has ``r > 0`` (``r`` itself may be negative,
+        :class:`~navbook.features.ArLineFeature`'s convention).
+        """
         out = np.zeros((len(self.walls), 2))
         for k, (x1, y1, x2, y2) in enumerate(self.walls):
-            a = math.atan2(x2 - x1, -(y2 - y1))           # normal of the segment
+            a = math.atan2(x2 - x1, -(y2 - y1))           # a normal of the segment
             r = x1 * math.cos(a) + y1 * math.sin(a)
-            if r < 0:
+            mid = np.array([(x1 + x2) / 2, (y1 + y2) / 2])
+            near = self.path[np.argmin(np.hypot(*(self.path - mid).T))]
+            if near[0] * math.cos(a) + near[1] * math.sin(a) > r:
                 a, r = a + math.pi, -r
             out[k] = (a % (2 * math.pi), r)
         return out
