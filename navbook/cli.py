@@ -139,6 +139,11 @@ def _cmd_datasets(args: argparse.Namespace) -> int:
     print(line.format(*("-" * w for w in widths)).rstrip())
     for r in table:
         print(line.format(*r).rstrip())
+    from navbook.sim import SIM_DATASETS, cache_dir
+
+    print(f"simulated (navbook.sim, generated on first use into {cache_dir()}/sim, "
+          "no download): " + ", ".join(f"{k} (world {w})" for k, (w, _) in
+                                       SIM_DATASETS.items()))
     return 0
 
 
@@ -442,6 +447,152 @@ def _add_grade(subparsers: argparse._SubParsersAction) -> None:
     )
     add_arguments(p)
     p.set_defaults(handler=run)
+
+
+# ----------------------------------------------------- simulate, localize, consistency
+
+
+@subcommand
+def _add_simulate(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "simulate", help="simulate an experiment with ground truth (navbook.sim)",
+        description="Drive a simulated differential-drive robot through a world's "
+        "waypoints and write a complete experiment in the toolbox's format into DIR: "
+        "setup file, .enc, .scn, .bcn (with beacons), truth.csv, world.json (the true "
+        "features, --save-map format) and labels.csv (known data association).",
+    )
+    p.add_argument("dir", type=Path, metavar="DIR", help="output folder (new or empty)")
+    p.add_argument("--world", required=True, metavar="NAME|FILE.json",
+                   help="a shipped world (corridor, beacons) or a world JSON file")
+    p.add_argument("--steps", type=int, default=None,
+                   help="number of laser scans (default: drive the path once)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                   help="replace a simulation parameter, e.g. --set stdrho=0.02 (repeatable)")
+    p.set_defaults(handler=_cmd_simulate)
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from navbook import sim
+
+    if args.steps is not None and args.steps < 1:
+        raise NavbookInputError(f"--steps must be >= 1, got {args.steps}")
+    if args.dir.exists() and (not args.dir.is_dir() or any(args.dir.iterdir())):
+        raise NavbookInputError(f"{args.dir}: exists and is not an empty folder")
+    spec = args.world
+    world = (sim.read_world(spec) if spec.lower().endswith(".json") or Path(spec).is_file()
+             else sim.shipped_world(spec))
+    cfg = sim.SimConfig().with_fields(_parse_set(args.set))
+    run = sim.simulate(world, steps=args.steps, seed=args.seed, config=cfg)
+    setup = sim.write_experiment(run, args.dir, f"sim{world.name}")
+    print(f"{run.n_steps} steps of world {world.name!r} (seed {args.seed}) written to "
+          f"{args.dir}: {setup.name}, truth.csv, world.json, labels.csv")
+    return 0
+
+
+@subcommand
+def _add_localize(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "localize", help="EKF localization against a known map (navbook.localization)",
+        description="Track the robot pose with an EKF against a fixed map (a --save-map "
+        "JSON file): same odometry, extraction and NNSF matching as slam; unmatched "
+        "observations are counted, not added.",
+    )
+    _add_experiment_args(p)
+    p.add_argument("--map", type=Path, required=True, metavar="MAP.json",
+                   help="the known map (navbook slam --save-map, or world.json)")
+    p.add_argument("--compat", action="store_true",
+                   help="reproduce the original's odometry quirks")
+    p.add_argument("--history", type=Path, metavar="STEPS.csv",
+                   help="write one row per step (the format of navbook slam --history)")
+    p.add_argument("--plot", type=Path, metavar="MAP.png",
+                   help="draw the map and the localized path")
+    p.add_argument("--quiet", action="store_true", help="no summary")
+    p.set_defaults(handler=_cmd_localize)
+
+
+def _cmd_localize(args: argparse.Namespace) -> int:
+    from navbook.localization import load_map, run_localization
+
+    _check_steps(args)
+    _Outputs.check("--history", args.history)
+    _Outputs.check("--plot", args.plot, figure=True)
+    fixed = load_map(args.map)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        exp = load_experiment(args.experiment, root=args.root)
+    for w in caught:
+        print(f"navbook: note: {w.message}", file=sys.stderr)
+    res = run_localization(exp, fixed, start=args.start, steps=args.steps,
+                           compat=args.compat)
+    out = _Outputs()
+    if args.history:
+        out.add("--history", args.history, res.write_history_csv)
+    if args.plot:
+        from matplotlib.figure import Figure
+
+        from navbook.plotting import draw_map
+
+        fig = Figure(figsize=(8, 7))
+        ax = fig.add_subplot()
+        draw_map(fixed, ax=ax, axisvec=getattr(exp.params, "axisvec", None))
+        P = res.poses()
+        if len(P):
+            ax.plot(P[:, 0], P[:, 1], "-", color="tab:blue", linewidth=1, label="localized")
+            ax.legend(loc="upper right")
+        ax.set_aspect("equal")
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+        ax.set_title(f"{exp.path.name if exp.path else exp.name}: localized "
+                     f"{res.n_steps} steps against {len(fixed)} features")
+        out.add("--plot", args.plot, _figure_writer(fig))
+    out.commit()
+    if not args.quiet:
+        print(res.summary())
+    return 0
+
+
+@subcommand
+def _add_consistency(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "consistency", help="NEES of a history against ground truth (navbook.consistency)",
+        description="Compare a history CSV (navbook slam/localize --history) with a "
+        "truth.csv (navbook simulate): mean NEES, the fraction of steps inside the 95 %% "
+        "chi-square bounds, and a verdict.",
+    )
+    p.add_argument("history", type=Path, metavar="HISTORY.csv")
+    p.add_argument("truth", type=Path, metavar="TRUTH.csv")
+    p.add_argument("--plot", type=Path, metavar="ERRORS.png",
+                   help="draw the pose errors with their +-3 sigma bands")
+    p.set_defaults(handler=_cmd_consistency)
+
+
+def _cmd_consistency(args: argparse.Namespace) -> int:
+    from navbook import consistency
+    from navbook.sim import read_truth
+
+    _Outputs.check("--plot", args.plot, figure=True)
+    h = consistency.read_history(args.history)
+    t = read_truth(args.truth)
+    rep = consistency.check(h, args.truth)
+    print(rep.summary())
+    if args.plot:
+        from matplotlib.figure import Figure
+
+        from navbook.plotting import draw_error_bands
+
+        pos = {int(k): i for i, k in enumerate(t[:, 0])}
+        bands = consistency.error_bands(h.steps, h.x, h.C,
+                                        t[[pos[int(k)] for k in h.steps], 2:5])
+        fig = Figure(figsize=(7, 6))
+        axes = fig.subplots(3, 1, sharex=True)
+        draw_error_bands(bands, axes)
+        axes[0].set_title(f"{args.history.name}: error and +-3 sigma "
+                          f"(mean NEES {rep.mean_nees:.2f}, {rep.verdict})")
+        out = _Outputs()
+        out.add("--plot", args.plot, _figure_writer(fig))
+        out.commit()
+    return 0
 
 
 # -------------------------------------------------------------------------------- main

@@ -1163,3 +1163,50 @@ def draw_raw_data(experiment: Any, start: int = 1, steps: int | None = None,
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     return out
+
+
+# ---------------------------------------------------------------------------- consistency
+def draw_error_bands(bands: Any, axes: Any = None, *, color: Any = "tab:blue",
+                     band_color: Any = "tab:red", **kw: Any) -> dict[str, list[Any]]:
+    """Pose error against truth with its ±3σ band, one panel per component (x, y, θ).
+
+    navbook's addition (the toolbox has no ground truth). The data come from
+    :func:`navbook.consistency.error_bands`; an error leaving the band is a 3σ miss.
+
+    Parameters
+    ----------
+    bands : navbook.consistency.ErrorBands
+        ``steps (n,)``, ``error (n, 3)`` [m, m, rad], ``sigma3 (n, 3)``.
+    axes : sequence of three Axes, optional
+        Default: a new figure with three stacked panels.
+    color, band_color
+        Of the error curve and of the ±3σ lines.
+    **kw
+        Passed to the error curves' ``plot``.
+
+    Returns
+    -------
+    dict
+        ``{"error": [Line2D] * 3, "band": [(Line2D, Line2D)] * 3}``.
+    """
+    if axes is None:
+        import matplotlib.pyplot as plt
+
+        _, axes = plt.subplots(3, 1, sharex=True, figsize=(7, 6))
+    axes = list(axes)
+    if len(axes) != 3:
+        raise ValueError(f"draw_error_bands needs three axes (x, y, θ), got {len(axes)}")
+    k = np.asarray(bands.steps)
+    out: dict[str, list[Any]] = {"error": [], "band": []}
+    for i, (ax, name) in enumerate(zip(axes, ("x [m]", "y [m]", "θ [rad]"), strict=True)):
+        (ln,) = ax.plot(k, bands.error[:, i], color=color, **kw)
+        (hi,) = ax.plot(k, bands.sigma3[:, i], color=band_color, linestyle="--", linewidth=0.8)
+        (lo,) = ax.plot(k, -bands.sigma3[:, i], color=band_color, linestyle="--", linewidth=0.8)
+        ax.set_ylabel(f"error {name}")
+        out["error"].append(ln)
+        out["band"].append((lo, hi))
+    axes[-1].set_xlabel("step")
+    return out
+
+
+__all__.append("draw_error_bands")

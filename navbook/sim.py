@@ -318,7 +318,7 @@ class SimConfig:
     Cb: float = 1e-4            # variance of one hit in x and in y [m²]
     beaconthreshdist: float = 0.15
     minnpoints: int = 2
-    alpha: float = 0.99
+    alpha: float = 0.999
     windowsize: int = 7
     threshfidel: float = 0.3
     fusealpha: float = 0.999
@@ -488,8 +488,8 @@ def _laser(pose: NDArray[np.float64], world: World, cfg: SimConfig,
     dist, lab = _ray_cast(sp[:2], sp[2] + a, world.walls)
     rho = dist + cfg.stdrho * rng.standard_normal(a.size)
     keep = np.isfinite(dist) & (dist <= cfg.rs) & (rho > 0)
-    pts = np.column_stack([rho * np.cos(a), rho * np.sin(a)])[keep]
-    return pts, lab[keep]
+    rho, a = rho[keep], a[keep]
+    return np.column_stack([rho * np.cos(a), rho * np.sin(a)]), lab[keep]
 
 
 def _beacons(pose: NDArray[np.float64], world: World, cfg: SimConfig,
