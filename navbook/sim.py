@@ -38,6 +38,7 @@ All randomness comes from one :class:`numpy.random.Generator` (``seed``).
 from __future__ import annotations
 
 import csv
+import hashlib
 import json
 import math
 import os
@@ -892,21 +893,21 @@ def sim_dataset(name: str) -> Path:
         raise DatasetNotFoundError(f"unknown simulated experiment {name[:40]!r}; known: "
                                    + ", ".join(SIM_DATASETS), file=None)
     world_name, seed = SIM_DATASETS[key]
+    world = shipped_world(world_name)
     stem = f"sim{world_name}"
+    # the folder name changes with the generator's inputs, so a stale cache is never used
+    digest = hashlib.sha256(json.dumps([_SIM_VERSION, world.to_dict(), asdict(SimConfig()),
+                                        seed], sort_keys=True).encode()).hexdigest()[:12]
     for base in (cache_dir(), Path(tempfile.gettempdir()) / f"navbook-{os.getuid()}"):
-        folder = base / "sim" / f"{key}-v{_SIM_VERSION}"
+        folder = base / "sim" / f"{key}-{digest}"
         setup = folder / f"{stem}setup.m"
         if setup.is_file():
             return setup
         try:
-            sim = simulate(shipped_world(world_name), seed=seed)
-            try:
-                return write_experiment(sim, folder, stem)
-            except NavbookInputError:            # another process was quicker
-                if setup.is_file():
-                    return setup
-                raise
-        except OSError:
+            return write_experiment(simulate(world, seed=seed), folder, stem)
+        except (OSError, NavbookInputError):
+            if setup.is_file():                  # another process was quicker
+                return setup
             continue
     raise DatasetNotFoundError(f"cannot write the simulated experiment {key} into "
                                f"{cache_dir()} (set NAVBOOK_CACHE to a writable folder)",

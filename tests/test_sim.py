@@ -289,3 +289,13 @@ def test_cli_simulate_bad_input(tmp_path, capsys, args, words):
     err = capsys.readouterr().err
     assert rc == 2 and words in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "o").exists()
+
+
+def test_cli_slam_and_datasets_know_the_sim_names(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("NAVBOOK_CACHE", str(tmp_path / "cache"))
+    png = tmp_path / "map.png"
+    assert main(["slam", "sim-corridor", "--steps", "6", "--plot", str(png), "--quiet"]) == 0
+    assert png.stat().st_size > 1000
+    assert main(["datasets", "--no-steps"]) == 0
+    out = capsys.readouterr().out
+    assert "sim-corridor" in out and "sim-beacons" in out
