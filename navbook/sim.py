@@ -83,6 +83,9 @@ __all__ = [
     "TRUTH_HEADER",
 ]
 
+#: The most steps (laser scans) one simulation may have (bounded time and memory).
+MAX_STEPS = 20000
+
 #: Header of ``truth.csv``.
 TRUTH_HEADER = ("step", "time", "x", "y", "theta")
 
@@ -436,7 +439,7 @@ class _Follower:
     def command(self, pose: NDArray[np.float64]) -> tuple[float, float]:
         """``(s_l, s_r)`` commanded for the next period [m]."""
         cfg = self.cfg
-        while True:
+        for _ in range(len(self.path) + 1):
             tgt = self.path[self.i]
             dx, dy = tgt[0] - pose[0], tgt[1] - pose[1]
             if math.hypot(dx, dy) > cfg.reach:
@@ -448,10 +451,14 @@ class _Follower:
                 else:
                     self.done = True
                     return 0.0, 0.0
+        else:                                   # every waypoint within reach: nothing to do
+            self.done = True
+            return 0.0, 0.0
         e = float(wrap_angle(math.atan2(dy, dx) - pose[2]))
         w = max(-cfg.w_max, min(cfg.w_max, cfg.k_heading * e))
         v = cfg.v * max(0.0, math.cos(e)) ** 2 if abs(e) < math.pi / 2 else 0.0
-        v = min(v, math.hypot(dx, dy) / cfg.dt)
+        dist = math.hypot(dx, dy)
+        v = min(v, dist / cfg.dt, 0.5 * cfg.w_max * dist)   # turn radius <= dist/2: no orbit
         return ((v - 0.5 * w * cfg.b) * cfg.dt, (v + 0.5 * w * cfg.b) * cfg.dt)
 
 
@@ -547,6 +554,9 @@ def simulate(world: World, steps: int | None = None, *, seed: int | None = 0,
     if steps is not None and (isinstance(steps, bool) or int(steps) != steps or steps < 1):
         raise NavbookInputError(f"must be an integer >= 1, got {steps!r}", file=None,
                                 field="--steps")
+    if steps is not None and steps > MAX_STEPS:
+        raise NavbookInputError(f"must be at most {MAX_STEPS}, got {steps}", file=None,
+                                field="--steps")
     rng = rng if rng is not None else np.random.default_rng(seed)
     pose = world.start + math.sqrt(cfg.C0) * rng.standard_normal(3)
     pose[2] %= 2 * math.pi
@@ -556,10 +566,9 @@ def simulate(world: World, steps: int | None = None, *, seed: int | None = 0,
     sim = Simulation(world, cfg, seed, np.zeros((0, 3)), np.zeros((0, 5)))
     enc: list[tuple[float, float, float]] = []
     truth: list[tuple[float, ...]] = []
-    limit = steps if steps is not None else 10 ** 7
-    max_ticks = 10 ** 7
+    limit = steps if steps is not None else MAX_STEPS
     laps = 0
-    while len(truth) < limit and t_i < max_ticks:
+    while len(truth) < limit:
         t = round(t_i * cfg.dt, 9)
         enc.append((t, float(phi[0]), float(phi[1])))
         if t_i % cfg.scan_every == 0:
@@ -584,6 +593,10 @@ def simulate(world: World, steps: int | None = None, *, seed: int | None = 0,
         tr = s_r + math.sqrt(cfg.kr * abs(s_r)) * rng.standard_normal()
         pose = odometry_step(pose, tl, tr, cfg.b)
         t_i += 1
+    if steps is None and not (follow.done or laps > 0):
+        raise NavbookInputError(f"the robot did not finish the path within {MAX_STEPS} steps "
+                                "(is a waypoint unreachable?); give --steps", file=None,
+                                field="path")
     sim.enc = np.array(enc, dtype=float).reshape(-1, 3)
     sim.truth = np.array(truth, dtype=float).reshape(-1, 5)
     return sim
@@ -864,7 +877,7 @@ def known_association(experiment: Experiment | str | os.PathLike[str]) -> KnownA
 #: The simulated experiments that :func:`navbook.datasets.load` knows by name:
 #: ``{name: (world, seed)}``. Generated on first use into :func:`cache_dir`.
 SIM_DATASETS = {"sim-corridor": ("corridor", 1), "sim-beacons": ("beacons", 1)}
-_SIM_VERSION = 1
+_SIM_VERSION = 2
 
 
 def cache_dir() -> Path:

@@ -299,3 +299,12 @@ def test_cli_slam_and_datasets_know_the_sim_names(tmp_path, monkeypatch, capsys)
     assert main(["datasets", "--no-steps"]) == 0
     out = capsys.readouterr().out
     assert "sim-corridor" in out and "sim-beacons" in out
+
+
+def test_runs_are_bounded(tmp_path):
+    tiny = sim.World(np.zeros((0, 4)), np.zeros((0, 2)), np.array([[0, 0], [0.01, 0], [0, 0.0]]),
+                     np.zeros(3), "tiny")
+    run = sim.simulate(tiny, seed=0)              # every waypoint within reach: ends at once
+    assert run.n_steps <= 2
+    with pytest.raises(navbook.io.NavbookInputError, match="at most"):
+        sim.simulate(sim.shipped_world("beacons"), steps=sim.MAX_STEPS + 1)
