@@ -149,8 +149,9 @@ def test_scan_lines_within_their_uncertainty_of_the_true_walls(corridor_exp):
             ds.append(best)
     ds = np.array(ds)
     assert len(ds) > 60
-    # chi2(2): mean 2, 95 % below 5.99 (a few corner-cut segments are allowed)
-    assert 1.2 < np.median(ds) < 2.5
+    # chi2(2): median 1.386 (sampling sd ~0.2 for ~90 lines), 95 % below 5.99 (a few
+    # corner-cut segments are allowed)
+    assert 0.8 < np.median(ds) < 2.0
     assert np.mean(ds < 5.99) > 0.85
 
 
