@@ -10,11 +10,13 @@ import functools
 import math
 
 import numpy as np
-import scipy.linalg
-import scipy.stats
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = ["chi2inv", "mahalanobis", "meanwm", "check_covariance"]
+
+# scipy is imported inside the functions that use it: ``import scipy.stats`` alone costs
+# about half a second, which ``import navbook`` (and every ``navbook`` command) would pay.
+# After the first call the import is a dictionary lookup.
 
 
 def chi2inv(p: float | ArrayLike, dof: int) -> float | NDArray[np.float64]:
@@ -49,7 +51,9 @@ def chi2inv(p: float | ArrayLike, dof: int) -> float | NDArray[np.float64]:
     arr = np.asarray(p, dtype=float)
     if np.isnan(arr).any() or (arr <= 0).any() or (arr >= 1).any():
         raise ValueError(f"probability p must lie in the open interval (0, 1), got {p!r}")
-    out = scipy.stats.chi2.ppf(arr, int(dof))
+    from scipy.stats import chi2
+
+    out = chi2.ppf(arr, int(dof))
     return float(out) if out.ndim == 0 else out
 
 
@@ -58,7 +62,9 @@ def _chi2inv_scalar(p: float, dof: int) -> float:
     # scipy's ppf costs ~0.4 ms; the SLAM loop asks for the same gate every step.
     if math.isnan(p) or p <= 0 or p >= 1:
         raise ValueError(f"probability p must lie in the open interval (0, 1), got {p!r}")
-    return float(scipy.stats.chi2.ppf(p, dof))
+    from scipy.stats import chi2
+
+    return float(chi2.ppf(p, dof))
 
 
 def check_covariance(C: ArrayLike, n: int | None = None, name: str = "C",
@@ -128,11 +134,13 @@ def mahalanobis(nu: ArrayLike, S: ArrayLike) -> float:
         raise ValueError(f"nu must have shape (n,) and S shape (n, n); got {v.shape} and {M.shape}")
     if np.isnan(v).any() or np.isnan(M).any():
         raise ValueError("nu or S contains NaN")
+    from scipy.linalg import cho_factor, cho_solve
+
     try:
-        cf = scipy.linalg.cho_factor(M, lower=True, check_finite=True)
+        cf = cho_factor(M, lower=True, check_finite=True)
     except np.linalg.LinAlgError as exc:
         raise ValueError(f"S is not positive definite: {M.tolist()}") from exc
-    return float(v @ scipy.linalg.cho_solve(cf, v))
+    return float(v @ cho_solve(cf, v))
 
 
 def meanwm(x: ArrayLike, C: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:

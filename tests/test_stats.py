@@ -132,3 +132,21 @@ def test_check_covariance():
     with pytest.raises(ValueError, match="NaN"):
         check_covariance([[np.nan, 0.0], [0.0, 1.0]])
     check_covariance(np.zeros((3, 3)), 3)  # bakery3's default C = zeros(3) is valid
+
+
+def test_import_navbook_loads_nothing_heavy():
+    # scipy is imported where it is used (issue 14: a light `import navbook`); the cost
+    # itself is measured in benchmarks/bench_import.py
+    import subprocess
+    import sys
+
+    code = ("import sys, navbook; print(sorted(m for m in ('scipy', 'matplotlib', "
+            "'ipywidgets', 'tqdm') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True,
+                         text=True)
+    assert out.stdout.strip() == "[]"
+    # and the functions still work after the lazy import
+    from navbook.stats import chi2inv, mahalanobis
+
+    assert abs(chi2inv(0.95, 2) - 5.991464547107979) < 1e-12
+    assert mahalanobis([1.0, 0.0], [[4.0, 0.0], [0.0, 1.0]]) == 0.25
