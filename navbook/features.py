@@ -106,7 +106,8 @@ def feature_types() -> dict[str, type[Feature]]:
 
 
 def _vec(a: ArrayLike, n: int, name: str) -> NDArray[np.float64]:
-    v = np.asarray(a, dtype=float).reshape(-1) if np.ndim(a) else np.asarray([a], float)
+    """``a`` as a new float array of shape ``(n,)`` (never the caller's array)."""
+    v = np.array(a, dtype=float).reshape(-1) if np.ndim(a) else np.array([a], float)
     if v.shape != (n,):
         raise ValueError(f"{name} must have shape ({n},), got {np.shape(a)}")
     if np.isnan(v).any():
@@ -135,9 +136,10 @@ class Feature:
     id : int or None
         Identifier (the map assigns one when ``None``).
     x : array_like, shape (dim,)
-        Feature state.
+        Feature state; copied (like ``C``), so the feature never shares the caller's
+        array.
     C : array_like, shape (dim, dim), optional
-        Its covariance (zeros if omitted).
+        Its covariance (zeros if omitted); copied.
     """
 
     dim: ClassVar[int]

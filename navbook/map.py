@@ -119,13 +119,15 @@ class MapEntry:
 
     @property
     def x(self) -> NDArray[np.float64]:
-        """Current state of the entity, shape ``(dim,)`` (a copy)."""
-        return self._map.x[self.slice].copy()
+        """Current state of the entity, shape ``(dim,)``: a read-only copy (write
+        ``map.x[e.slice]`` to change the map)."""
+        return _frozen(self._map.x[self.slice].copy())
 
     @property
     def C(self) -> NDArray[np.float64]:
-        """Current covariance block, shape ``(dim, dim)`` (a copy)."""
-        return self._map.C[self.slice, self.slice].copy()
+        """Current covariance block, shape ``(dim, dim)``: a read-only copy (write
+        ``map.C[e.slice, e.slice]`` to change the map)."""
+        return _frozen(self._map.C[self.slice, self.slice].copy())
 
     def feature(self) -> Feature:
         """The entity as a stand-alone feature object (world frame, copies)."""
@@ -140,6 +142,21 @@ class MapEntry:
 
 def _copy_extras(d: dict[str, Any]) -> dict[str, Any]:
     return {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in d.items()}
+
+
+def _frozen(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``a`` made read-only: a snapshot of the map whose writes would be lost raises."""
+    a.flags.writeable = False
+    return a
+
+
+def _read_only(r: Robot) -> Robot:
+    """The robot with read-only ``x`` and ``C`` (see :attr:`StochasticMap.robot`)."""
+    for name in ("x", "C"):
+        v = getattr(r, name, None)
+        if isinstance(v, np.ndarray):
+            v.flags.writeable = False
+    return r
 
 
 def _jsonable(v: Any) -> Any:
@@ -268,8 +285,15 @@ class StochasticMap:
         return len(self._recs)
 
     def next_id(self) -> int:
-        """The id a new SLAM feature gets: the number of entities before it (spec §8)."""
-        return len(self._recs)
+        """The id a new feature gets: one more than the largest id in the map (0 if empty).
+
+        The original numbers a new SLAM feature by the number of entities before it
+        (spec §8). In every map SLAM builds (robot 0, then features numbered by this
+        method) the ids are 0, 1, 2, … and the two rules agree, in compat mode too; they
+        differ only when ids have gaps (a robot 0 with features 3 and 7: the original's
+        rule gives 3, which is taken). ``max + 1`` never clashes.
+        """
+        return max(self._by_id, default=-1) + 1
 
     @property
     def ids(self) -> list[int]:
@@ -339,8 +363,8 @@ class StochasticMap:
         cross : array_like, shape (D, n), optional
             Cross-covariance of the new features with the existing state (default zeros).
         ids : sequence of int, optional
-            Their ids; default each feature's ``id``, or :meth:`next_id` at its position
-            when that is ``None``.
+            Their ids; default each feature's ``id``, or, when that is ``None``, what
+            :meth:`next_id` would give after adding the features before it.
 
         Returns
         -------
@@ -370,8 +394,8 @@ class StochasticMap:
         seen = set(self._by_id)
         for k, f in enumerate(feats):
             want = ids[k] if ids is not None else f.id
-            if want is None:
-                want = len(self._recs) + k
+            if want is None:  # as next_id() would give after the features before it
+                want = max(seen, default=-1) + 1
             if isinstance(want, bool) or int(want) != want:
                 raise ValueError(f"entity id must be an integer, got {want!r}")
             if int(want) in seen:
@@ -403,7 +427,7 @@ class StochasticMap:
             Cb[:n, n:n + D] = cr.T
         pos = n
         for f, d, fid in zip(feats, dims, new_ids, strict=True):
-            rec = _Rec(fid, type(f), pos, d, dict(f.extras()))
+            rec = _Rec(fid, type(f), pos, d, _copy_extras(f.extras()))
             self._recs.append(rec)
             self._by_id[fid] = rec
             pos += d
@@ -438,12 +462,19 @@ class StochasticMap:
 
     @property
     def robot(self) -> Robot | None:
-        """The robot with its current pose and covariance (a copy), or ``None``
-        (toolbox ``getrobot``)."""
+        """The robot with its current pose and covariance, or ``None`` (toolbox
+        ``getrobot``).
+
+        A snapshot: its ``x`` and ``C`` are read-only copies, so ``m.robot.x[0] = 1``
+        raises instead of silently changing nothing. Write the map's state in place
+        (``m.x[0] = 1``) or replace the robot (``m.set_robot(m.robot.copy(x=...))``).
+        """
         if not self.has_robot:
             return None
         rec = self._recs[0]
-        return rec.cls(x=self._xb[0:3], C=self._Cb[0:3, 0:3], id=rec.id, **rec.extras)
+        r = rec.cls(x=self._xb[0:3].copy(), C=self._Cb[0:3, 0:3].copy(), id=rec.id,
+                    **rec.extras)
+        return _read_only(r)
 
     def set_robot(self, r: Robot) -> None:
         """Replace the robot: its pose, pose covariance and parameters (toolbox

@@ -69,7 +69,7 @@ def test_toy_feature_plugs_into_map_and_json(tmp_path):
     toy = OrientedPointFeature(None, [1.0, 2.0, 3.0], np.diag([0.1, 0.2, 0.3]))
     cross = np.arange(3 * 7, dtype=float).reshape(3, 7) * 1e-4
     fid = m.add(toy, cross=cross)
-    assert fid == 3  # number of entities before it
+    assert fid == 202  # one more than the largest id (101, 201): never a clash
     e = m.entity(fid)
     assert e.cls is OrientedPointFeature and e.kind == "test-oriented-point"
     assert e.slice == slice(7, 10)
@@ -82,7 +82,7 @@ def test_toy_feature_plugs_into_map_and_json(tmp_path):
     ids, idx = back.groups()[OrientedPointFeature]
     Z, Hr, Hm = OrientedPointFeature.predict_many(back.x[idx], back.x[:3])
     assert ids == [fid] and Z.shape == (1, 3) and Hr.shape == (1, 3, 3)
-    assert "oriented point feature id = 3" in repr(back)
+    assert "oriented point feature id = 202" in repr(back)
 
 
 # --------------------------------------------------------------------------- helpers
@@ -162,8 +162,12 @@ def test_robot_and_set_robot_keep_cross_covariances():
     assert G.robot == r2
     np.testing.assert_array_equal(G.C[0:3, 3:5], 1e-4)
     np.testing.assert_array_equal(G.x[3:5], [-2, 2])
-    r.x[0] = 99.0  # G.robot returns a copy
-    assert G.x[0] == 5.0
+    with pytest.raises(ValueError, match="read-only"):
+        r.x[0] = 99.0  # G.robot is a snapshot: a write would be lost, so it raises
+    with pytest.raises(ValueError, match="read-only"):
+        G.robot.C[0, 0] = 99.0
+    assert G.x[0] == 5.0 and G.C[0, 0] == 0.5
+    assert G.robot.copy().x.flags.writeable  # a copy of the snapshot is the user's
     with pytest.raises(ValueError, match="already holds a robot"):
         G.add(r2)
     with pytest.raises(ValueError, match="no robot"):
@@ -240,7 +244,7 @@ def test_add_many_equals_adding_one_by_one(rng):
         s = slice(2 * k, 2 * k + 2)                        # SLAM loop puts integrate's C_f)
         C_new[s, s] = f.C
     ids = b.add_many(feats, C_new=C_new, cross=cross, ids=range(b.next_id(), b.next_id() + 6))
-    assert ids == [3, 4, 5, 6, 7, 8] == a.ids[3:]
+    assert ids == [202, 203, 204, 205, 206, 207] == a.ids[3:]
     np.testing.assert_allclose(b.C, a.C, rtol=1e-13, atol=1e-18)
     np.testing.assert_array_equal(b.x, a.x)
     assert b.size == n + 12
@@ -398,3 +402,57 @@ def test_draw_delegates_to_plotting(monkeypatch):
     fake.draw_map = lambda m, ax=None, **kw: [("map", m.name, ax, kw)]
     monkeypatch.setitem(sys.modules, "navbook.plotting", fake)
     assert manual_map().draw(ax="AX", ids=True) == [("map", "global map", "AX", {"ids": True})]
+
+
+# --------------------------------------------------------------------------- identity
+def test_next_id_never_clashes_with_gaps_in_the_ids():
+    # issue 14: robot 0 with features 3 and 7 used to get 3 (the number of entities),
+    # which the map then refused
+    m = StochasticMap()
+    assert m.next_id() == 0
+    m.add(DiffDriveRobot("r"))
+    assert m.next_id() == 1
+    m.add(PointFeature(3, [0.0, 0.0]))
+    m.add(PointFeature(7, [1.0, 0.0]))
+    assert m.next_id() == 8
+    assert m.add(PointFeature(None, [2.0, 0.0])) == 8
+    assert m.add(PointFeature(None, [3.0, 0.0]), id=m.next_id()) == 9
+    assert m.add_many([PointFeature(None, [0, 0]), PointFeature(20, [0, 0]),
+                       PointFeature(None, [0, 0])]) == [10, 20, 21]
+    assert m.ids == [0, 3, 7, 8, 9, 10, 20, 21]
+
+
+def test_next_id_is_the_originals_count_in_maps_slam_builds():
+    # spec §8: id = number of entities before it; with ids 0, 1, 2, ... max + 1 is that
+    m = StochasticMap()
+    m.add(DiffDriveRobot("r"))
+    for k in range(5):
+        assert m.next_id() == m.n_entities == k + 1
+        m.add(PointFeature(None, [k, 0.0]), id=m.next_id())
+    assert m.ids == list(range(6))
+
+
+def test_feature_copies_x_and_C_alike():
+    x, C = np.array([1.0, 2.0]), np.eye(2)
+    f = PointFeature(1, x, C)
+    x[0] = 9.0
+    C[0, 0] = 9.0
+    assert f.x[0] == 1.0 and f.C[0, 0] == 1.0
+    f.x[1] = 5.0  # the feature's own array is writable
+    assert x[1] == 2.0
+
+
+def test_map_snapshots_raise_on_write_and_extras_are_not_shared():
+    m = manual_map()
+    e = m.entity(101)
+    with pytest.raises(ValueError, match="read-only"):
+        e.x[0] = 5.0
+    with pytest.raises(ValueError, match="read-only"):
+        e.C[0, 0] = 5.0
+    m.x[e.slice][0] = 5.0  # writing the map itself works
+    assert m.entity(101).x[0] == 5.0
+    ends = np.zeros((1, 2, 2))
+    line = ArLineFeature(None, [0.1, 1.0], np.eye(2), endpoints=ends)
+    fid = m.add(line)
+    line.endpoints[0, 0, 0] = 7.0
+    assert m.entity(fid).extras["endpoints"][0, 0, 0] == 0.0
