@@ -56,6 +56,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from navbook.geometry import compound, diffangleunwrap
 from navbook.io.errors import NavbookInputError
+from navbook.registry import Registry, UnknownNameError
 from navbook.stats import chi2inv, meanwm
 
 __all__ = [
@@ -81,6 +82,8 @@ __all__ = [
     "get_extractor",
     "register_extractor",
     "available_extractors",
+    "EXTRACTORS",
+    "UnknownExtractorError",
 ]
 
 TWO_PI = 2.0 * np.pi
@@ -1387,11 +1390,27 @@ def extract_lines(readings: Sequence[Any], sensor: Any, params: Any, *,
 
 Extractor = Callable[..., list]
 
-_REGISTRY: dict[str, Extractor] = {}
+
+class UnknownExtractorError(ExtractionInputError, UnknownNameError):
+    """An ``extractionfnc`` no extraction function is registered under.
+
+    Both an :class:`ExtractionInputError` (bad setup input, naming the field) and the
+    registries' common :class:`navbook.registry.UnknownNameError`.
+    """
+
+    def __init__(self, message: str, *, name: str = "", known: list[str] | None = None
+                 ) -> None:
+        ExtractionInputError.__init__(self, message,
+                                      field="params.sensor<i>.extractionfnc")
+        self.name = name
+        self.known = list(known or [])
 
 
-def _norm(name: str) -> str:
-    return str(name).strip().lower()
+#: The extraction functions by setup name (a :class:`navbook.registry.Registry`: one case
+#: rule, an error on a duplicate name, :class:`UnknownExtractorError` on lookup).
+EXTRACTORS: Registry[Extractor] = Registry("extraction function",
+                                           lookup_error=UnknownExtractorError)
+_REGISTRY = EXTRACTORS  # the name tests and older code use
 
 
 # The setup parameters each built-in extractor reads ("sensor.X" is the sensor's own
@@ -1402,31 +1421,37 @@ extract_lines.requires = ("windowsize", "threshfidel", "fusealpha",  # type: ign
                           "minlength", "compensa", "compensr", "cyclic", "sensor.stdrho")
 
 
-def register_extractor(name: str, fn: Extractor, *, overwrite: bool = False) -> None:
+def register_extractor(name: str, fn: Extractor, *, replace: bool = False,
+                       overwrite: bool | None = None) -> Extractor:
     """Make an extraction function selectable by name (``params.sensor<i>.extractionfnc``).
 
     Parameters
     ----------
     name : str
-        Looked up case-insensitively.
+        Looked up case-insensitively (the rule of :mod:`navbook.registry`).
     fn : callable
         ``fn(readings, sensor, params) -> list[Feature]`` (robot frame).
-    overwrite : bool
-        Allow replacing an existing name (also a built-in one).
+    replace : bool
+        Allow replacing an existing name (also a built-in one). Registering the same
+        function again, or a re-definition of it (a re-run notebook cell), needs none.
+    overwrite : bool, optional
+        The former name of ``replace``.
+
+    Returns
+    -------
+    callable
+        ``fn``.
 
     Raises
     ------
     ValueError
-        Empty name, a name already taken (without ``overwrite``) or a non-callable.
+        Empty name or a non-callable ``fn``;
+        :class:`navbook.registry.DuplicateNameError` (a ``ValueError``) for a name taken
+        by another function without ``replace``.
     """
-    key = _norm(name)
-    if not key:
-        raise ValueError("extractor name must not be empty")
     if not callable(fn):
         raise ValueError(f"extractor {name!r} must be callable, got {fn!r}")
-    if key in _REGISTRY and not overwrite and _REGISTRY[key] is not fn:
-        raise ValueError(f"an extractor named {name!r} exists; pass overwrite=True")
-    _REGISTRY[key] = fn
+    return EXTRACTORS.register(name, fn, replace=replace or bool(overwrite))
 
 
 def get_extractor(name: str) -> Extractor:
@@ -1438,22 +1463,18 @@ def get_extractor(name: str) -> Extractor:
 
     Raises
     ------
-    ExtractionInputError
-        For an unknown or empty name (an empty ``extractionfnc`` means the sensor gives
-        no observations; check that before calling).
+    UnknownExtractorError
+        (an :class:`ExtractionInputError` and a :class:`navbook.registry.UnknownNameError`)
+        for an unknown or empty name, suggesting the closest one (an empty
+        ``extractionfnc`` means the sensor gives no observations; check that before
+        calling).
     """
-    key = _norm(name)
-    try:
-        return _REGISTRY[key]
-    except KeyError:
-        raise ExtractionInputError(
-            f"unknown extraction function {name!r} (params.sensor<i>.extractionfnc); "
-            f"known: {', '.join(available_extractors())}") from None
+    return EXTRACTORS.get(name)
 
 
 def available_extractors() -> list[str]:
     """Names :func:`get_extractor` accepts, sorted."""
-    return sorted(_REGISTRY)
+    return EXTRACTORS.names()
 
 
 for _n in ("extractlines", "extract_lines", "lines"):

@@ -11,8 +11,9 @@ class methods; the SLAM code uses nothing else::
     nu = Cls.innovation(z_obs, z_pred)               # observed - predicted
 
 ``dim`` is the state size and ``kind`` the type name used in map JSON files. Defining a
-subclass with a ``kind`` in its class body registers it (see :func:`get_feature_class`);
-:func:`register_feature` registers a class explicitly, e.g. under an alias.
+subclass with a ``kind`` in its class body registers it in :data:`FEATURE_TYPES` (see
+:func:`get_feature_class`); :func:`register_feature` registers a class explicitly, e.g.
+under an alias. The registry's rules are :mod:`navbook.registry`'s.
 
 A feature *instance* (``PointFeature(id, x, C)``, ``ArLineFeature(id, x, C)``) is one
 feature with its own estimate ``x (dim,)`` and covariance ``C (dim, dim)``, in the robot
@@ -38,6 +39,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from navbook.geometry import diffangleunwrap
+from navbook.registry import Registry
 
 __all__ = [
     "Feature",
@@ -46,19 +48,23 @@ __all__ = [
     "register_feature",
     "get_feature_class",
     "feature_types",
+    "FEATURE_TYPES",
 ]
 
 TWO_PI = 2.0 * math.pi
 
-_REGISTRY: dict[str, type[Feature]] = {}
+#: The feature types by ``kind`` (a :class:`navbook.registry.Registry`: one case rule,
+#: an error on a duplicate kind, :class:`navbook.registry.UnknownNameError` on lookup).
+FEATURE_TYPES: Registry[type[Feature]] = Registry("feature type")
 
 
-def register_feature(cls: type[Feature], kind: str | None = None) -> type[Feature]:
+def register_feature(cls: type[Feature], kind: str | None = None, *,
+                     replace: bool = False) -> type[Feature]:
     """Register a feature class under ``kind`` (default: ``cls.kind``).
 
     Subclasses of :class:`Feature` that set ``kind`` in their class body are registered
-    automatically; use this for an alias or a class defined without ``kind``. Usable as a
-    decorator. Re-registering a kind replaces the previous class.
+    automatically (``class Mine(Feature, replace=True)`` to take over a kind); use this
+    for an alias or a class defined without ``kind``. Usable as a decorator.
 
     Parameters
     ----------
@@ -66,6 +72,10 @@ def register_feature(cls: type[Feature], kind: str | None = None) -> type[Featur
         A subclass of :class:`Feature` with integer ``dim >= 1``.
     kind : str, optional
         Type name, as written in the ``type`` field of a map JSON entity.
+    replace : bool
+        Allow taking a kind that another class holds. Without it that is a
+        :class:`navbook.registry.DuplicateNameError` (re-defining the same class — a
+        re-run notebook cell — is not a duplicate).
 
     Returns
     -------
@@ -75,34 +85,29 @@ def register_feature(cls: type[Feature], kind: str | None = None) -> type[Featur
     if not (isinstance(cls, type) and issubclass(cls, Feature)):
         raise TypeError(f"{cls!r} is not a subclass of navbook.features.Feature")
     name = kind if kind is not None else getattr(cls, "kind", None)
-    if not isinstance(name, str) or not name:
+    if not isinstance(name, str) or not name.strip():
         raise ValueError(f"feature class {cls.__name__} needs a non-empty string kind")
     dim = getattr(cls, "dim", None)
     if isinstance(dim, bool) or not isinstance(dim, int) or dim < 1:
         raise ValueError(f"feature class {cls.__name__} needs an integer dim >= 1, got {dim!r}")
-    _REGISTRY[name] = cls
-    return cls
+    return FEATURE_TYPES.register(name, cls, replace=replace)
 
 
 def get_feature_class(kind: str) -> type[Feature]:
-    """Return the feature class registered under ``kind``.
+    """Return the feature class registered under ``kind`` (case-insensitive).
 
     Raises
     ------
-    KeyError
-        If no class is registered under that name; the message lists the known kinds.
+    navbook.registry.UnknownNameError
+        (a ``KeyError``) if no class is registered under that name; the message suggests
+        the closest kind and lists the known ones.
     """
-    try:
-        return _REGISTRY[kind]
-    except KeyError:
-        raise KeyError(
-            f"unknown feature type {kind!r}; known types: {sorted(_REGISTRY)}"
-        ) from None
+    return FEATURE_TYPES.get(kind)
 
 
 def feature_types() -> dict[str, type[Feature]]:
     """A copy of the registry ``{kind: class}``."""
-    return dict(_REGISTRY)
+    return FEATURE_TYPES.as_dict()
 
 
 def _vec(a: ArrayLike, n: int, name: str) -> NDArray[np.float64]:
@@ -147,10 +152,10 @@ class Feature:
     #: Human-readable type name used by ``repr`` (toolbox display text).
     typename: ClassVar[str] = "feature"
 
-    def __init_subclass__(cls, **kw: Any) -> None:
+    def __init_subclass__(cls, replace: bool = False, **kw: Any) -> None:
         super().__init_subclass__(**kw)
         if "kind" in cls.__dict__:
-            register_feature(cls)
+            register_feature(cls, replace=replace)
 
     def __init__(self, id: int | None, x: ArrayLike, C: ArrayLike | None = None) -> None:
         self.id = None if id is None else int(id)

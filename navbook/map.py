@@ -703,8 +703,8 @@ class StochasticMap:
             else:
                 try:
                     ecls = get_feature_class(kind)
-                except (KeyError, TypeError) as exc:
-                    raise fail(f"{where}.type", str(exc).strip('"')) from None
+                except (KeyError, TypeError) as exc:  # UnknownNameError is a KeyError
+                    raise fail(f"{where}.type", str(exc)) from None
             eid = e.get("id")
             if isinstance(eid, bool) or not isinstance(eid, int):
                 raise fail(f"{where}.id", f"must be an integer, got {eid!r}")

@@ -26,12 +26,16 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from navbook.registry import Registry
+
 __all__ = [
     "Compat",
     "Robot",
     "DiffDriveRobot",
     "register_robot",
     "get_robot_class",
+    "robot_types",
+    "ROBOT_TYPES",
     "Path",
     "odometry_step",
     "odometry_jacobians",
@@ -233,36 +237,45 @@ def _accumulate(start: float, terms: Sequence[NDArray[np.float64]]) -> NDArray[n
     return np.cumsum(seq)[::len(terms)]
 
 
-_ROBOTS: dict[str, type[Robot]] = {}
+#: The robot types by ``kind`` (a :class:`navbook.registry.Registry`: one case rule, an
+#: error on a duplicate kind, :class:`navbook.registry.UnknownNameError` on lookup).
+ROBOT_TYPES: Registry[type[Robot]] = Registry("robot class")
 
 
-def register_robot(cls: type[Robot], kind: str | None = None) -> type[Robot]:
+def register_robot(cls: type[Robot], kind: str | None = None, *,
+                   replace: bool = False) -> type[Robot]:
     """Register a robot class under ``kind`` (default ``cls.kind``); usable as a decorator.
 
     Subclasses of :class:`Robot` that set ``kind`` in their class body are registered
-    automatically.
+    automatically (``class Mine(DiffDriveRobot, replace=True)`` to take over a kind).
+    ``replace`` allows taking a kind another class holds; without it that is a
+    :class:`navbook.registry.DuplicateNameError` (re-defining the same class — a re-run
+    notebook cell — is not a duplicate).
     """
     if not (isinstance(cls, type) and issubclass(cls, Robot)):
         raise TypeError(f"{cls!r} is not a subclass of navbook.robots.Robot")
     name = kind if kind is not None else getattr(cls, "kind", None)
-    if not isinstance(name, str) or not name:
+    if not isinstance(name, str) or not name.strip():
         raise ValueError(f"robot class {cls.__name__} needs a non-empty string kind")
-    _ROBOTS[name] = cls
-    return cls
+    return ROBOT_TYPES.register(name, cls, replace=replace)
 
 
 def get_robot_class(kind: str) -> type[Robot]:
-    """The robot class registered under ``kind`` (e.g. the setup's ``'robotdd'``).
+    """The robot class registered under ``kind`` (e.g. the setup's ``'robotdd'``),
+    case-insensitive.
 
     Raises
     ------
-    KeyError
-        If none is; the message lists the known kinds.
+    navbook.registry.UnknownNameError
+        (a ``KeyError``) if none is; the message suggests the closest kind and lists the
+        known ones.
     """
-    try:
-        return _ROBOTS[kind]
-    except KeyError:
-        raise KeyError(f"unknown robot class {kind!r}; known: {sorted(_ROBOTS)}") from None
+    return ROBOT_TYPES.get(kind)
+
+
+def robot_types() -> dict[str, type[Robot]]:
+    """A copy of the registry ``{kind: class}``."""
+    return ROBOT_TYPES.as_dict()
 
 
 class Robot:
@@ -283,10 +296,10 @@ class Robot:
     C: NDArray[np.float64]
     id: int
 
-    def __init_subclass__(cls, **kw: Any) -> None:
+    def __init_subclass__(cls, replace: bool = False, **kw: Any) -> None:
         super().__init_subclass__(**kw)
         if "kind" in cls.__dict__:
-            register_robot(cls)
+            register_robot(cls, replace=replace)
 
     def params(self) -> dict[str, Any]:
         """The non-state attributes, JSON-serialisable (map files keep them)."""
@@ -435,7 +448,7 @@ class DiffDriveRobot(Robot):
             return default if v is None else v
 
         kind = get("cls", cls.kind)
-        if kind not in ("", cls.kind):
+        if str(kind).strip() and Registry.key(kind) != Registry.key(cls.kind):
             raise ValueError(f"robot class {kind!r} is not supported (params.robot.class must "
                              f"be {cls.kind!r})")
         return cls(name=get("name", ""), x=get("x", None), C=get("C", None),

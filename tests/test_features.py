@@ -238,7 +238,7 @@ def test_constructor_validation_and_copy():
 def test_registry_and_new_types():
     assert get_feature_class("point") is PointFeature
     assert get_feature_class("arline") is ArLineFeature
-    with pytest.raises(KeyError, match="known types"):
+    with pytest.raises(KeyError, match="unknown feature type 'no-such-type'; known: arline, point"):
         get_feature_class("no-such-type")
 
     class Elevation(Feature):  # registered by defining kind
