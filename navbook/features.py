@@ -38,7 +38,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from navbook.geometry import diffangleunwrap
+from navbook.geometry import diffangleunwrap, setangletorange
 from navbook.registry import Registry
 
 __all__ = [
@@ -50,8 +50,6 @@ __all__ = [
     "feature_types",
     "FEATURE_TYPES",
 ]
-
-TWO_PI = 2.0 * math.pi
 
 #: The feature types by ``kind`` (a :class:`navbook.registry.Registry`: one case rule,
 #: an error on a duplicate kind, :class:`navbook.registry.UnknownNameError` on lookup).
@@ -450,7 +448,7 @@ class ArLineFeature(Feature):
         a, r = (float(v) for v in np.asarray(x_f, dtype=float).reshape(2))
         xr, yr, th = (float(v) for v in np.asarray(x_r, dtype=float).reshape(3))
         ca, sa = math.cos(a), math.sin(a)
-        z = np.array([_wrap0(a - th), r - xr * ca - yr * sa])
+        z = np.array([setangletorange(a - th), r - xr * ca - yr * sa])
         H_r = np.array([[0.0, 0.0, -1.0], [-ca, -sa, 0.0]])
         H_m = np.array([[1.0, 0.0], [xr * sa - yr * ca, 1.0]])
         return z, H_r, H_m
@@ -464,8 +462,7 @@ class ArLineFeature(Feature):
         a, r = X[:, 0], X[:, 1]
         ca, sa = np.cos(a), np.sin(a)
         m = X.shape[0]
-        alpha = np.mod(a - th, TWO_PI)
-        alpha = np.where(alpha >= TWO_PI, alpha - TWO_PI, alpha)
+        alpha = setangletorange(a - th)
         Hr = np.zeros((m, 2, 3))
         Hr[:, 0, 2] = -1.0
         Hr[:, 1, 0] = -ca
@@ -493,7 +490,7 @@ class ArLineFeature(Feature):
         Cr = np.asarray(C_r, dtype=float).reshape(3, 3)
         b = a + th
         cb, sb = math.cos(b), math.sin(b)
-        x_f = np.array([_wrap0(b), r + xr * cb + yr * sb])
+        x_f = np.array([setangletorange(b), r + xr * cb + yr * sb])
         g = yr * cb - xr * sb
         G_r = np.array([[0.0, 0.0, 1.0], [cb, sb, g]])
         G_z = np.array([[1.0, 0.0], [g, 1.0]])
@@ -529,16 +526,6 @@ class ArLineFeature(Feature):
         neg = v[..., 1] < 0
         v[..., 0] = np.where(neg, v[..., 0] + math.pi, v[..., 0])
         v[..., 1] = np.abs(v[..., 1])
-        v[..., 0] = np.mod(v[..., 0], TWO_PI)
-        v[..., 0] = np.where(v[..., 0] >= TWO_PI, v[..., 0] - TWO_PI, v[..., 0])
+        v[..., 0] = setangletorange(v[..., 0])
         return v
 
-
-def _wrap0(a: float) -> float:
-    """Scalar ``setangletorange(a, 0)``: ``a`` into ``[0, 2π)``."""
-    w = math.fmod(a, TWO_PI)
-    if w < 0.0:
-        w += TWO_PI
-    if w >= TWO_PI:
-        w -= TWO_PI
-    return w

@@ -52,27 +52,36 @@ def _as_angles(a: ArrayLike, name: str) -> NDArray[np.float64]:
     return arr
 
 
-def fold_once(theta: ArrayLike) -> NDArray[np.float64] | float:
+def fold_once(theta: ArrayLike, *, half_open: bool = True) -> NDArray[np.float64] | float:
     """Fold an angle into ``[0, 2*pi)`` by adding or subtracting ``2*pi`` at most once.
 
     This is how the original toolbox normalises the orientation in ``compound``,
     ``icompound`` and ``robotdd/predict``: the input is assumed to lie within
     ``[-2*pi, 4*pi)``, which holds whenever two angles in ``[0, 2*pi)`` are added.
+    (Angle folding lives here only: :func:`fold_once` is the original's one-shot rule,
+    :func:`setangletorange` the full one; the rest of navbook calls these two.)
 
     Parameters
     ----------
     theta : float or array_like
         Angle(s) in radians.
+    half_open : bool
+        A tiny negative angle plus ``2*pi`` rounds to exactly ``2*pi``: ``True`` (the
+        default, as :func:`compound` and :func:`icompound` use it) makes that 0, so the
+        range is half-open; ``False`` keeps ``2*pi`` as the original's ``robotdd/predict``
+        does (navbook's odometry, to reproduce it bit for bit).
 
     Returns
     -------
     float or ndarray
         The folded angle(s), same shape as ``theta``.
     """
+    if isinstance(theta, float):  # the odometry calls this once per encoder reading
+        return _fold_once_scalar(theta, half_open)
     t = np.asarray(theta, dtype=float)
     up = t + TWO_PI
-    # A tiny negative angle plus 2*pi rounds to exactly 2*pi; keep the range half-open.
-    up = np.where(up >= TWO_PI, 0.0, up)
+    if half_open:
+        up = np.where(up >= TWO_PI, 0.0, up)
     out = np.where(t >= TWO_PI, t - TWO_PI, np.where(t < 0.0, up, t))
     return out if out.ndim else float(out)
 
@@ -229,11 +238,7 @@ def setangletorange(a: ArrayLike, m: float = 0.0) -> NDArray[np.float64] | float
                                                                   and np.ndim(m) == 0):
         return _setangletorange_scalar(float(a), float(m))
     arr = _as_angles(a, "a")
-    with np.errstate(invalid="ignore"):
-        out = m + np.mod(arr - m, TWO_PI)
-    # np.mod can round a tiny negative offset up to exactly 2*pi.
-    out = np.where(out >= m + TWO_PI, out - TWO_PI, out)
-    out = np.where(np.isinf(arr), arr, out)
+    out = np.where(np.isinf(arr), arr, _wrap_array(arr, m))
     return out if out.ndim else float(out)
 
 
@@ -275,12 +280,7 @@ def diffangleunwrap(a1: ArrayLike, a2: ArrayLike) -> NDArray[np.float64] | float
     x1 = _as_angles(a1, "a1")
     x2 = _as_angles(a2, "a2")
     with np.errstate(invalid="ignore"):
-        w1 = np.mod(x1, TWO_PI)
-        w2 = np.mod(x2, TWO_PI)
-        # np.mod can round a tiny negative angle up to exactly 2*pi: fold that to 0
-        w1 = np.where(w1 >= TWO_PI, w1 - TWO_PI, w1)
-        w2 = np.where(w2 >= TWO_PI, w2 - TWO_PI, w2)
-        d = np.atleast_1d(np.subtract(w1, w2, dtype=float))
+        d = np.atleast_1d(np.subtract(_wrap_array(x1, 0.0), _wrap_array(x2, 0.0), dtype=float))
     d[d > np.pi] -= TWO_PI
     d[d < -np.pi] += TWO_PI
     d = d.reshape(np.broadcast_shapes(x1.shape, x2.shape))
@@ -290,8 +290,18 @@ def diffangleunwrap(a1: ArrayLike, a2: ArrayLike) -> NDArray[np.float64] | float
     return d if d.ndim else float(d)
 
 
-# Scalar fast paths: the extraction and the SLAM loop call these thousands of times per
-# run with plain floats, where numpy's per-call overhead dominates. Same results.
+# The two folding rules, each once for arrays and once for floats: the extraction and the
+# SLAM loop call them thousands of times per run with plain floats, where numpy's per-call
+# overhead dominates. Python's float % and np.mod round alike (fmod, then + 2*pi for a
+# negative remainder), so the two paths give the same numbers (tests/test_geometry.py).
+def _wrap_array(arr: NDArray[np.float64], m: float) -> NDArray[np.float64]:
+    """``setangletorange`` of finite angles: into ``[m, m + 2*pi)`` (inf gives NaN)."""
+    with np.errstate(invalid="ignore"):
+        out = np.mod(arr, TWO_PI) if m == 0.0 else m + np.mod(arr - m, TWO_PI)
+    # np.mod can round a tiny negative offset up to exactly 2*pi.
+    return np.where(out >= m + TWO_PI, out - TWO_PI, out)
+
+
 def _setangletorange_scalar(a: float, m: float) -> float:
     if math.isnan(a) or math.isnan(m):
         raise ValueError("a contains NaN")
@@ -299,6 +309,15 @@ def _setangletorange_scalar(a: float, m: float) -> float:
         return a
     out = m + (a - m) % TWO_PI
     return out - TWO_PI if out >= m + TWO_PI else out
+
+
+def _fold_once_scalar(t: float, half_open: bool = True) -> float:
+    if t >= TWO_PI:
+        return t - TWO_PI
+    if t < 0.0:
+        up = t + TWO_PI
+        return 0.0 if half_open and up >= TWO_PI else up
+    return t
 
 
 def _diffangleunwrap_scalar(a1: float, a2: float) -> float:

@@ -39,6 +39,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from navbook.features import Feature, get_feature_class
+from navbook.io.errors import NavbookInputError
 from navbook.robots import DiffDriveRobot, Robot, get_robot_class  # noqa: F401
 
 __all__ = ["StochasticMap", "MapEntry", "MapFileError"]
@@ -46,23 +47,8 @@ __all__ = ["StochasticMap", "MapEntry", "MapFileError"]
 FORMAT = "navbook-map"
 VERSION = 1
 
-try:  # the input-error base class lives in navbook.io (a leaf module there)
-    from navbook.io.errors import NavbookInputError as _InputError
-except Exception:  # pragma: no cover - only while navbook.io is absent or broken
 
-    class _InputError(ValueError):  # type: ignore[no-redef]
-        kind = ""
-
-        def __init__(self, message: str, *, file: str | None = None, line: int | None = None,
-                     field: str | None = None, kind: str | None = None) -> None:
-            self.file, self.line, self.field, self.reason = file, line, field, message
-            parts = [p for p in (f"{self.kind} {file}" if file else None,
-                                 f"line {line}" if line else None,
-                                 f"field {field}" if field else None) if p]
-            super().__init__(", ".join(parts) + ": " + message if parts else message)
-
-
-class MapFileError(_InputError):
+class MapFileError(NavbookInputError):
     """A map JSON file that cannot be read; the message names the file, line or field."""
 
     kind = "map file"

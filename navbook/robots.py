@@ -26,6 +26,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from navbook.geometry import fold_once
 from navbook.registry import Registry
 
 __all__ = [
@@ -41,7 +42,6 @@ __all__ = [
     "odometry_jacobians",
 ]
 
-TWO_PI = 2.0 * math.pi
 
 
 @dataclass(frozen=True)
@@ -135,12 +135,15 @@ def odometry_step(pose: ArrayLike, s_l: float, s_r: float, b: float) -> NDArray[
     ndarray, shape (3,)
         ``x + Δs cos(θ + Δθ/2)``, ``y + Δs sin(θ + Δθ/2)``, ``θ + Δθ`` folded once into
         ``[0, 2π)``, with ``Δs = (s_r + s_l)/2``, ``Δθ = (s_r − s_l)/b``.
+
+    Notes
+    -----
+    :meth:`DiffDriveRobot.predict` (what the SLAM loop runs) applies this same increment
+    (:func:`_dead_reckon`) once per pair of consecutive readings.
     """
     x, y, th = (float(v) for v in np.asarray(pose, dtype=float).reshape(3))
-    ds = 0.5 * (s_r + s_l)
-    dth = (s_r - s_l) / b
-    ph = th + 0.5 * dth
-    return np.array([x + ds * math.cos(ph), y + ds * math.sin(ph), _fold(th + dth)])
+    poses, _, _, _ = _dead_reckon((x, y, th), _NO_COV, [float(s_l)], [float(s_r)], float(b))
+    return np.array(poses[-1])
 
 
 def odometry_jacobians(pose: ArrayLike, s_l: float, s_r: float, b: float,
@@ -166,30 +169,113 @@ def odometry_jacobians(pose: ArrayLike, s_l: float, s_r: float, b: float,
         ``∂pose'/∂pose = [[1, 0, −Δs sin φ], [0, 1, Δs cos φ], [0, 0, 1]]``.
     F_u : ndarray, shape (3, 2)
         ``∂pose'/∂(s_l, s_r)``, ``φ = θ + Δθ/2``.
+
+    Notes
+    -----
+    The entries come from :func:`_dead_reckon`, which
+    :meth:`DiffDriveRobot.predict` runs for every increment.
     """
     q = Compat.resolve(compat)
-    th = float(np.asarray(pose, dtype=float).reshape(3)[2])
-    if q.abs_displacements:
-        s_l, s_r = abs(s_l), abs(s_r)
-    ds = 0.5 * (s_r + s_l)
-    dth = (s_r - s_l) / b
-    ph = th + 0.5 * dth
-    c, s = math.cos(ph), math.sin(ph)
-    k = ds / (2.0 * b)
-    F_x = np.array([[1.0, 0.0, -ds * s], [0.0, 1.0, ds * c], [0.0, 0.0, 1.0]])
-    F_u = np.array([[0.5 * c + k * s, 0.5 * c - k * s],
-                    [0.5 * s - k * c, 0.5 * s + k * c],
-                    [-1.0 / b, 1.0 / b]])
+    x, y, th = (float(v) for v in np.asarray(pose, dtype=float).reshape(3))
+    _, _, _, jac = _dead_reckon((x, y, th), _NO_COV, [float(s_l)], [float(s_r)], float(b),
+                                quirk1=q.abs_displacements)
+    assert jac is not None
+    a0, a1, u00, u01, u10, u11, inv_b = jac
+    F_x = np.array([[1.0, 0.0, a0], [0.0, 1.0, a1], [0.0, 0.0, 1.0]])
+    F_u = np.array([[u00, u01], [u10, u11], [-inv_b, inv_b]])
     return F_x, F_u
 
 
-def _fold(t: float) -> float:
-    # navbook.geometry.fold_once for one float, inlined: it runs once per encoder reading.
-    if t >= TWO_PI:
-        return t - TWO_PI
-    if t < 0.0:
-        return t + TWO_PI
-    return t
+Cov6 = tuple[float, float, float, float, float, float]
+Jac7 = tuple[float, float, float, float, float, float, float]
+
+
+def _dead_reckon(pose: tuple[float, float, float], cov: Cov6, s_l: Sequence[float],
+                 s_r: Sequence[float], b: float, kl: float = 0.0, kr: float = 0.0,
+                 quirk1: bool = False, sgn: float = 1.0
+                 ) -> tuple[list[tuple[float, float, float]], list[Cov6], tuple[float, float],
+                            Jac7 | None]:
+    """Odometry over a sequence of wheel increments (``robotdd/predict``, spec §4).
+
+    The one implementation of the odometry: :meth:`DiffDriveRobot.predict` (what the SLAM
+    loop runs), :func:`odometry_step` and :func:`odometry_jacobians` all call it. It works
+    on floats: the SLAM loop runs ~100 increments per step, where numpy's per-call
+    overhead on 3-vectors and 3x3 matrices would cost ten times the arithmetic.
+
+    Parameters
+    ----------
+    pose : (x, y, θ)
+        Start pose [m, m, rad].
+    cov : (C00, C01, C02, C11, C12, C22)
+        Upper triangle of its covariance.
+    s_l, s_r : sequence of float
+        Signed left and right wheel displacements ``Δφ · r`` of each increment [m].
+    b : float
+        Wheelbase [m].
+    kl, kr : float
+        Error growth coefficients [1/m]: ``U = diag(k_l |s_l|, k_r |s_r|)``.
+    quirk1 : bool
+        :attr:`Compat.abs_displacements`: Jacobians from ``|s_l|``, ``|s_r|``.
+    sgn : float
+        ``−1`` for :attr:`Compat.cross_sign` (the ``(x, θ)``, ``(y, θ)`` terms of
+        ``Q = F_u U F_uᵀ`` negated), else ``1``.
+
+    Returns
+    -------
+    poses : list of (x, y, θ)
+        The start pose, then the pose after each increment.
+    covs : list of (C00, C01, C02, C11, C12, C22)
+        Likewise for the covariance.
+    F : (F02, F12)
+        The non-constant entries of ``F = F_n ⋯ F_1``: every ``F_x = I + (a0, a1, 0)
+        e_3ᵀ``, and since ``e_3ᵀ (a0, a1, 0) = 0`` the product is ``I + (Σa0, Σa1, 0) e_3ᵀ``.
+    jac : (a0, a1, u00, u01, u10, u11, 1/b) or None
+        ``F_x`` and ``F_u = [[u00, u01], [u10, u11], [−1/b, 1/b]]`` of the last
+        increment (``None`` without increments).
+    """
+    x, y, th = pose
+    c00, c01, c02, c11, c12, c22 = cov
+    inv_b = 1.0 / b
+    u20, u21 = -inv_b, inv_b  # the third row of F_u
+    poses, covs = [pose], [cov]
+    f02 = f12 = -0.0  # -0.0 + a == a for every a: each sum starts at its first term
+    jac = None
+    cos, sin = math.cos, math.sin
+    for sl, sr in zip(s_l, s_r, strict=True):
+        # 1. first moment, always with the signed displacements
+        ds = 0.5 * (sr + sl)
+        dth = (sr - sl) / b
+        ph = th + 0.5 * dth
+        c, s = cos(ph), sin(ph)
+        x_new, y_new, th_new = x + ds * c, y + ds * s, fold_once(th + dth, half_open=False)
+        # 2. Jacobians F_x, F_u at the pose before the increment (quirk 1: from |s|)
+        if quirk1:
+            al, ar = abs(sl), abs(sr)
+            ds = 0.5 * (ar + al)
+            ph = th + 0.5 * ((ar - al) / b)
+            c, s = cos(ph), sin(ph)
+        k = ds * 0.5 * inv_b
+        a0, a1 = -ds * s, ds * c
+        u00, u01, u10, u11 = 0.5 * c + k * s, 0.5 * c - k * s, 0.5 * s - k * c, 0.5 * s + k * c
+        # 3. covariance C <- F_x C F_x^T + F_u U F_u^T, written out (F_x is triangular)
+        ul, ur = kl * abs(sl), kr * abs(sr)
+        c00, c01, c02, c11, c12, c22 = (
+            c00 + 2.0 * a0 * c02 + a0 * a0 * c22 + ul * u00 * u00 + ur * u01 * u01,
+            c01 + a0 * c12 + a1 * c02 + a0 * a1 * c22 + ul * u00 * u10 + ur * u01 * u11,
+            c02 + a0 * c22 + sgn * (ul * u00 * u20 + ur * u01 * u21),
+            c11 + 2.0 * a1 * c12 + a1 * a1 * c22 + ul * u10 * u10 + ur * u11 * u11,
+            c12 + a1 * c22 + sgn * (ul * u10 * u20 + ur * u11 * u21),
+            c22 + ul * u20 * u20 + ur * u21 * u21)
+        f02 += a0
+        f12 += a1
+        x, y, th = x_new, y_new, th_new
+        poses.append((x, y, th))
+        covs.append((c00, c01, c02, c11, c12, c22))
+        jac = (a0, a1, u00, u01, u10, u11, inv_b)
+    return poses, covs, (f02, f12), jac
+
+
+_NO_COV: Cov6 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
 def _wheel_angles(readings: Any) -> NDArray[np.float64]:
@@ -222,19 +308,6 @@ def _one_number(v: Any, i: int, j: int) -> float:
         raise ValueError(f"encoder reading {i}: data{j + 1} must be one finite number, "
                          f"got {v!r}")
     return float(a[0])
-
-
-def _accumulate(start: float, terms: Sequence[NDArray[np.float64]]) -> NDArray[np.float64]:
-    """Values of ``v`` in ``v = start; for i: for t in terms: v = v + t[i]``, after each i.
-
-    Returns shape ``(m + 1,)``: ``start``, then the value after step 1, …, m. The terms
-    are interleaved and summed by ``np.cumsum``, which adds one after the other, so the
-    result is the loop's to the last bit (the order of additions is the same).
-    """
-    seq = np.empty(len(terms) * terms[0].size + 1)
-    seq[0] = start
-    seq[1:] = np.column_stack(terms).ravel()
-    return np.cumsum(seq)[::len(terms)]
 
 
 #: The robot types by ``kind`` (a :class:`navbook.registry.Registry`: one case rule, an
@@ -541,60 +614,18 @@ class DiffDriveRobot(Robot):
             pC = np.tile(upper[[0, 1, 2, 1, 3, 4, 2, 4, 5]].reshape(3, 3), (n, 1, 1))
             return self.copy(x=px[-1], C=pC[-1]), np.eye(3), Path(px, pC)
 
-        # All n - 1 increments at once. Only the orientation is a true recursion (it is
-        # folded into [0, 2π) after every increment); it runs on floats. Everything else
-        # is a prefix sum in the order the one-by-one loop adds (see _accumulate).
-        s_l = np.diff(ang[:, 0]) * rl
-        s_r = np.diff(ang[:, 1]) * rr
-        ds = 0.5 * (s_r + s_l)
-        dth = (s_r - s_l) / b
-        ths = [th]
-        for d in dth.tolist():
-            ths.append(_fold(ths[-1] + d))
-        th_all = np.array(ths)
-        th0 = th_all[:-1]  # pose before each increment, where the Jacobians are taken
-        if q.abs_displacements:  # quirk 1: Jacobians from |s_l|, |s_r|
-            al, ar = np.abs(s_l), np.abs(s_r)
-            dsj = 0.5 * (ar + al)
-            dthj = (ar - al) / b
-        else:
-            dsj, dthj = ds, dth
-        inv_b = 1.0 / b
-        phj = th0 + 0.5 * dthj
-        cj, sj = np.cos(phj), np.sin(phj)
-        a0 = -dsj * sj  # F_x[0, 2]
-        a1 = dsj * cj   # F_x[1, 2]
-        k = dsj * 0.5 * inv_b
-        u00 = 0.5 * cj + k * sj  # F_u; its third row is (-1/b, 1/b)
-        u01 = 0.5 * cj - k * sj
-        u10 = 0.5 * sj - k * cj
-        u11 = 0.5 * sj + k * cj
-        u20 = -inv_b
-        u21 = inv_b
-        ul = kl * np.abs(s_l)
-        ur = kr * np.abs(s_r)
+        # one increment per pair of consecutive readings: the pose, the Jacobians at the
+        # pose before it, the covariance; F = F_n ... F_1 = I + (Σ a) e_3ᵀ (e_3ᵀ a = 0)
+        s_l = (np.diff(ang[:, 0]) * rl).tolist()
+        s_r = (np.diff(ang[:, 1]) * rr).tolist()
         sgn = -1.0 if q.cross_sign else 1.0  # quirk 2: (x,θ), (y,θ) terms of Q negated
-        # C <- F_x C F_x^T + F_u U F_u^T with F_x = I + a e_3^T is triangular: c22 evolves
-        # alone, c02 and c12 need the previous c22, c00, c01 and c11 the previous c02,
-        # c12 and c22. The terms of each entry are listed in the loop's order of addition.
-        C22 = _accumulate(c22, [ul * u20 * u20, ur * u21 * u21])
-        p22 = C22[:-1]
-        C02 = _accumulate(c02, [a0 * p22, sgn * (ul * u00 * u20 + ur * u01 * u21)])
-        C12 = _accumulate(c12, [a1 * p22, sgn * (ul * u10 * u20 + ur * u11 * u21)])
-        p02, p12 = C02[:-1], C12[:-1]
-        C00 = _accumulate(c00, [2.0 * a0 * p02, a0 * a0 * p22, ul * u00 * u00, ur * u01 * u01])
-        C01 = _accumulate(c01, [a0 * p12, a1 * p02, a0 * a1 * p22, ul * u00 * u10,
-                                ur * u01 * u11])
-        C11 = _accumulate(c11, [2.0 * a1 * p12, a1 * a1 * p22, ul * u10 * u10, ur * u11 * u11])
-        # F = F_n ... F_1 with F_i = I + u_i e_3^T; since e_3^T u_j = 0 it is I + (sum u) e_3^T.
+        poses, covs, (f02, f12), _ = _dead_reckon(
+            (x, y, th), (c00, c01, c02, c11, c12, c22), s_l, s_r, b, kl, kr,
+            q.abs_displacements, sgn)
         F = np.eye(3)
-        F[0, 2] = np.cumsum(a0)[-1]
-        F[1, 2] = np.cumsum(a1)[-1]
-        # first moment, always with the signed displacements
-        ph = th0 + 0.5 * dth
-        px = np.column_stack([_accumulate(x, [ds * np.cos(ph)]),
-                              _accumulate(y, [ds * np.sin(ph)]), th_all])
-        pC = np.stack([C00, C01, C02, C01, C11, C12, C02, C12, C22], axis=-1).reshape(n, 3, 3)
+        F[0, 2], F[1, 2] = f02, f12
+        px = np.array(poses)
+        pC = np.array(covs)[:, [0, 1, 2, 1, 3, 4, 2, 4, 5]].reshape(n, 3, 3)
         return self.copy(x=px[-1], C=pC[-1]), F, Path(px, pC)
 
     # ------------------------------------------------------------------ display

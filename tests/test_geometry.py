@@ -191,3 +191,27 @@ def test_nan_raises():
         diffangleunwrap(np.nan, 0.0)
     with pytest.raises(ValueError, match="NaN"):
         setangletorange(np.nan)
+
+
+def test_folding_scalar_and_array_paths_agree_bit_for_bit():
+    # angle folding is written once per rule in navbook.geometry, with a float path for
+    # the loops (odometry, line features) and an array path; they must not drift apart
+    from navbook.geometry import fold_once
+
+    rng = np.random.default_rng(5)
+    tiny = np.array([-1e-300, -5e-324, -1e-17, -4e-16, 0.0, -0.0, 2 * np.pi, -2 * np.pi,
+                     4 * np.pi - 1e-15, np.nextafter(2 * np.pi, 0), np.pi, -np.pi])
+    t = np.concatenate([rng.uniform(-2 * np.pi, 4 * np.pi, 3000), tiny])
+    arr = fold_once(t)
+    one = np.array([fold_once(float(v)) for v in t])
+    assert np.array_equal(arr, one)
+    assert ((arr >= 0) & (arr < 2 * np.pi)).all()
+    w = np.concatenate([rng.uniform(-50, 50, 3000), tiny])
+    for m in (0.0, -np.pi, 1.5):
+        arr = setangletorange(w, m)
+        one = np.array([setangletorange(float(v), m) for v in w])
+        assert np.array_equal(arr, one)
+        assert ((arr >= m) & (arr < m + 2 * np.pi)).all()
+    a2 = rng.uniform(-10, 10, w.size)
+    one = [diffangleunwrap(float(u), float(v)) for u, v in zip(w, a2, strict=True)]
+    np.testing.assert_array_equal(diffangleunwrap(w, a2), one)

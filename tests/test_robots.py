@@ -299,3 +299,31 @@ def test_non_finite_wheel_angles_are_rejected(bad):
         r.predict(arr, 1e-3, 1e-3)
     with pytest.raises(ValueError, match="finite number"):
         r.predict([(0.0, 0.0), (0.1, bad), (0.2, 0.2)], 1e-3, 1e-3)
+
+
+def test_one_odometry_implementation_predict_path_is_odometry_step(rng):
+    # issue 14: predict (what the SLAM loop runs) and odometry_step/odometry_jacobians are
+    # one implementation, so the pose path and F agree to the last bit
+    r = robot(x=(1.0, 2.0, 6.2))
+    ang = np.cumsum(rng.normal(0.0, 0.4, size=(30, 2)), axis=0)
+    for compat in (False, True):
+        _, F, path = r.predict(ang, 1e-3, 2e-3, compat=compat)
+        x, Fsum = r.x.copy(), np.zeros(2)
+        for i in range(1, len(ang)):
+            s_l = (ang[i, 0] - ang[i - 1, 0]) * r.rl
+            s_r = (ang[i, 1] - ang[i - 1, 1]) * r.rr
+            F_x, _ = odometry_jacobians(x, s_l, s_r, r.b, compat=compat)
+            x = odometry_step(x, s_l, s_r, r.b)
+            assert np.array_equal(path.x[i], x)
+            Fsum += F_x[:2, 2]
+        np.testing.assert_array_equal(F[:2, 2], Fsum)
+
+
+def test_odometry_fold_keeps_the_originals_2pi_for_a_tiny_negative_angle():
+    # robotdd/predict folds once by adding 2*pi: a tiny negative theta becomes exactly 2*pi
+    # (the compat runs depend on it, bakery3 step 4); geometry.compound folds it to 0
+    out = odometry_step([0.0, 0.0, 0.0], 1e-17, -1e-17, 0.4)
+    assert out[2] == 2 * np.pi
+    from navbook.geometry import fold_once
+
+    assert fold_once(-1e-17) == 0.0 and fold_once(-1e-17, half_open=False) == 2 * np.pi
