@@ -77,6 +77,12 @@ __all__ = [
     "lines_matrix",
     "extract_beacons_xy",
     "extract_lines_xy",
+    "fit_windows",
+    "window_compactness",
+    "homogeneous_regions",
+    "fit_segments",
+    "fuse_segments",
+    "line_segments",
     "extract_beacons",
     "extract_lines",
     "get_extractor",
@@ -1065,7 +1071,6 @@ def extract_lines_xy(x: ArrayLike, y: ArrayLike, *, stdrho: float, windowsize: i
     ca = _check_pos_float(compensa, "compensa", allow_zero=True)
     cr = _check_pos_float(compensr, "compensr", allow_zero=True)
     cyc = bool(cyclic)
-    h = (w - 1) // 2
 
     P = _to_robot(x, y, xs, "scan points")
     n = P.shape[0]
@@ -1075,64 +1080,229 @@ def extract_lines_xy(x: ArrayLike, y: ArrayLike, *, stdrho: float, windowsize: i
     if (cyc and n < max(w, 3)) or (not cyc and n < w + 1):
         return LineExtraction(P, phi, rho, np.zeros(0, np.int64), np.zeros((0, 2)),
                               np.zeros((0, 2, 2)), comp, np.zeros((0, 3), np.int64))
-
-    # 1. sliding window fits, all windows at once
-    centres = np.arange(n) if cyc else np.arange(h, n - h)
     rows = _point_rows(phi, rho)  # (6, n), gathered by every fit below
     sig2 = sig * sig
-    # window c holds the points c-h .. c+h (mod n): a strided view, no copy
-    ext = np.concatenate([rows[:, n - h:], rows, rows[:, :h]], axis=1) if cyc else rows
-    wx, wC, wdeg = _fit_batch(sliding_window_view(ext, w, axis=1), sig2)
 
-    # 2. compactness of three consecutive window lines
-    if cyc:
-        ci = np.arange(n)
-        trip = (ci[:, None] + np.arange(-1, 2)[None, :]) % n  # positions in centres (= i)
-    else:
-        ci = np.arange(h + 1, n - h - 1)
-        trip = (ci - h)[:, None] + np.arange(-1, 2)[None, :]  # positions in centres
-    bad = wdeg[trip].any(axis=1)
-    cx, cC = wx, wC
-    if bad.any():  # placeholders for degenerate windows; their triplets get inf below
-        cx, cC = wx.copy(), wC.copy()
-        cx[wdeg], cC[wdeg] = 0.0, np.eye(2)
-    # α, r and the inverse covariance of every window once, then gathered by triplet
-    parts = np.stack([cx[:, 0], cx[:, 1], *_inverse_parts(cC)])[:, trip]  # (6, m, 3)
-    with np.errstate(all="ignore"):
-        cval = _compactness_parts(*parts)
-    cval[bad] = np.inf
+    centres, wx, wC, wdeg = fit_windows(rows, w, sig2, cyc)                 # 1.
+    ci, cval = window_compactness(wx, wC, wdeg, w, cyc)                       # 2.
     comp[ci] = cval
-
-    # 3. homogeneous regions -> raw segments
-    reg = find_regions(cval, tf, "<", cyc)
-    if not cyc:
-        reg[:, 1:] += h + 1
-    regions = reg.copy()
-    if reg.shape[0] == 0:
+    regions, bounds = homogeneous_regions(cval, tf, n, w, cyc)                # 3.
+    if not bounds:
         return LineExtraction(P, phi, rho, centres, wx, wC, comp, regions)
+    raw_x, raw_C, npts, members = fit_segments(rows, bounds, sig2)
+    labels, lx, lC = fuse_segments(rows, bounds, raw_x, raw_C, members, sig2,  # 4.
+                                   _gate(fa), cyc)
+    raw_segments = [RawSegment(k + 1, int(labels[k]) + 1, b, e, int(npts[k]), raw_x[k],
+                               raw_C[k]) for k, (b, e) in enumerate(bounds)]
+    segments, lines = line_segments(P, bounds, labels, lx, lC, ml, ca, cr, cyc)  # 5.
+    acc = [rec for rec in lines if rec.accepted]
+    k = len(acc)
+    return LineExtraction(
+        P, phi, rho, centres, wx, wC, comp, regions, raw_segments, segments, lines,
+        np.array([rec.x for rec in acc]).reshape(k, 2),
+        np.array([rec.C for rec in acc]).reshape(k, 2, 2),
+        np.array([rec.id for rec in acc], dtype=np.int64),
+        [np.array([[segments[i - 1].start, segments[i - 1].stop] for i in rec.segments])
+         for rec in acc])
+
+
+# The phases of extract_lines_xy, in the order of the algorithm (spec §7). Each takes and
+# returns plain arrays; `rows` is _point_rows(phi, rho) of the whole scan, shape (6, n).
+def fit_windows(rows: NDArray[np.float64], w: int, sig2: float, cyclic: bool
+                ) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64],
+                           NDArray[np.bool_]]:
+    """Phase 1: a line (:func:`fit_line_polar`) through every window of ``w`` points.
+
+    The window at centre ``c`` holds the points ``c − h … c + h`` (``h = (w − 1)/2``);
+    in a cyclic scan every point is a centre (indices modulo ``n``), otherwise the
+    centres are ``h … n − 1 − h``. All windows are fitted at once, on strided views of
+    the point rows (no copy).
+
+    Parameters
+    ----------
+    rows : ndarray, shape (6, n)
+        Point rows of the scan (:func:`_point_rows`).
+    w : int
+        Window size, odd.
+    sig2 : float
+        Range variance σ_ρ² of every point [m²].
+    cyclic : bool
+
+    Returns
+    -------
+    centres : ndarray of int, shape (m,)
+    x : ndarray, shape (m, 2)
+        ``(α, r)`` of each window's line.
+    C : ndarray, shape (m, 2, 2)
+    degenerate : ndarray of bool, shape (m,)
+        Windows whose line direction is undefined (all points identical).
+    """
+    n = rows.shape[1]
+    h = (w - 1) // 2
+    centres = np.arange(n) if cyclic else np.arange(h, n - h)
+    ext = np.concatenate([rows[:, n - h:], rows, rows[:, :h]], axis=1) if cyclic else rows
+    x, C, degenerate = _fit_batch(sliding_window_view(ext, w, axis=1), sig2)
+    return centres, x, C, degenerate
+
+
+def window_compactness(x: NDArray[np.float64], C: NDArray[np.float64],
+                       degenerate: NDArray[np.bool_], w: int, cyclic: bool
+                       ) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+    """Phase 2: the model fidelity at each point: :func:`compactness` of three windows.
+
+    Point ``i`` gets the compactness of the lines of the windows centred at ``i − 1``,
+    ``i`` and ``i + 1`` (modulo ``n`` when cyclic; otherwise only the points that have
+    all three). A triplet with a degenerate window gets ``inf``, so it never seeds a
+    region.
+
+    Parameters
+    ----------
+    x, C, degenerate
+        The window fits of :func:`fit_windows`, ``m`` of them.
+    w : int
+        Window size.
+    cyclic : bool
+
+    Returns
+    -------
+    points : ndarray of int, shape (k,)
+        The point indices that get a value (all ``m`` when cyclic, else ``m − 2``).
+    values : ndarray, shape (k,)
+    """
+    m = x.shape[0]
+    h = (w - 1) // 2
+    if cyclic:
+        points = np.arange(m)
+        trip = (points[:, None] + np.arange(-1, 2)[None, :]) % m  # positions in centres
+    else:
+        points = np.arange(h + 1, m + h - 1)
+        trip = (points - h)[:, None] + np.arange(-1, 2)[None, :]
+    bad = degenerate[trip].any(axis=1)
+    cx, cC = x, C
+    if bad.any():  # placeholders for degenerate windows; their triplets get inf below
+        cx, cC = x.copy(), C.copy()
+        cx[degenerate], cC[degenerate] = 0.0, np.eye(2)
+    # α, r and the inverse covariance of every window once, then gathered by triplet
+    parts = np.stack([cx[:, 0], cx[:, 1], *_inverse_parts(cC)])[:, trip]  # (6, k, 3)
+    with np.errstate(all="ignore"):
+        values = _compactness_parts(*parts)
+    values[bad] = np.inf
+    return points, values
+
+
+def homogeneous_regions(values: NDArray[np.float64], threshfidel: float, n: int, w: int,
+                        cyclic: bool) -> tuple[NDArray[np.int64], list[tuple[int, int]]]:
+    """Phase 3: segmentation into homogeneous regions, widened into raw segments.
+
+    The runs of points with compactness below ``threshfidel`` (:func:`find_regions`,
+    joined across the scan end when cyclic) are the regions; each widened by ``h`` points
+    on both sides is a raw segment. In a cyclic scan a region so long that the widening
+    would reach around onto itself becomes the whole scan ``(0, n − 1)``.
+
+    Parameters
+    ----------
+    values : ndarray, shape (k,)
+        The compactness of :func:`window_compactness`, in point order.
+    threshfidel : float
+    n : int
+        Number of scan points.
+    w : int
+        Window size.
+    cyclic : bool
+
+    Returns
+    -------
+    regions : ndarray of int, shape (s, 3)
+        ``(id, begin, end)`` as point indices (before widening).
+    bounds : list of (begin, end)
+        The raw segments, 0-based inclusive point indices (``end < begin`` wraps).
+    """
+    h = (w - 1) // 2
+    reg = find_regions(values, threshfidel, "<", cyclic)
+    if not cyclic:
+        reg[:, 1:] += h + 1  # positions in `values` -> point indices
     bounds = []
     for _, b, e in reg.tolist():
-        if cyc and (e - b) % n + 1 + 2 * h >= n:
+        if cyclic and (e - b) % n + 1 + 2 * h >= n:
             bounds.append((0, n - 1))  # widening would wrap onto itself: the whole scan
         else:
             bounds.append(((b - h) % n, (e + h) % n))
-    nseg = len(bounds)
-    # a segment's points are b, b+1, ... (mod n): e < b wraps around the end of the scan
-    npts = np.array([(e - b) % n + 1 for b, e in bounds])
+    return reg, bounds
 
-    # 4. fit raw segments, padded to the longest one (padding has weight 0)
+
+def fit_segments(rows: NDArray[np.float64], bounds: Sequence[tuple[int, int]], sig2: float
+                 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.int64],
+                            NDArray[np.bool_]]:
+    """A line through the points of each raw segment (all at once, padded).
+
+    Parameters
+    ----------
+    rows : ndarray, shape (6, n)
+    bounds : list of (begin, end)
+        Segments of :func:`homogeneous_regions`; a segment's points are ``b, b + 1, …``
+        modulo ``n``.
+    sig2 : float
+
+    Returns
+    -------
+    x : ndarray, shape (s, 2)
+    C : ndarray, shape (s, 2, 2)
+    npoints : ndarray of int, shape (s,)
+    members : ndarray of bool, shape (s, n)
+        ``members[k, i]``: point ``i`` belongs to segment ``k``.
+    """
+    n = rows.shape[1]
+    npts = np.array([(e - b) % n + 1 for b, e in bounds])
+    # padded to the longest segment; padding has weight 0
     offs = np.arange(npts.max())
     valid = offs[None, :] < npts[:, None]
     pidx = np.where(valid, (np.array([b for b, _ in bounds])[:, None] + offs) % n, 0)
-    seg_x, seg_C, _ = _fit_batch(rows[:, pidx], sig2, valid.astype(float))
-    raw_x, raw_C = seg_x.copy(), seg_C.copy()
-
-    # 5. fusion (agglomerative clustering) over cluster ids 0..nseg-1
-    thresh = _gate(fa)
-    labels = np.arange(nseg)
-    members = np.zeros((nseg, n), dtype=bool)  # points of every cluster id
+    x, C, _ = _fit_batch(rows[:, pidx], sig2, valid.astype(float))
+    members = np.zeros((len(bounds), n), dtype=bool)
     members[np.nonzero(valid)[0], pidx[valid]] = True
-    lx, lC = seg_x, seg_C  # current line of every cluster id, and as a list of
+    return x, C, npts, members
+
+
+def fuse_segments(rows: NDArray[np.float64], bounds: Sequence[tuple[int, int]],
+                  x: NDArray[np.float64], C: NDArray[np.float64], members: NDArray[np.bool_],
+                  sig2: float, gate: float, cyclic: bool
+                  ) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64]]:
+    """Phase 4: agglomerative fusion of collinear raw segments (spec §7.4).
+
+    Every raw segment starts as its own cluster. Repeatedly, the pair of clusters ``i <
+    j`` with the smallest :func:`mahalanobis_ar` distance below ``gate`` is fused — in
+    mode 2 only if they hold adjacent raw segments that overlap, in mode 1 only if
+    adjacent (:func:`is_neighbour`), in mode 0 always; a pair that fails its mode's test
+    is marked and skipped until a fusion changes it. When no candidate is left the mode
+    drops (2 → 1 → 0); the fusion ends after mode 0. Fusing ``j`` into ``i`` relabels
+    ``j``'s segments, refits one line to the union of their points and recomputes ``i``'s
+    distances.
+
+    Parameters
+    ----------
+    rows : ndarray, shape (6, n)
+    bounds : list of (begin, end)
+        The raw segments, in scan order.
+    x, C : ndarray, shape (s, 2) and (s, 2, 2)
+        Their lines (:func:`fit_segments`); not changed.
+    members : ndarray of bool, shape (s, n)
+        Their points; not changed.
+    sig2 : float
+    gate : float
+        ``chi2inv(fusealpha, 2)``.
+    cyclic : bool
+
+    Returns
+    -------
+    labels : ndarray of int, shape (s,)
+        0-based cluster of every raw segment: the lowest segment index fused into it.
+    x, C : ndarray, shape (s, 2) and (s, 2, 2)
+        The line of each cluster at its label's row (other rows are stale).
+    """
+    nseg = len(bounds)
+    labels = np.arange(nseg)
+    members = members.copy()
+    lx, lC = x.copy(), C.copy()  # current line of every cluster id, and as a list of
     # (α, r, C00, C01, C10, C11) for the float distances. α stays a numpy float:
     # geometry.diffangleunwrap dispatches on np.ndim, which is several times faster for
     # a numpy scalar than for a Python float.
@@ -1144,55 +1314,86 @@ def extract_lines_xy(x: ArrayLike, y: ArrayLike, *, stdrho: float, windowsize: i
     D = mahalanobis_ar(lx[:, None], lC[:, None], lx[None, :], lC[None, :])  # (nseg, nseg)
     np.fill_diagonal(D, np.inf)
     marks = np.zeros((nseg, nseg), dtype=np.int8)
+
+    def fuse(i: int, j: int) -> None:
+        labels[labels == j] = i
+        members[i] |= members[j]
+        fx, fC = _fit_one(rows[:, members[i]], sig2)
+        lx[i], lC[i], lx[j], lC[j] = fx, fC, fx, fC
+        flat_lines[i] = flat_lines[j] = [fx[0], *fx[1:].tolist(), *fC.ravel().tolist()]
+        # only pairs with a positive distance are recomputed (as in the original)
+        row = D[i]
+        sel = (row > 0) & (row < np.inf)
+        sel[j] = False  # j's row and column are dropped below
+        li = flat_lines[i]
+        d = [_mahalanobis_ar_floats(li, flat_lines[k]) for k in np.flatnonzero(sel).tolist()]
+        D[i, sel] = d
+        D[sel, i] = d
+        marks[i, sel] = 0
+        marks[sel, i] = 0
+        D[j, :] = np.inf
+        D[:, j] = np.inf
+        marks[j, :] = 0
+        marks[:, j] = 0
+
     mode = 2
     while True:
         Dm = np.where(marks == mode, np.inf, D) if mode else D
         i, j = divmod(int(Dm.argmin()), nseg)
-        if not Dm[i, j] < thresh:  # also when no candidate is left (all inf)
+        if not Dm[i, j] < gate:  # also when no candidate is left (all inf)
             if mode == 0:
                 break
             mode -= 1
             continue
-        if mode == 0 or _labels_adjacent(labels.tolist(), bounds, i, j, mode == 2, cyc):
-            labels[labels == j] = i
-            members[i] |= members[j]
-            fx, fC = _fit_one(rows[:, members[i]], sig2)
-            lx[i], lC[i], lx[j], lC[j] = fx, fC, fx, fC
-            flat_lines[i] = flat_lines[j] = [fx[0], *fx[1:].tolist(), *fC.ravel().tolist()]
-            # only pairs with a positive distance are recomputed (as in the original)
-            row = D[i]
-            sel = (row > 0) & (row < np.inf)
-            sel[j] = False  # j's row and column are dropped below
-            li = flat_lines[i]
-            d = [_mahalanobis_ar_floats(li, flat_lines[k]) for k in np.flatnonzero(sel).tolist()]
-            D[i, sel] = d
-            D[sel, i] = d
-            marks[i, sel] = 0
-            marks[sel, i] = 0
-            D[j, :] = np.inf
-            D[:, j] = np.inf
-            marks[j, :] = 0
-            marks[:, j] = 0
+        if mode == 0 or _labels_adjacent(labels.tolist(), bounds, i, j, mode == 2, cyclic):
+            fuse(i, j)
         else:
             marks[i, j] = marks[j, i] = mode
+    return labels, lx, lC
 
-    # 6. joint segments and the length test; 7. output
+
+def line_segments(P: NDArray[np.float64], bounds: Sequence[tuple[int, int]],
+                  labels: NDArray[np.int64], x: NDArray[np.float64], C: NDArray[np.float64],
+                  minlength: float, compensa: float = 0.0, compensr: float = 0.0,
+                  cyclic: bool = False) -> tuple[list[LineSegment], list[LineRecord]]:
+    """Phase 5: each cluster's joint segments and the minimum-length test (spec §7.6).
+
+    For every cluster in increasing id, the connected runs of the union of its raw
+    segments are its segments; their first and last points projected onto the cluster's
+    line (:func:`endpoint`) give their length. The line is accepted when its longest
+    segment is at least ``minlength`` long; ``compensa``, ``compensr`` are added to its
+    σ_αα, σ_rr.
+
+    Parameters
+    ----------
+    P : ndarray, shape (n, 2)
+        The scan points (robot frame).
+    bounds : list of (begin, end)
+        The raw segments.
+    labels, x, C
+        The clusters of :func:`fuse_segments`.
+    minlength, compensa, compensr : float
+    cyclic : bool
+
+    Returns
+    -------
+    segments : list of LineSegment
+    lines : list of LineRecord
+        One per cluster, with its ``accepted`` flag.
+    """
+    n = P.shape[0]
     lab = labels.tolist()
-    raw_segments = [RawSegment(k + 1, lab[k] + 1, b, e, int(npts[k]), raw_x[k], raw_C[k])
-                    for k, (b, e) in enumerate(bounds)]
     segments: list[LineSegment] = []
     lines: list[LineRecord] = []
-    out_x, out_C, out_ids, out_end = [], [], [], []
-    comp_add = np.array([[ca, 0.0], [0.0, cr]])
+    comp_add = np.array([[compensa, 0.0], [0.0, compensr]])
     Px, Py = P[:, 0].tolist(), P[:, 1].tolist()
     for cid in sorted(set(lab)):
-        mine = [k for k in range(nseg) if lab[k] == cid]
-        xl, Cl = lx[cid], lC[cid]
+        mine = [k for k in range(len(lab)) if lab[k] == cid]
+        xl, Cl = x[cid], C[cid]
         a, r = xl.tolist()
         na, nb = math.cos(a), math.sin(a)
-        runs = _union_runs([bounds[k] for k in mine], n, cyc)
+        runs = _union_runs([bounds[k] for k in mine], n, cyclic)
         seg_ids = []
-        ends = []
         best = 0.0
         for b, e in runs:
             # calcendpoint of the run's first and last point (see endpoint())
@@ -1209,22 +1410,10 @@ def extract_lines_xy(x: ArrayLike, y: ArrayLike, *, stdrho: float, windowsize: i
             segments.append(LineSegment(sid, cid + 1, nraw, (e - b) % n + 1, xl, Cl, b, e,
                                         pe_arr[0], pe_arr[1], length))
             seg_ids.append(sid)
-            ends.append(pe_arr)
-        accepted = best >= ml
-        Cc = Cl + comp_add
         npoints = sum((e - b) % n + 1 for b, e in runs)
-        lines.append(LineRecord(cid + 1, len(mine), npoints, xl, Cc,
-                                tuple(seg_ids), best, bool(accepted)))
-        if accepted:
-            out_x.append(xl)
-            out_C.append(Cc)
-            out_ids.append(cid + 1)
-            out_end.append(np.array(ends))
-    k = len(out_x)
-    return LineExtraction(
-        P, phi, rho, centres, wx, wC, comp, regions, raw_segments, segments, lines,
-        np.array(out_x).reshape(k, 2), np.array(out_C).reshape(k, 2, 2),
-        np.array(out_ids, dtype=np.int64), out_end)
+        lines.append(LineRecord(cid + 1, len(mine), npoints, xl, Cl + comp_add,
+                                tuple(seg_ids), best, bool(best >= minlength)))
+    return segments, lines
 
 
 # --------------------------------------------------------------------------------------
