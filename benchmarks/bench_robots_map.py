@@ -3,7 +3,8 @@
 The SLAM loop runs ~300 steps of ~100 encoder readings and, for big maps, ~1000
 landmarks (state size ~2000); its EKF step should stay under 50 ms there. Rows:
 
-- ``robot.predict`` for one step of 100 readings (default and compat mode);
+- ``robot.predict`` for one step of 100 readings (default and compat mode), and of 82
+  and 44 readings, the average steps of sjursflat and bakery;
 - growing a map to 1000 point features one ``add`` at a time (with cross-covariances,
   as the SLAM loop does) and with one ``add_many``;
 - per-step pieces at 1000 landmarks: the robot-feature cross-covariance propagation
@@ -46,6 +47,10 @@ def run() -> list[dict]:
         t = timeit(lambda c=compat: r.predict(enc, 1e-5, 1e-5, compat=c), repeat=20)
         out.append(row(f"robot.predict, 100 readings{' (compat)' if compat else ''}",
                        t * 1e3, "ms", 2.0, "per SLAM step"))
+    for k, where in ((82, "sjursflat"), (44, "bakery")):  # the datasets' readings per step
+        t = timeit(lambda k=k: r.predict(enc[:k], 1e-5, 1e-5, compat=True), repeat=20)
+        out.append(row(f"robot.predict, {k} readings (compat)", t * 1e3, "ms", 2.0,
+                       f"a {where} step"))
 
     X = rng.uniform(-20, 20, size=(1000, 2))
     feats = [PointFeature(None, X[k], 0.01 * np.eye(2)) for k in range(1000)]

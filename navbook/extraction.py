@@ -20,6 +20,12 @@ Two layers:
   sensor-frame Cartesian points and return every intermediate result (window fits,
   compactness, regions, raw segments, clusters), which is what the book plots.
 
+:func:`extract_lines_xy` runs the phases of the algorithm, each its own function:
+:func:`fit_windows` (1. sliding-window line fits), :func:`window_compactness` (2. model
+fidelity), :func:`homogeneous_regions` and :func:`fit_segments` (3. segmentation into raw
+segments), :func:`fuse_segments` (4. agglomerative fusion), :func:`line_segments`
+(5. joint segments and the minimum-length test).
+
 Index conventions: point indices, begin and end indices of segments and regions are
 **0-based** (Python); segment, cluster and line *identifiers* are 1-based like the
 toolbox's. A segment whose end index is smaller than its begin index wraps around the end of
@@ -1611,7 +1617,7 @@ extract_lines.requires = ("windowsize", "threshfidel", "fusealpha",  # type: ign
 
 
 def register_extractor(name: str, fn: Extractor, *, replace: bool = False,
-                       overwrite: bool | None = None) -> Extractor:
+                       overwrite: bool | None = None) -> None:
     """Make an extraction function selectable by name (``params.sensor<i>.extractionfnc``).
 
     Parameters
@@ -1626,11 +1632,6 @@ def register_extractor(name: str, fn: Extractor, *, replace: bool = False,
     overwrite : bool, optional
         The former name of ``replace``.
 
-    Returns
-    -------
-    callable
-        ``fn``.
-
     Raises
     ------
     ValueError
@@ -1640,7 +1641,7 @@ def register_extractor(name: str, fn: Extractor, *, replace: bool = False,
     """
     if not callable(fn):
         raise ValueError(f"extractor {name!r} must be callable, got {fn!r}")
-    return EXTRACTORS.register(name, fn, replace=replace or bool(overwrite))
+    EXTRACTORS.register(name, fn, replace=replace or bool(overwrite))
 
 
 def get_extractor(name: str) -> Extractor:
