@@ -249,8 +249,8 @@ def _dead_reckon(pose: tuple[float, float, float], cov: Cov6, s_l: Sequence[floa
         c, s = cos(ph), sin(ph)
         x_new, y_new, th_new = x + ds * c, y + ds * s, fold_once(th + dth, half_open=False)
         # 2. Jacobians F_x, F_u at the pose before the increment (quirk 1: from |s|)
+        al, ar = abs(sl), abs(sr)
         if quirk1:
-            al, ar = abs(sl), abs(sr)
             ds = 0.5 * (ar + al)
             ph = th + 0.5 * ((ar - al) / b)
             c, s = cos(ph), sin(ph)
@@ -258,7 +258,7 @@ def _dead_reckon(pose: tuple[float, float, float], cov: Cov6, s_l: Sequence[floa
         a0, a1 = -ds * s, ds * c
         u00, u01, u10, u11 = 0.5 * c + k * s, 0.5 * c - k * s, 0.5 * s - k * c, 0.5 * s + k * c
         # 3. covariance C <- F_x C F_x^T + F_u U F_u^T, written out (F_x is triangular)
-        ul, ur = kl * abs(sl), kr * abs(sr)
+        ul, ur = kl * al, kr * ar
         c00, c01, c02, c11, c12, c22 = (
             c00 + 2.0 * a0 * c02 + a0 * a0 * c22 + ul * u00 * u00 + ur * u01 * u01,
             c01 + a0 * c12 + a1 * c02 + a0 * a1 * c22 + ul * u00 * u10 + ur * u01 * u11,
