@@ -128,3 +128,12 @@ def test_unknown_extractor_is_a_setup_input_error():
     assert e.value.field == "params.sensor<i>.extractionfnc"
     assert "did you mean 'extractlines'" in str(e.value)
     assert isinstance(e.value, UnknownNameError)
+
+
+def test_robot_from_settings_follows_the_case_rule():
+    from types import SimpleNamespace
+
+    r = DiffDriveRobot.from_settings(SimpleNamespace(cls=" RobotDD "))
+    assert get_robot_class(" RobotDD ") is type(r) is DiffDriveRobot
+    with pytest.raises(ValueError, match="robot class"):
+        DiffDriveRobot.from_settings(SimpleNamespace(cls="robotomni"))
