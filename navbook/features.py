@@ -11,8 +11,9 @@ class methods; the SLAM code uses nothing else::
     nu = Cls.innovation(z_obs, z_pred)               # observed - predicted
 
 ``dim`` is the state size and ``kind`` the type name used in map JSON files. Defining a
-subclass with a ``kind`` in its class body registers it (see :func:`get_feature_class`);
-:func:`register_feature` registers a class explicitly, e.g. under an alias.
+subclass with a ``kind`` in its class body registers it in :data:`FEATURE_TYPES` (see
+:func:`get_feature_class`); :func:`register_feature` registers a class explicitly, e.g.
+under an alias. The registry's rules are :mod:`navbook.registry`'s.
 
 A feature *instance* (``PointFeature(id, x, C)``, ``ArLineFeature(id, x, C)``) is one
 feature with its own estimate ``x (dim,)`` and covariance ``C (dim, dim)``, in the robot
@@ -37,7 +38,8 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from navbook.geometry import diffangleunwrap
+from navbook.geometry import diffangleunwrap, setangletorange
+from navbook.registry import Registry
 
 __all__ = [
     "Feature",
@@ -46,19 +48,21 @@ __all__ = [
     "register_feature",
     "get_feature_class",
     "feature_types",
+    "FEATURE_TYPES",
 ]
 
-TWO_PI = 2.0 * math.pi
+#: The feature types by ``kind`` (a :class:`navbook.registry.Registry`: one case rule,
+#: an error on a duplicate kind, :class:`navbook.registry.UnknownNameError` on lookup).
+FEATURE_TYPES: Registry[type[Feature]] = Registry("feature type")
 
-_REGISTRY: dict[str, type[Feature]] = {}
 
-
-def register_feature(cls: type[Feature], kind: str | None = None) -> type[Feature]:
+def register_feature(cls: type[Feature], kind: str | None = None, *,
+                     replace: bool = False) -> type[Feature]:
     """Register a feature class under ``kind`` (default: ``cls.kind``).
 
     Subclasses of :class:`Feature` that set ``kind`` in their class body are registered
-    automatically; use this for an alias or a class defined without ``kind``. Usable as a
-    decorator. Re-registering a kind replaces the previous class.
+    automatically (``class Mine(Feature, replace=True)`` to take over a kind); use this
+    for an alias or a class defined without ``kind``. Usable as a decorator.
 
     Parameters
     ----------
@@ -66,6 +70,10 @@ def register_feature(cls: type[Feature], kind: str | None = None) -> type[Featur
         A subclass of :class:`Feature` with integer ``dim >= 1``.
     kind : str, optional
         Type name, as written in the ``type`` field of a map JSON entity.
+    replace : bool
+        Allow taking a kind that another class holds. Without it that is a
+        :class:`navbook.registry.DuplicateNameError` (re-defining the same class — a
+        re-run notebook cell — is not a duplicate).
 
     Returns
     -------
@@ -75,38 +83,34 @@ def register_feature(cls: type[Feature], kind: str | None = None) -> type[Featur
     if not (isinstance(cls, type) and issubclass(cls, Feature)):
         raise TypeError(f"{cls!r} is not a subclass of navbook.features.Feature")
     name = kind if kind is not None else getattr(cls, "kind", None)
-    if not isinstance(name, str) or not name:
+    if not isinstance(name, str) or not name.strip():
         raise ValueError(f"feature class {cls.__name__} needs a non-empty string kind")
     dim = getattr(cls, "dim", None)
     if isinstance(dim, bool) or not isinstance(dim, int) or dim < 1:
         raise ValueError(f"feature class {cls.__name__} needs an integer dim >= 1, got {dim!r}")
-    _REGISTRY[name] = cls
-    return cls
+    return FEATURE_TYPES.register(name, cls, replace=replace)
 
 
 def get_feature_class(kind: str) -> type[Feature]:
-    """Return the feature class registered under ``kind``.
+    """Return the feature class registered under ``kind`` (case-insensitive).
 
     Raises
     ------
-    KeyError
-        If no class is registered under that name; the message lists the known kinds.
+    navbook.registry.UnknownNameError
+        (a ``KeyError``) if no class is registered under that name; the message suggests
+        the closest kind and lists the known ones.
     """
-    try:
-        return _REGISTRY[kind]
-    except KeyError:
-        raise KeyError(
-            f"unknown feature type {kind!r}; known types: {sorted(_REGISTRY)}"
-        ) from None
+    return FEATURE_TYPES.get(kind)
 
 
 def feature_types() -> dict[str, type[Feature]]:
     """A copy of the registry ``{kind: class}``."""
-    return dict(_REGISTRY)
+    return FEATURE_TYPES.as_dict()
 
 
 def _vec(a: ArrayLike, n: int, name: str) -> NDArray[np.float64]:
-    v = np.asarray(a, dtype=float).reshape(-1) if np.ndim(a) else np.asarray([a], float)
+    """``a`` as a new float array of shape ``(n,)`` (never the caller's array)."""
+    v = np.array(a, dtype=float).reshape(-1) if np.ndim(a) else np.array([a], float)
     if v.shape != (n,):
         raise ValueError(f"{name} must have shape ({n},), got {np.shape(a)}")
     if np.isnan(v).any():
@@ -135,9 +139,10 @@ class Feature:
     id : int or None
         Identifier (the map assigns one when ``None``).
     x : array_like, shape (dim,)
-        Feature state.
+        Feature state; copied (like ``C``), so the feature never shares the caller's
+        array.
     C : array_like, shape (dim, dim), optional
-        Its covariance (zeros if omitted).
+        Its covariance (zeros if omitted); copied.
     """
 
     dim: ClassVar[int]
@@ -145,10 +150,10 @@ class Feature:
     #: Human-readable type name used by ``repr`` (toolbox display text).
     typename: ClassVar[str] = "feature"
 
-    def __init_subclass__(cls, **kw: Any) -> None:
+    def __init_subclass__(cls, replace: bool = False, **kw: Any) -> None:
         super().__init_subclass__(**kw)
         if "kind" in cls.__dict__:
-            register_feature(cls)
+            register_feature(cls, replace=replace)
 
     def __init__(self, id: int | None, x: ArrayLike, C: ArrayLike | None = None) -> None:
         self.id = None if id is None else int(id)
@@ -443,7 +448,7 @@ class ArLineFeature(Feature):
         a, r = (float(v) for v in np.asarray(x_f, dtype=float).reshape(2))
         xr, yr, th = (float(v) for v in np.asarray(x_r, dtype=float).reshape(3))
         ca, sa = math.cos(a), math.sin(a)
-        z = np.array([_wrap0(a - th), r - xr * ca - yr * sa])
+        z = np.array([setangletorange(a - th), r - xr * ca - yr * sa])
         H_r = np.array([[0.0, 0.0, -1.0], [-ca, -sa, 0.0]])
         H_m = np.array([[1.0, 0.0], [xr * sa - yr * ca, 1.0]])
         return z, H_r, H_m
@@ -457,8 +462,7 @@ class ArLineFeature(Feature):
         a, r = X[:, 0], X[:, 1]
         ca, sa = np.cos(a), np.sin(a)
         m = X.shape[0]
-        alpha = np.mod(a - th, TWO_PI)
-        alpha = np.where(alpha >= TWO_PI, alpha - TWO_PI, alpha)
+        alpha = setangletorange(a - th)
         Hr = np.zeros((m, 2, 3))
         Hr[:, 0, 2] = -1.0
         Hr[:, 1, 0] = -ca
@@ -486,7 +490,7 @@ class ArLineFeature(Feature):
         Cr = np.asarray(C_r, dtype=float).reshape(3, 3)
         b = a + th
         cb, sb = math.cos(b), math.sin(b)
-        x_f = np.array([_wrap0(b), r + xr * cb + yr * sb])
+        x_f = np.array([setangletorange(b), r + xr * cb + yr * sb])
         g = yr * cb - xr * sb
         G_r = np.array([[0.0, 0.0, 1.0], [cb, sb, g]])
         G_z = np.array([[1.0, 0.0], [g, 1.0]])
@@ -522,16 +526,6 @@ class ArLineFeature(Feature):
         neg = v[..., 1] < 0
         v[..., 0] = np.where(neg, v[..., 0] + math.pi, v[..., 0])
         v[..., 1] = np.abs(v[..., 1])
-        v[..., 0] = np.mod(v[..., 0], TWO_PI)
-        v[..., 0] = np.where(v[..., 0] >= TWO_PI, v[..., 0] - TWO_PI, v[..., 0])
+        v[..., 0] = setangletorange(v[..., 0])
         return v
 
-
-def _wrap0(a: float) -> float:
-    """Scalar ``setangletorange(a, 0)``: ``a`` into ``[0, 2π)``."""
-    w = math.fmod(a, TWO_PI)
-    if w < 0.0:
-        w += TWO_PI
-    if w >= TWO_PI:
-        w -= TWO_PI
-    return w
