@@ -12,6 +12,7 @@ from __future__ import annotations
 from os import PathLike
 
 __all__ = [
+    "excerpt",
     "NavbookInputError",
     "SetupFileError",
     "IndexStringError",
@@ -19,6 +20,34 @@ __all__ = [
     "DatasetNotFoundError",
     "DatasetChecksumError",
 ]
+
+
+#: Longest excerpt of user input an error message quotes (characters).
+EXCERPT_LIMIT = 80
+
+
+def excerpt(text: object, limit: int = EXCERPT_LIMIT) -> str:
+    """A short, printable excerpt of user input for an error message.
+
+    Non-printable characters (control characters, NUL, other non-printable code points)
+    become ``?``; a text longer than ``limit`` keeps its start and end around ``...``. The
+    result never exceeds ``limit`` characters, so a message cannot carry the content of a
+    file the user pointed a setting at (``/etc/passwd``, ``/proc/self/environ``).
+    """
+    if isinstance(text, bytes):
+        text = text.decode("utf-8", "replace")
+    s = str(text)
+    if len(s) > 4 * limit:  # never scan a huge input
+        s = s[: 2 * limit] + s[-limit:]
+        long = True
+    else:
+        long = len(s) > limit
+    s = "".join(c if c.isprintable() else "?" for c in s)
+    if long or len(s) > limit:
+        head = (limit - 5) * 2 // 3
+        tail = limit - 5 - head
+        s = s[:head] + " ... " + s[-tail:]
+    return s
 
 
 def where(kind: str, file: str | PathLike | None, line: int | None, field: str | None) -> str:

@@ -21,7 +21,9 @@ Limits, so that no input can crash the evaluator: every number, intermediate res
 range bound must be finite (``1e400``, ``floor(1e400)``, ``end-1e400:end`` and
 ``end*1e300*1e300`` are errors naming the element, never an ``OverflowError``); at most
 ``MAX_DEPTH`` (100) nested parentheses, function calls and unary signs per element; a range
-has at most 10 million elements.
+has at most 10 million elements. Ranges are checked arithmetically (their length, first,
+second and last element against the line) before they are built, so any index string is
+accepted or rejected in milliseconds. Numbers are ASCII digits.
 
 Which element is what: on a *labelled* line (the sensor's ``label`` is not empty) an
 element whose text is exactly ``1`` yields the reading's ``label`` and exactly ``2`` its
@@ -43,8 +45,9 @@ from navbook.io.errors import IndexStringError
 
 __all__ = ["IndexString", "IndexPlan", "parse_index_string", "MAX_DEPTH"]
 
-_TOKEN = re.compile(
-    r"\s*(?:(\d+\.?\d*(?:[eE][+-]?\d+)?|\.\d+(?:[eE][+-]?\d+)?)|([A-Za-z_]\w*)|(.))"
+_TOKEN = re.compile(  # ASCII only: a Unicode digit such as '٣' is not a number
+    r"\s*(?:(\d+\.?\d*(?:[eE][+-]?\d+)?|\.\d+(?:[eE][+-]?\d+)?)|([A-Za-z_]\w*)|(.))",
+    re.ASCII,
 )
 _FUNCS = {
     "floor": math.floor,
@@ -220,6 +223,34 @@ def _uses_end(node: tuple) -> bool:
     return _uses_end(node[1]) or any(_uses_end(sub) for _, sub in node[2])
 
 
+def _colon_count(a: float, s: float, b: float) -> int:
+    """Number of elements of MATLAB's ``a:s:b`` (0 when empty), computed, not built."""
+    if not (math.isfinite(a) and math.isfinite(s) and math.isfinite(b)):  # pragma: no cover
+        raise _Syntax("a range bound or step is not a finite number")  # _eval rejects these
+    if s == 0 or (s > 0 and a > b) or (s < 0 and a < b):
+        return 0
+    q = (b - a) / s * (1 + 1e-15) + 1e-10
+    if not q <= _MAX_RANGE:  # also an overflow to inf, e.g. -1e300:1e-300:1e300
+        raise _Syntax(f"range of {_fmt(q)} elements is too long")
+    return math.floor(q) + 1
+
+
+def _check_range(a: float, s: float, n: int, ntok: int) -> None:
+    """Check that every element ``a + s*k`` (``k < n``) of a range is a token index of a
+    line of ``ntok`` tokens -- arithmetically, without building the range: the elements
+    lie between the first and the last, and they are all integers exactly when the first
+    is and (for more than one) the step is."""
+    if n == 0:
+        return
+    first, last = a, a + s * (n - 1)
+    _check_index(first, ntok)
+    if n > 1:
+        if s != math.floor(s):
+            _check_index(a + s, ntok)  # not an integer: the message names it
+        _check_index(min(first, last), ntok)
+        _check_index(max(first, last), ntok)
+
+
 def _colon(a: float, s: float, b: float) -> NDArray[np.float64]:
     """MATLAB's ``a:s:b`` as a float array (empty when the range is empty)."""
     if not (math.isfinite(a) and math.isfinite(s) and math.isfinite(b)):  # pragma: no cover
@@ -340,7 +371,7 @@ class IndexString:
         for e in self.elements:
             if e.kind == "data" and not any(_uses_end(p) for p in e.parts):
                 try:
-                    self._positions(e, 10**9)
+                    self._positions(e, 10**9, build=False)
                 except (_Syntax, ZeroDivisionError, _IndexFit) as err:
                     self._fail(f"index string {_short(text)}, element {_short(e.text)}: {err}")
 
@@ -362,16 +393,24 @@ class IndexString:
         """For each data field, whether it is a scalar (``True``) or a vector (``False``)."""
         return tuple(not e.is_range for e in self.elements if e.kind == "data")
 
-    def _positions(self, e: _Element, ntok: int) -> NDArray[np.float64] | float:
+    def _positions(self, e: _Element, ntok: int, build: bool = True
+                   ) -> NDArray[np.float64] | float:
+        """Token indices of an element on a line of ``ntok`` tokens (checked before a
+        range is built; ``build=False`` only checks)."""
         vals = [_eval(p, ntok) for p in e.parts]
         if len(vals) == 1:
             idx = vals[0]
             _check_index(idx, ntok)
             return idx
         a, s, b = (vals[0], 1.0, vals[1]) if len(vals) == 2 else vals
+        n = _colon_count(a, s, b)
+        _check_range(a, s, n, ntok)
+        if not build:
+            return np.empty(0)
         arr = _colon(a, s, b)
-        for v in arr:
-            _check_index(float(v), ntok)
+        bad = (arr != np.floor(arr)) | (arr < 1) | (arr > ntok)  # rounding at the edges
+        if bad.any():
+            _check_index(float(arr[int(np.argmax(bad))]), ntok)
         return arr
 
     def plan(self, ntok: int, sdownsample: int = 1) -> IndexPlan:

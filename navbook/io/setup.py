@@ -7,6 +7,7 @@ parsed without executing them, and a TOML form of the same fields).
 from __future__ import annotations
 
 import copy
+import datetime
 import difflib
 import math
 import os
@@ -21,7 +22,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from navbook.io.errors import IndexStringError, NavbookInputError, SetupFileError
+from navbook.io.errors import IndexStringError, NavbookInputError, SetupFileError, excerpt
 from navbook.io.indexstr import IndexString
 from navbook.io.matlab import parse_matlab_setup
 
@@ -39,6 +40,40 @@ KNOWN_EXTRACTORS = ("extractlines", "extractbeacons")
 
 #: Deepest nesting of structures/lists accepted in settings (dicts, TOML tables, lists).
 _MAX_NESTING = 32
+
+#: Physically sensible ranges checked on load, ``field: (low, high, unit, low_open)``: the
+#: value must be ``> low`` (``low_open``) or ``>= low``, and ``<= high``. The floors keep
+#: the arithmetic away from underflow (a wheelbase of ``1e-320`` m), the ceilings from
+#: overflow (``1e300``); both are far outside any real robot or sensor.
+LIMITS: dict[str, tuple[float, float, str, bool]] = {
+    "robot.b": (1e-3, 100.0, "m", False),
+    "robot.rl": (1e-4, 100.0, "m", False),
+    "robot.rr": (1e-4, 100.0, "m", False),
+    "robot.x": (-1e6, 1e6, "m, m, rad", False),
+    "robot.C": (-1e8, 1e8, "m^2, rad^2", False),
+    "sensor.xs": (-1e3, 1e3, "m, m, rad", False),
+    "sensor.kl": (0.0, 10.0, "1/m", False),
+    "sensor.kr": (0.0, 10.0, "1/m", False),
+    "sensor.rs": (1e-3, 1e6, "m", False),
+    "sensor.anglereso": (1e-9, 2 * math.pi, "rad", False),
+    "sensor.stdrho": (1e-9, 1e3, "m", False),
+    "sensor.tdownsample": (1, 1e9, "", False),
+    "sensor.sdownsample": (1, 1e9, "", False),
+    "windowsize": (3, 1e6, "points", False),
+    "threshfidel": (0.0, 1e12, "", True),
+    "minlength": (0.0, 1e6, "m", True),
+    "compensa": (0.0, 2 * math.pi, "rad", False),
+    "compensr": (0.0, 1e3, "m", False),
+    "beaconthreshdist": (0.0, 1e6, "m", True),
+    "ignoredist": (0.0, 1e6, "m", False),
+    "minnpoints": (1, 1e9, "", False),
+    "Cb": (-1e8, 1e8, "m^2", False),
+    "axisvec": (-1e9, 1e9, "m", False),
+}
+#: Smallest eigenvalue of ``params.Cb`` (m^2): the beacon extraction inverts it.
+CB_MIN_EIGENVALUE = 1e-14
+#: Drawing shapes of ``params.robot.formtype`` (toolbox ``drawrobot``).
+FORMTYPES = (0, 1, 2, 3, 4, 5)
 
 _SENSOR_KEY = re.compile(r"^sensor([1-9]\d*)$")
 _SENSOR_FIELDS = (
@@ -271,7 +306,7 @@ class _Reader:
             self.fail(f"{path}{key}", f"must be a vector of length {n}, got shape {a.shape}")
         a = a.reshape(n).copy()
         if not np.isfinite(a).all():
-            self.fail(f"{path}{key}", f"must be finite, got {a.tolist()}")
+            self.fail(f"{path}{key}", f"must be finite, got {_q(a.tolist())}")
         return a
 
     def covariance(
@@ -295,15 +330,15 @@ class _Reader:
             self.fail(f"{path}{key}", "contains NaN or Inf")
         scale = max(float(np.abs(a).max(initial=0.0)), 1e-300)
         if not np.allclose(a, a.T, rtol=0.0, atol=1e-9 * scale):
-            self.fail(f"{path}{key}", f"must be symmetric, got {a.tolist()}")
+            self.fail(f"{path}{key}", f"must be symmetric, got {_q(a.tolist())}")
         if definite:
             try:
                 np.linalg.cholesky(a)
             except np.linalg.LinAlgError:
                 self.fail(f"{path}{key}",
-                          f"must be positive definite ({definite}), got {a.tolist()}")
+                          f"must be positive definite ({definite}), got {_q(a.tolist())}")
         elif np.linalg.eigvalsh(a).min() < -1e-9 * scale:
-            self.fail(f"{path}{key}", f"must be positive semi-definite, got {a.tolist()}")
+            self.fail(f"{path}{key}", f"must be positive semi-definite, got {_q(a.tolist())}")
         return a
 
     def check(self, ok: bool, path: str, message: str) -> None:
@@ -316,7 +351,14 @@ def _show(v: Any) -> str:
         return f"a matrix of shape {v.shape}"
     if isinstance(v, dict):
         return "a structure"
-    return repr(v)
+    if isinstance(v, str):
+        return repr(_q(v))
+    return _q(repr(v))
+
+
+def _q(v: Any, limit: int = 40) -> str:
+    """A user value shortened for a message (:func:`navbook.io.errors.excerpt`)."""
+    return excerpt(v if isinstance(v, str) else str(v), limit)
 
 
 def _file_problem(path: str | PathLike) -> str | None:
@@ -430,7 +472,11 @@ def _build(
     for key in ("b", "rl", "rr"):
         val = getattr(robot, key)
         rd.check(val > 0, p + key, f"must be positive (m), got {val}")
-    rd.check(robot.formtype >= 0, p + "formtype", f"must be >= 0, got {robot.formtype}")
+    rd.check(robot.formtype in FORMTYPES, p + "formtype",
+             f"must be one of the drawing shapes {', '.join(map(str, FORMTYPES))} (toolbox "
+             f"drawrobot), got {robot.formtype}")
+    for key in ("b", "rl", "rr", "x", "C"):
+        _check_range(rd, p + key, "robot." + key, getattr(robot, key))
 
     # algorithm parameters
     prm = AlgorithmParams(
@@ -479,11 +525,37 @@ def _build(
             rd.check(val >= 0, key, f"must be >= 0, got {val}")
     if prm.minnpoints is not None:
         rd.check(prm.minnpoints > 0, "minnpoints", f"must be positive, got {prm.minnpoints}")
+    for key in ("windowsize", "threshfidel", "minlength", "compensa", "compensr",
+                "beaconthreshdist", "ignoredist", "minnpoints", "Cb", "axisvec"):
+        _check_range(rd, key, key, getattr(prm, key))
+    if prm.Cb is not None:
+        low = float(np.linalg.eigvalsh(prm.Cb).min())
+        rd.check(low >= CB_MIN_EIGENVALUE, "Cb",
+                 f"is nearly singular (smallest eigenvalue {low:.3g} < {CB_MIN_EIGENVALUE:g} "
+                 "m^2; the beacon extraction inverts it)")
     if prm.axisvec is not None:
         a = prm.axisvec
         rd.check(a[0] < a[1] and a[2] < a[3], "axisvec",
-                 f"must be [xmin xmax ymin ymax] with min < max, got {a.tolist()}")
+                 f"must be [xmin xmax ymin ymax] with min < max, got {_q(a.tolist())}")
     return sensors, robot, master, prm
+
+
+def _check_range(rd: _Reader, path: str, limit: str, value: Any) -> None:
+    """Check a number, vector or matrix against :data:`LIMITS` (``None`` is absent)."""
+    if value is None:
+        return
+    low, high, unit, open_low = LIMITS[limit]
+    a = np.asarray(value, dtype=float)
+    lo, hi = float(a.min(initial=np.inf)), float(a.max(initial=-np.inf))
+    too_low = lo <= low if open_low else lo < low
+    if not (too_low or hi > high):
+        return
+    u = f" {unit}" if unit else ""
+    bad = lo if too_low else hi
+    what = "element" if a.ndim else "value"
+    shown = f"{bad:g}" if a.ndim else f"{bad:.6g}"
+    rng = f"({low:g}, {high:g}]" if open_low else f"[{low:g}, {high:g}]"
+    rd.fail(path, f"is outside the sensible range {rng}{u}: {what} {shown}")
 
 
 def _build_sensor(rd: _Reader, i: int, node: Any, check_files: bool) -> SensorSettings:
@@ -494,7 +566,7 @@ def _build_sensor(rd: _Reader, i: int, node: Any, check_files: bool) -> SensorSe
     rd.check(bool(datafile.strip()), p + "datafile", "is empty")
     label = rd.string(node, p, "label")
     rd.check(label == label.strip() and " " not in label and "\t" not in label,
-             p + "label", f"must not contain blanks, got {label!r}")
+             p + "label", f"must not contain blanks, got {_q(label)!r}")
     if label:
         try:
             float(label)
@@ -502,7 +574,8 @@ def _build_sensor(rd: _Reader, i: int, node: Any, check_files: bool) -> SensorSe
             pass
         else:
             rd.fail(
-                p + "label", f"must not be a number (it would read as a timestamp), got {label!r}"
+                p + "label",
+                f"must not be a number (it would read as a timestamp), got {_q(label)!r}",
             )
     indexstr = rd.string(node, p, "indexstr")
     try:
@@ -553,11 +626,13 @@ def _build_sensor(rd: _Reader, i: int, node: Any, check_files: bool) -> SensorSe
         val = getattr(s, key)
         if val is not None:
             rd.check(val >= 0, p + key, f"must be >= 0 (1/m), got {val}")
+    for key in ("xs", "kl", "kr", "rs", "anglereso", "stdrho", "tdownsample", "sdownsample"):
+        _check_range(rd, p + key, "sensor." + key, getattr(s, key))
     if s.extractionfnc:
         rd.check(
             _known_extractor(s.extractionfnc),
             p + "extractionfnc",
-            f"unknown extraction function {s.extractionfnc!r} (known: "
+            f"unknown extraction function {_q(s.extractionfnc)!r} (known: "
             f"{', '.join(KNOWN_EXTRACTORS)}; register others with "
             "navbook.extraction.register_extractor)",
         )
@@ -684,7 +759,7 @@ class Experiment:
                     "sensor1.indexstr",
                     f"SLAM reads sensor 1 as the wheel encoders: its index string must map "
                     f"two scalar data fields, data1 = phi_l and data2 = phi_r (left and right "
-                    f"wheel angles in rad), e.g. '1,2,4,3'; {enc.indexstr!r} maps "
+                    f"wheel angles in rad), e.g. '1,2,4,3'; {_q(enc.indexstr)!r} maps "
                     f"{len(sf)} data field{'s' if len(sf) != 1 else ''} ({kinds})",
                 )
             for key, side in (("kl", "left"), ("kr", "right")):
@@ -722,7 +797,7 @@ class Experiment:
                 if not present:
                     problem(
                         path,
-                        f"is missing: the extraction function {s.extractionfnc!r} of sensor "
+                        f"is missing: the extraction function {_q(s.extractionfnc)!r} of sensor "
                         f"{i} needs it",
                     )
         return out
@@ -849,7 +924,7 @@ class Experiment:
             path = key[len("params."):] if key.startswith("params.") else key
             parts = path.split(".")
             if not all(parts):
-                raise SetupFileError(f"bad field name {key!r}", file=src, field=key)
+                raise SetupFileError(f"bad field name {_q(key)!r}", file=src, field=key)
             value = _normalise_value(value, path, src)
             if not allow_new:
                 for leaf in _leaf_paths(parts, value):
@@ -908,19 +983,31 @@ def _normalise_value(v: Any, path: str = "", source: str = "settings", depth: in
         }
     if isinstance(v, bool):
         return float(v)
-    if isinstance(v, (int, float)):
-        return float(v)
+    if isinstance(v, int):
+        try:
+            return float(v)
+        except OverflowError:
+            raise SetupFileError(f"the number {excerpt(str(v), 30)} is too large",
+                                 **where) from None
+    if isinstance(v, float):
+        return v
     if isinstance(v, (str, np.ndarray)):
         return v
+    if isinstance(v, (datetime.date, datetime.time)):  # TOML dates and times
+        raise SetupFileError(f"a date or time ({excerpt(str(v), 40)}) is not a setup value",
+                             **where)
     if isinstance(v, (list, tuple)):
         if _nesting(v) > 2:
             raise SetupFileError("must be a number, a vector or a matrix (a list of rows), "
                                  "not a deeper list", **where)
+        if any(isinstance(y, (datetime.date, datetime.time))
+               for x in v for y in (x if isinstance(x, (list, tuple)) else (x,))):
+            raise SetupFileError("a date or time is not a setup value", **where)
         if any(isinstance(x, str) for x in v):
             raise SetupFileError(f"cannot use the list {_clip(repr(v))} as a value", **where)
         try:
             a = np.array(v, dtype=float)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             raise SetupFileError(
                 f"cannot use the list {_clip(repr(v))} as a vector or matrix (rows of "
                 "different lengths, or values that are not numbers)", **where) from None
@@ -944,7 +1031,7 @@ def _nesting(v: Any) -> int:
 
 
 def _clip(text: str, limit: int = 80) -> str:
-    return text if len(text) <= limit else text[: limit - 5] + " ...]"
+    return excerpt(text, limit)
 
 
 def _normalise(fields: dict, source: str = "settings") -> dict:
@@ -1004,7 +1091,7 @@ def _unknown_field_message(path: str, fields: dict) -> str:
     same_case = [c for c in candidates if c.lower() == path.lower()]
     close = same_case[:1] or difflib.get_close_matches(path, candidates, n=1, cutoff=0.6)
     hint = f" (did you mean {close[0]!r}?)" if close else ""
-    return (f"unknown field {path!r}{hint}: it is neither a field the toolbox defines nor "
+    return (f"unknown field {_q(path)!r}{hint}: it is neither a field the toolbox defines nor "
             "in the setup; to add a new user field pass allow_new=True "
             "(on the command line: --allow-new)")
 
@@ -1055,6 +1142,40 @@ def _read_toml(text: str, filename: str) -> tuple[dict, dict]:
 
 # --------------------------------------------------------------------------- read_setup
 
+#: Largest setup file read (bytes); the toolbox's are about 3 KB.
+MAX_SETUP_BYTES = 1 << 20
+
+
+def _read_setup_bytes(p: Path) -> bytes:
+    """The bytes of a setup file, after checking -- before opening it -- that it is a
+    regular file of at most :data:`MAX_SETUP_BYTES` (a FIFO would block, ``/dev/zero``
+    never ends)."""
+    problem = _file_problem(p)
+    if problem == "not found":
+        raise FileNotFoundError(f"setup file {p} not found")
+    if problem == "is a folder, not a file":
+        raise SetupFileError("is a folder, not a setup file", file=p)
+    if problem is not None:
+        if problem == "is not a regular file":
+            problem += " (a FIFO, a device or a socket); a setup file must be a regular file"
+        raise SetupFileError(problem, file=p)
+    too_big = (f"is too large for a setup file (more than {MAX_SETUP_BYTES:,} bytes; the "
+               "toolbox's are a few KB)")
+    try:
+        if os.stat(p).st_size > MAX_SETUP_BYTES:
+            raise SetupFileError(too_big, file=p)
+        data = p.read_bytes()
+    except FileNotFoundError:
+        raise FileNotFoundError(f"setup file {p} not found") from None
+    except IsADirectoryError:
+        raise SetupFileError("is a folder, not a setup file", file=p) from None
+    except OSError as e:  # permissions, a file name used as a folder, I/O errors, ...
+        raise SetupFileError(f"cannot be read ({_os_reason(e)})", file=p) from None
+    if len(data) > MAX_SETUP_BYTES:
+        raise SetupFileError(too_big, file=p)
+    return data
+
+
 
 def read_setup(
     path: str | PathLike, *, check_files: bool = True, require_slam: bool = False
@@ -1093,20 +1214,14 @@ def read_setup(
         A data file that does not exist (with ``check_files``).
     """
     p = Path(path)
-    try:
-        data = p.read_bytes()
-    except FileNotFoundError:
-        raise FileNotFoundError(f"setup file {p} not found") from None
-    except IsADirectoryError:
-        raise SetupFileError("is a folder, not a setup file", file=p) from None
-    except OSError as e:  # permissions, a file name used as a folder, I/O errors, ...
-        raise SetupFileError(f"cannot be read ({_os_reason(e)})", file=p) from None
+    data = _read_setup_bytes(p)
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError:
         text = data.decode("latin-1")
+    text = text.removeprefix("\ufeff")  # a UTF-8 byte order mark
     if "\x00" in text:
-        raise SetupFileError("is not a text file", file=p)
+        raise SetupFileError("is not a text file (it contains NUL bytes)", file=p)
     if p.suffix.lower() == ".toml":
         raw, lines = _read_toml(text, str(p))
     else:

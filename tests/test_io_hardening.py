@@ -1,0 +1,270 @@
+"""Regression tests of issue 13 (hardening), input side: each bad input is a clear error
+naming the file (and line and field), found in bounded time and memory."""
+
+from __future__ import annotations
+
+import os
+import time
+
+import pytest
+
+from navbook.io import IndexString, SetupFileError, parse_matlab_setup, read_setup
+from navbook.io.errors import IndexStringError, excerpt
+from navbook.io.indexstr import _IndexFit
+from navbook.io.matlab import MAX_STORED, MAX_WORK
+from navbook.io.setup import MAX_SETUP_BYTES
+
+ENC = "".join(f"E {t} {0.01 * t:.3f} {0.02 * t:.3f}\n" for t in range(1, 40))
+SCAN = "".join(f"S {t} 3 1.0 2.0 1.5 2.5 2.0 3.0\n" for t in range(3, 40, 3))
+
+SETUP = """\
+params.sensor1.datafile = 'enc.txt';
+params.sensor1.label = 'E';
+params.sensor1.isrelative = 1;
+params.sensor1.indexstr = '1,2,4,3';
+params.sensor1.kl = 0.0001;
+params.sensor1.kr = 0.0001;
+params.sensor2.datafile = 'scan.txt';
+params.sensor2.label = 'S';
+params.sensor2.indexstr = '1,2,3,4:2:end,5:2:end';
+params.mastersensid = 2;
+params.robot.b = 0.4;
+"""
+N = SETUP.count("\n")  # lines of SETUP: an appended line is line N + 1
+
+
+def _write(tmp_path, extra: str = "", *, enc: str = ENC, scan: str = SCAN, name="exp.m"):
+    (tmp_path / "enc.txt").write_text(enc)
+    (tmp_path / "scan.txt").write_text(scan)
+    p = tmp_path / name
+    p.write_text(SETUP + extra)
+    return p
+
+
+def _timed(fn, limit: float = 2.0):
+    """Run ``fn``; a generous bound on its work (the bugs took 10 s to hours)."""
+    t0 = time.perf_counter()
+    try:
+        fn()
+    finally:
+        assert time.perf_counter() - t0 < limit
+
+
+# ------------------------------------------------------------------ 1: setup files
+
+
+def test_setup_file_that_is_a_device_or_fifo_is_refused_before_reading(tmp_path):
+    with pytest.raises(SetupFileError, match="is not a regular file") as e:
+        _timed(lambda: read_setup("/dev/zero"))
+    assert e.value.file == "/dev/zero"
+    fifo = tmp_path / "x.m"
+    os.mkfifo(fifo)
+    with pytest.raises(SetupFileError, match="is not a regular file"):
+        _timed(lambda: read_setup(fifo))  # would block in open() without the check
+
+
+def test_setup_file_size_is_capped(tmp_path):
+    p = _write(tmp_path, "%" + "x" * MAX_SETUP_BYTES + "\n")
+    with pytest.raises(SetupFileError, match="too large for a setup file"):
+        read_setup(p)
+    p = _write(tmp_path, "% just under\n")
+    assert read_setup(p).master == 2
+
+
+# --------------------------------------------------------- 2: cost of the evaluator
+
+
+@pytest.mark.parametrize("text, needle", [
+    ("params.foo = (1:1e6)'*(1:1e6);", "(1000000, 1000000) is too large"),
+    ("".join(f"params.a{i} = ones(1000);\n" for i in range(300)), f"{MAX_STORED:,} elements"),
+    ("params.x = ones(1000)" + "*ones(1000)" * 60 + ";", f"{MAX_WORK:,} operations"),
+    ("params.x = ones(1,1e6)" + ".*ones(1,1e6)" * 80 + ";", f"{MAX_WORK:,} operations"),
+    ("params.a = [ones(1000) ones(1000)];", "too large"),
+    ("params.a = zeros(1e300);", "too large"),
+    ("params.a = 0:1e-300:1e300;", "too long"),
+    ("params.a = diag(1:2000);", "too large"),
+])
+def test_evaluation_cost_is_bounded(text, needle):
+    with pytest.raises(SetupFileError) as e:
+        _timed(lambda: parse_matlab_setup(text, "big.m"))
+    msg = str(e.value)
+    assert needle in msg and msg.startswith("setup file big.m, line ") and "params." in msg
+    assert len(msg) < 300
+
+
+def test_costly_but_allowed_values_still_work():
+    got = parse_matlab_setup("params.a = ones(1000)*ones(1000,1); params.b = (1:10)'*(1:10);")
+    assert got.fields["a"].shape == (1000, 1) and got.fields["a"][0, 0] == 1000
+    assert got.fields["b"][9, 9] == 100
+
+
+# ----------------------------------------------------------------- 3: index strings
+
+
+@pytest.mark.parametrize("text", [
+    "1,2,3:9999999,4:2:end,5:2:end",
+    ",".join(["1", "2"] + ["3:9999999"] * 20),
+    "1,2,3:1e15",
+    "1,2,1:0.5:end",
+])
+def test_index_strings_are_checked_arithmetically(tmp_path, text):
+    """Issue 13.3: a long range cost 10 s (20 of them > 30 s) before its error."""
+    t0 = time.perf_counter()
+    try:
+        ix = IndexString(text, True)
+    except IndexStringError:
+        pass
+    else:
+        with pytest.raises(_IndexFit):
+            ix.plan(725)
+    assert time.perf_counter() - t0 < 2.0  # a bound on the work (was 10-30 s), not a speed target
+
+
+def test_index_string_ranges_still_resolve_exactly():
+    ix = IndexString("1,2,3,4:2:end,5:2:end,end-2:-1:4", True)
+    plan = ix.plan(11)
+    assert plan.data[0] == 1
+    assert plan.data[1].tolist() == [2, 4, 6, 8]  # tokens 4 6 8 10 -> numeric 2 4 6 8
+    assert plan.data[2].tolist() == [3, 5, 7, 9]
+    assert plan.data[3].tolist() == [7, 6, 5, 4, 3, 2]
+    with pytest.raises(Exception, match="beyond the end of the line"):
+        IndexString("1,2,3:20", True).plan(11)
+    with pytest.raises(Exception, match="not a positive integer"):
+        IndexString("1,2,3:0.5:end", True).plan(11)
+    with pytest.raises(IndexStringError, match="not a positive integer"):
+        IndexString("1,2,0:3", True)
+
+
+# ------------------------------------------------------------------ 5: Unicode digits
+
+
+@pytest.mark.parametrize("value", ["²", "٣", "1²", "१"])
+def test_numbers_are_ascii_only(value):
+    with pytest.raises(SetupFileError, match="ASCII") as e:
+        parse_matlab_setup(f"params.ok = 1;\nparams.alpha = {value};\n", "u.m")
+    assert e.value.line == 2
+
+
+def test_index_string_numbers_are_ascii_only():
+    with pytest.raises(IndexStringError):
+        IndexString("1,2,٣", True)
+
+
+# ----------------------------------------------------------- 6: ranges checked at load
+
+
+@pytest.mark.parametrize("line, field", [
+    ("params.robot.formtype = 6;", "params.robot.formtype"),
+    ("params.robot.formtype = 1.5;", "params.robot.formtype"),
+    ("params.robot.C = 1e300*eye(3);", "params.robot.C"),
+    ("params.sensor1.kl = 1e300;", "params.sensor1.kl"),
+    ("params.sensor1.kr = 1e300;", "params.sensor1.kr"),
+    ("params.sensor2.stdrho = 1e300;", "params.sensor2.stdrho"),
+    ("params.sensor2.stdrho = 1e-320;", "params.sensor2.stdrho"),
+    ("params.robot.b = 1e-320;", "params.robot.b"),
+    ("params.robot.b = 1e300;", "params.robot.b"),
+    ("params.robot.rl = 1e300;", "params.robot.rl"),
+    ("params.robot.rr = 1e-300;", "params.robot.rr"),
+    ("params.robot.x = [1e300;1e300;0];", "params.robot.x"),
+    ("params.sensor2.xs = [1e300;0;0];", "params.sensor2.xs"),
+    ("params.sensor2.rs = 1e300;", "params.sensor2.rs"),
+    ("params.sensor2.anglereso = 1e-300;", "params.sensor2.anglereso"),
+    ("params.Cb = 1e-300*eye(2);", "params.Cb"),
+    ("params.Cb = 1e300*eye(2);", "params.Cb"),
+    ("params.axisvec = [-1e300 1 -1 1];", "params.axisvec"),
+    ("params.windowsize = 1e15+1;", "params.windowsize"),
+])
+def test_values_outside_sensible_ranges_are_refused_at_load(tmp_path, line, field):
+    p = _write(tmp_path, line + "\n")
+    with pytest.raises(SetupFileError) as e:
+        read_setup(p)
+    assert e.value.field == field and e.value.line == N + 1 and e.value.file == str(p)
+    assert len(str(e.value)) < 300
+
+
+@pytest.mark.parametrize("line", [
+    "params.robot.C = 1e6*eye(3);", "params.robot.formtype = 5;", "params.robot.b = 2;",
+    "params.sensor1.kl = 0;", "params.robot.C = zeros(3);", "params.sensor2.stdrho = 1e-4;",
+])
+def test_sensible_values_are_still_accepted(tmp_path, line):
+    read_setup(_write(tmp_path, line + "\n"))
+
+
+def test_overrides_are_range_checked_too(tmp_path):
+    exp = read_setup(_write(tmp_path))
+    with pytest.raises(SetupFileError) as e:
+        exp.with_overrides({"robot.b": 1e300})
+    assert e.value.field == "params.robot.b"
+
+
+# ---------------------------------------------------------------- 9: message leakage
+
+
+def test_excerpt_is_short_and_printable():
+    s = excerpt("root:x:0:0:" * 100 + "\x00\x1b[31m")
+    assert len(s) <= 80 and s.isprintable() and " ... " in s
+    assert excerpt("short") == "short"
+    assert excerpt("a\x00b") == "a?b"
+
+
+def test_long_user_values_are_shortened_in_messages(tmp_path):
+    p = _write(tmp_path, f"params.sensor2.extractionfnc = '{'x' * 5000}';\n")
+    with pytest.raises(SetupFileError) as e:
+        read_setup(p)
+    assert len(str(e.value)) < 400
+    p = _write(tmp_path, f"params.robot.name = [{' '.join(['1'] * 3000)}];\n")
+    with pytest.raises(SetupFileError) as e:
+        read_setup(p)
+    assert len(str(e.value)) < 400
+
+
+def test_a_syntax_error_quotes_at_most_80_characters_of_the_line():
+    line = "params.a = 1 " + "x" * 500 + ";"
+    with pytest.raises(SetupFileError) as e:
+        parse_matlab_setup(line, "long.m")
+    quoted = str(e.value).split("cannot read ", 1)[1]
+    assert quoted.startswith("'") and quoted.index("'", 1) <= 81
+
+
+# --------------------------------------------------------------- 10: TOML and syntax
+
+
+@pytest.mark.parametrize("text, needle", [
+    ("alpha = 1" + "0" * 400 + "\n", "too large"),
+    ("alpha = 1979-05-27\n", "date or time"),
+    ("alpha = 07:32:00\n", "date or time"),
+    ("axisvec = [1979-05-27, 1, 2, 3]\n", "date or time"),
+    ("axisvec = [1" + "0" * 400 + ", 1, 2, 3]\n", "params.axisvec"),
+])
+def test_toml_numbers_and_dates_are_clear_errors(tmp_path, text, needle):
+    p = tmp_path / "x.toml"
+    p.write_text(text)
+    with pytest.raises(SetupFileError) as e:
+        read_setup(p, check_files=False)
+    assert needle in str(e.value) and e.value.file == str(p)
+
+
+def test_utf8_byte_order_mark_is_skipped(tmp_path):
+    p = _write(tmp_path)
+    p.write_bytes(b"\xef\xbb\xbf" + p.read_bytes())
+    assert read_setup(p).master == 2
+    t = tmp_path / "x.toml"
+    t.write_bytes(b"\xef\xbb\xbfmastersensid = 1\n[sensor1]\ndatafile = 'enc.txt'\n"
+                  b"label = 'E'\nindexstr = '1,2,4,3'\n")
+    assert read_setup(t).master == 1
+
+
+def test_matlab_block_comments_are_comments(tmp_path):
+    got = parse_matlab_setup("params.a = 1;\n%{\nparams.a = 2;\n  %{\nparams.b = 3;\n  %}\n"
+                             "params.c = 4;\n%}\nparams.d = 5;\n")
+    assert got.fields == {"a": 1.0, "d": 5.0} and got.lines["d"] == 9
+    # '%{' with text after it is a line comment, as in MATLAB
+    assert parse_matlab_setup("%{ not a block\nparams.a = 2;\n").fields == {"a": 2.0}
+    with pytest.raises(SetupFileError, match="not closed") as e:
+        parse_matlab_setup("params.a = 1;\n%{\nparams.a = 2;\n", "b.m")
+    assert e.value.line == 2
+
+
+def test_block_comment_hides_a_bad_value(tmp_path):
+    p = _write(tmp_path, "%{\nparams.robot.b = -1;\n%}\n")
+    assert read_setup(p).robot.b == 0.4
