@@ -1,11 +1,120 @@
-"""Data import speed: reading every step of the experiments (target: sjursflat < 0.5 s)."""
+"""Data import speed and memory.
+
+Speed: reading every step of the experiments (target: sjursflat < 0.5 s).
+Memory (issue 13.8): peak memory of reading a large data file, in a child process, as a
+multiple of the file's size (target <= 3x), and the time it takes. The file is generated
+here: a 46 MB encoder file (1.4 million lines like sjursflat.enc's) read as the master
+sensor, and a scan file of the same size (lines of 361 points like sjursflat.scn's).
+Measured before the change (commit a6d5805, the parser that kept every line and token as
+Python objects): encoder file 27.9x its size (1.29 GB) in 7.7 s; see the table's notes
+for the numbers after it.
+"""
 
 from __future__ import annotations
 
+import json
 import os
+import subprocess
+import sys
+import tempfile
 import warnings
+from pathlib import Path
 
 from benchmarks import row, timeit
+
+#: Measured at commit a6d5805 (before issue 13.8) on this benchmark's files:
+#: (peak memory / file size, seconds to read every step).
+BEFORE = {"enc": (27.9, 7.7), "scn": (11.6, 6.3)}
+
+_CHILD = r"""
+import json, os, resource, sys, time
+import numpy as np
+from navbook.io import Experiment, iter_steps
+
+def rss():
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) * 1024
+    return 0
+
+kind, path = sys.argv[1], sys.argv[2]
+if kind == "enc":
+    fields = {"sensor1": {"datafile": path, "label": "E", "indexstr": "1,2,4,3",
+                          "isrelative": 1}, "mastersensid": 1}
+else:
+    fields = {"sensor1": {"datafile": path, "label": "S",
+                          "indexstr": "1,2,3,4:2:end,5:2:end"}, "mastersensid": 1}
+exp = Experiment.from_dict(fields)
+base = rss()
+t0 = time.perf_counter()
+n = 0
+for step in iter_steps(exp):
+    step.sensors[1]  # build the Reading objects, as `navbook import --json` does
+    n += 1
+t = time.perf_counter() - t0
+peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+print(json.dumps({"steps": n, "seconds": t, "peak": peak, "base": base}))
+"""
+
+
+def _make_files(folder: Path) -> dict[str, Path]:
+    """A 46 MB encoder file and a scan file of about the same size."""
+    import numpy as np
+
+    rng = np.random.default_rng(1)
+    enc = folder / "big.enc"
+    n = 1_120_000
+    t = 231005 + 5 * np.arange(n)
+    wl = np.cumsum(rng.normal(0.02, 0.01, n))
+    wr = np.cumsum(rng.normal(0.02, 0.01, n))
+    with open(enc, "w") as f:
+        for i in range(0, n, 100_000):
+            sl = slice(i, i + 100_000)
+            f.write("".join(f"E {a}   {b:.7f}   {c:.7f}\n"
+                            for a, b, c in zip(t[sl].tolist(), wl[sl].tolist(),
+                                               wr[sl].tolist(), strict=True)))
+    scn = folder / "big.scn"
+    pts = rng.normal(0, 4, (64, 722))
+    rows = [" ".join(f"{v:8.4f}" for v in p) for p in pts]
+    with open(scn, "w") as f:
+        k = 0
+        while f.tell() < 46_000_000:
+            f.write(f"S {231447 + 200 * k} 361 {rows[k % 64]}\n")
+            k += 1
+    return {"enc": enc, "scn": scn}
+
+
+def _measure(kind: str, path: Path, env: dict | None = None) -> dict:
+    out = subprocess.run([sys.executable, "-c", _CHILD, kind, str(path)], check=True,
+                         capture_output=True, text=True, timeout=600, env=env)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def memory_rows() -> list[dict]:
+    """Peak memory (above the child's baseline) and time of reading a 46 MB file."""
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        files = _make_files(Path(tmp))
+        for kind, path in files.items():
+            size = path.stat().st_size
+            try:
+                got = _measure(kind, path)
+            except Exception as e:  # report, do not fail the table
+                rows.append(row(f"io: read a {size / 1e6:.0f} MB .{kind} file", float("nan"),
+                                "x size", 3.0, note=f"{type(e).__name__}: {str(e)[:60]}"))
+                continue
+            ratio = (got["peak"] - got["base"]) / size
+            before_ratio, before_s = BEFORE[kind]
+            rows.append(row(
+                f"io: peak memory reading a {size / 1e6:.0f} MB .{kind} file (all steps, "
+                "Readings built)", ratio, "x size", 3.0,
+                note=f"{(got['peak'] - got['base']) / 1e6:.0f} MB above the {got['base'] / 1e6:.0f}"
+                f" MB baseline; before: {before_ratio}x"))
+            rows.append(row(
+                f"io: time reading the {size / 1e6:.0f} MB .{kind} file", got["seconds"], "s",
+                before_s, note=f"{got['steps']} steps; before: {before_s} s (target: not slower)"))
+    return rows
 
 
 def _read_all(name: str) -> int:
@@ -26,11 +135,14 @@ def _read_all(name: str) -> int:
 def run() -> list[dict]:
     from navbook import datasets
 
+    rows = []
+    if os.environ.get("NAVBOOK_BENCH_NO_MEMORY") != "1":
+        rows.extend(memory_rows())
     try:
         datasets.data_root()
     except Exception as e:
-        return [row("io: datasets not found", float("nan"), "s", None, note=str(e)[:80])]
-    rows = []
+        return rows + [row("io: datasets not found", float("nan"), "s", None,
+                           note=str(e)[:80])]
     for name, target in (("sjursflat-beacons", 0.5), ("sjursflat-lines", 0.5),
                          ("bakery1", None), ("bakery3", None)):
         try:

@@ -436,15 +436,16 @@ def test_error_messages_are_specific(tmp_path):
         assert len(msg(name)) < 600, name
 
 
-def test_non_finite_values_outside_the_encoders_are_data(tmp_path):
-    """Only sensor 1's fields (the wheel encoders) must be finite; the choice is documented."""
+def test_non_finite_values_outside_the_encoders_are_errors(tmp_path):
+    """Issue 13.7 reverses the earlier choice (only sensor 1's fields had to be finite):
+    every token of every line a sensor reads must be a finite number."""
     setup, _, _ = make_case(tmp_path, "truncated line")
     (tmp_path / "enc.txt").write_text(ENC)
-    (tmp_path / "scan.txt").write_text(SCAN.replace("2.5", "nan").replace("3.0", "inf"))
-    steps = read_steps(read_setup(setup))
-    r = steps[1].sensors[2][0]
-    assert np.isnan(r["data3"][0]) and r["data2"][0] == 1.5
-    assert steps[0].sensors[2][0]["data2"].tolist() == [1.0, np.inf]
+    (tmp_path / "scan.txt").write_text(SCAN.replace("3.0", "inf"))
+    with pytest.raises(DataFileError) as e:
+        read_steps(read_setup(setup))
+    assert e.value.line == 1 and "token 6 'inf' (field data2 of sensor 2) is not a finite" \
+        in str(e.value)
 
 
 def test_non_finite_encoder_fields_with_vector_fields(tmp_path):
@@ -458,10 +459,11 @@ def test_non_finite_encoder_fields_with_vector_fields(tmp_path):
     with pytest.raises(DataFileError) as e:
         read_steps(exp)
     assert e.value.line == 2 and "token 3 '-inf' (field data1" in str(e.value)
-    # unmapped tokens of sensor 1 may hold anything numeric
+    # issue 13.7: unmapped tokens must be finite numbers too
     exp = _exp(tmp_path, {"e.txt": "E 1 0 0 nan\n"},
                {1: {"datafile": "e.txt", "label": "E", "indexstr": "1,2,3,4"}}, master=1)
-    assert read_steps(exp)[0].array(1).tolist() == [[0.0, 0.0]]
+    with pytest.raises(DataFileError, match="token 5 'nan' is not a finite number"):
+        read_steps(exp)
 
 
 def test_unreadable_data_file_names_file_and_reason(tmp_path, monkeypatch):

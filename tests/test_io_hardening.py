@@ -6,9 +6,18 @@ from __future__ import annotations
 import os
 import time
 
+import numpy as np
 import pytest
 
-from navbook.io import IndexString, SetupFileError, parse_matlab_setup, read_setup
+from navbook.io import (
+    DataFileError,
+    IndexString,
+    SetupFileError,
+    load_sensor_data,
+    parse_matlab_setup,
+    read_setup,
+    read_steps,
+)
 from navbook.io.errors import IndexStringError, excerpt
 from navbook.io.indexstr import _IndexFit
 from navbook.io.matlab import MAX_STORED, MAX_WORK
@@ -268,3 +277,140 @@ def test_matlab_block_comments_are_comments(tmp_path):
 def test_block_comment_hides_a_bad_value(tmp_path):
     p = _write(tmp_path, "%{\nparams.robot.b = -1;\n%}\n")
     assert read_setup(p).robot.b == 0.4
+
+
+# ---------------------------------------------------------------- 7: data values
+
+
+def _bad_data(tmp_path, *, enc=ENC, scan=SCAN, extra=""):
+    p = _write(tmp_path, extra, enc=enc, scan=scan)
+    with pytest.raises(DataFileError) as e:
+        read_steps(read_setup(p))
+    return e.value
+
+
+def test_huge_encoder_value_is_an_error_naming_file_and_line(tmp_path):
+    lines = ENC.splitlines(keepends=True)
+    lines[5] = "E 6 1e300 0.12\n"
+    e = _bad_data(tmp_path, enc="".join(lines))
+    assert e.file.endswith("enc.txt") and e.line == 6
+    assert "token 3 '1e300' (field data2 of sensor 1, the wheel encoders) is out of range" \
+        in str(e)
+
+
+@pytest.mark.parametrize("token, needle", [("-4x", "is not a number"),
+                                           ("1e999", "is not a finite number"),
+                                           ("1e300", "is out of range")])
+def test_bad_token_in_a_column_that_downsampling_drops(tmp_path, token, needle):
+    lines = SCAN.splitlines(keepends=True)
+    toks = lines[2].split()
+    toks[-1] = token  # the last range value: dropped with sdownsample = 2
+    lines[2] = " ".join(toks) + "\n"
+    e = _bad_data(tmp_path, scan="".join(lines), extra="params.sensor2.sdownsample = 2;\n")
+    assert e.file.endswith("scan.txt") and e.line == 3 and needle in str(e)
+    assert f"token 9 {token!r}" in str(e)
+
+
+def test_unmapped_and_count_tokens_must_be_numbers_too(tmp_path):
+    lines = SCAN.splitlines(keepends=True)
+    lines[1] = lines[1].replace(" 3 ", " nan ", 1)  # the point count, mapped as data1
+    e = _bad_data(tmp_path, scan="".join(lines))
+    assert e.line == 2 and "token 3 'nan'" in str(e)
+
+
+def test_non_master_timestamps_must_not_decrease(tmp_path):
+    lines = ENC.splitlines(keepends=True)
+    lines[10], lines[11] = lines[11], lines[10]
+    e = _bad_data(tmp_path, enc="".join(lines))
+    assert e.file.endswith("enc.txt") and e.line == 12
+    assert "timestamp 11 is earlier than 12 on line 11" in str(e) and "sensor 1" in str(e)
+
+
+def test_huge_timestamp_is_an_error(tmp_path):
+    e = _bad_data(tmp_path, scan=SCAN + "S 1e30 1 1.0 1.0\n")
+    assert e.line == SCAN.count("\n") + 1 and "timestamp" in str(e)
+
+
+# -------------------------------------------------------------- 8: memory of data files
+
+
+def _parse_all(exp):
+    out = {}
+    for sid, d in load_sensor_data(exp).items():
+        out[sid] = (d.phys.tolist(), d.times.tolist(),
+                    None if d.scalar is None else d.scalar.tolist(),
+                    [d.reading(i).as_dict() for i in range(len(d))])
+    return out
+
+
+def test_chunked_parsing_gives_the_same_result_as_one_chunk(tmp_path, monkeypatch):
+    """Issue 13.8: files are parsed in chunks (no Python object per line kept); tiny
+    chunks must give exactly what one chunk gives, CRLF endings included."""
+    from navbook.io import data
+
+    p = _write(tmp_path, enc=ENC.replace("\n", "\r\n"), scan="% comment\n" + SCAN + "\n")
+    exp = read_setup(p)
+    whole = _parse_all(exp)
+    steps = [s.as_dict() for s in read_steps(exp)]
+    monkeypatch.setattr(data, "_CHUNK", 7)
+    assert _parse_all(exp) == whole
+    assert [s.as_dict() for s in read_steps(exp)] == steps
+    # an error in a late chunk names its line
+    lines = SCAN.splitlines(keepends=True)
+    lines[-1] = lines[-1].replace("2.0", "2.x")
+    e = _bad_data(tmp_path, scan="".join(lines))
+    assert e.line == len(lines)
+
+
+def test_parsed_data_are_compact_arrays(tmp_path):
+    exp = read_setup(_write(tmp_path))
+    d = load_sensor_data(exp)
+    enc, scan = d[1], d[2]
+    assert enc.values is None and enc.scalar.dtype == float and enc.scalar.shape == (39, 2)
+    assert scan.scalar is None and scan.values.dtype == float
+    for x in (enc, scan):
+        assert x.phys.dtype == np.int64 and x.times.dtype == float
+        assert not any(isinstance(v, list) for v in vars(x).values())
+
+
+@pytest.mark.data
+def test_real_datasets_read_as_before(data_dir):
+    """The rewritten parser against numbers computed independently from the text."""
+    from navbook import datasets
+
+    exp = datasets.load("sjursflat-lines", root=data_dir)
+    d = load_sensor_data(exp)
+    text = (data_dir / "sjursflat" / "sjursflat.enc").read_text().split("\n")
+    rows = [ln.split() for ln in text if ln.startswith("E ")]
+    assert len(d[1]) == len(rows)
+    np.testing.assert_array_equal(d[1].times, [float(r[1]) for r in rows])
+    np.testing.assert_array_equal(d[1].scalar, [[float(r[3]), float(r[2])] for r in rows])
+    scan = (data_dir / "sjursflat" / "sjursflat.scn").read_text().split("\n")
+    first = next(ln.split() for ln in scan if ln.startswith("S "))
+    r = d[2].reading(0)
+    assert r.time == float(first[1]) and r["data1"] == float(first[2])
+    np.testing.assert_array_equal(r["data2"], [float(v) for v in first[3::2]])
+    np.testing.assert_array_equal(r["data3"], [float(v) for v in first[4::2]])
+
+
+# ------------------------------------------------------------ 9: data-file messages
+
+
+@pytest.mark.parametrize("target", ["/etc/passwd", "/proc/self/environ"])
+def test_a_system_file_as_data_file_does_not_leak_its_content(tmp_path, target):
+    p = _write(tmp_path, f"params.sensor3.datafile = '{target}';\n"
+                         "params.sensor3.label = 'X';\nparams.sensor3.indexstr = '1,2';\n")
+    try:
+        read_steps(read_setup(p))
+    except DataFileError as e:
+        msg = str(e)
+    else:  # pragma: no cover
+        raise AssertionError("accepted")
+    assert len(msg) < 300 and "root:" not in msg and "PATH=" not in msg and "HOME" not in msg
+
+
+def test_labels_found_are_few_and_label_like(tmp_path):
+    scan = "".join(f"L{i} 1 2\n" for i in range(50)) + "root:x:0:0:root:/root:/bin/bash 1\n"
+    e = _bad_data(tmp_path, scan=scan)
+    msg = str(e)
+    assert "labels found: L0, L1, L10, L11, L12, ...)" in msg and "root:x" not in msg

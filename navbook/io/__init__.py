@@ -64,7 +64,10 @@ Typed into :class:`SensorSettings`, :class:`RobotSettings` and :class:`Algorithm
 ``isrelative 0`` (the manual's name ``isabsolute`` is accepted as an alias),
 ``tdownsample 1``, ``sdownsample 1``, ``extractionfnc ''``, ``xs`` zeros; robot ``x``
 zeros, ``C`` zeros, ``rl = rr = 0.08``, ``b = 0.4``; algorithm parameters ``None``.
-Checked on load, each failure naming the file, line and field: ``alpha``/``fusealpha``
+Checked on load, each failure naming the file, line and field (and besides the rules
+below, every number within the sensible range of ``navbook.io.setup.LIMITS``: finite,
+above a tiny floor, below a large ceiling, e.g. ``b`` in [1e-3, 100] m, ``kl`` in
+[0, 10] 1/m, ``C`` entries within 1e8; ``formtype`` exactly 0..5): ``alpha``/``fusealpha``
 in (0, 1); ``rs``, ``stdrho``, ``anglereso``, ``minlength``, ``beaconthreshdist``,
 ``threshfidel``, ``b``, ``rl``, ``rr``, ``tdownsample``, ``sdownsample``, ``minnpoints``
 positive (``ignoredist``, ``compensa``, ``compensr``, ``kl``, ``kr`` >= 0); ``windowsize``
@@ -96,8 +99,16 @@ naming file, line and token rather than a silently different run: (1) when every
 reading a file has a label, a line starting with a number is an error ("the line has no
 label"; the original skips it -- it is almost always a reading that lost its label, and
 skipping it would move the step boundaries); (2) numbers are MATLAB's: no ``_`` digit
-separators, and sensor 1's data fields (the wheel encoders) must be finite (no ``inf``,
-``nan``). Details in :mod:`navbook.io.data`.
+separators, and every token of every line a sensor reads must be a finite number of
+sane magnitude (no ``inf``, ``nan``, ``1e300``); (3) every sensor's timestamps must not
+decrease. Details in :mod:`navbook.io.data`.
+
+Bounds
+------
+Setup files must be regular files of at most 1 MiB (``MAX_SETUP_BYTES``); their values
+are bounded in size and in the work to compute them (:mod:`navbook.io.matlab`); numbers
+must lie in physically sensible ranges (``navbook.io.setup.LIMITS``). Error messages
+quote at most a short printable excerpt of any input (:func:`navbook.io.errors.excerpt`).
 """
 
 from __future__ import annotations

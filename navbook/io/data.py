@@ -1,9 +1,11 @@
 """Sensor data files and master-sensor stepping (toolbox ``readoneline``/``readonestep``).
 
-Each data file is read and split into lines once; the lines of each sensor's label are
-converted to numbers in one numpy call. Stepping then only moves integer cursors, and the
-:class:`Reading` objects of a step are built when they are first looked at, so skipping
-steps (``start``) or using the array fast path (:meth:`Step.array`) costs almost nothing.
+Each data file is read once and parsed in chunks of about a megabyte; the lines of each
+sensor's label are converted to numbers chunk by chunk and only the numbers are kept
+(compact numpy arrays, no Python object per line), so reading a file takes about twice
+its size in memory. Stepping then only moves integer cursors, and the :class:`Reading`
+objects of a step are built when they are first looked at, so skipping steps (``start``)
+or using the array fast path (:meth:`Step.array`) costs almost nothing.
 
 The exact rules (spec ``ALGORITHMS.md`` section 3):
 
@@ -31,11 +33,14 @@ where the original would silently read something else):
   stream nobody reads must be given a sensor for it, or have those lines removed. Files
   read by an unlabelled sensor are not affected (their numeric lines are its readings).
 - **numbers**: tokens are read as decimal numbers in MATLAB's form. Python's ``float``
-  extras are refused: digit separators (``1_3``), and in the data fields of sensor 1 (the
-  wheel encoders by the toolbox's convention) the non-finite values ``inf``, ``nan``,
-  ``infinity`` -- a wheel angle of ``inf`` makes the whole pose ``nan``. Timestamps must be
-  finite for every sensor. Other sensors' data fields may hold ``inf``/``nan`` (the
-  extraction functions reject what they cannot use, naming the reading).
+  extras are refused: digit separators (``1_3``). *Every* token of every line a sensor
+  reads -- mapped by the index string or not, kept by spatial downsampling or not --
+  must be a finite number (no ``inf``, ``nan``, ``1e999``) of magnitude at most
+  :data:`MAX_DATA_VALUE` (``1e12``; timestamps :data:`MAX_TIME`, ``1e19``): a wheel angle
+  of ``1e300`` would make the whole run overflow.
+- **order**: the timestamps of every sensor, not only the master's, must not decrease.
+- **text**: a file containing NUL bytes is not a data file; a UTF-8 byte order mark at
+  its start is skipped.
 - **unreadable files** (permissions, a folder, an operating-system error) are a
   :class:`~navbook.io.DataFileError` naming the file and the reason.
 """
@@ -43,7 +48,7 @@ where the original would silently read something else):
 from __future__ import annotations
 
 import math
-from bisect import bisect_left
+import re
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
@@ -51,13 +56,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from navbook.io.errors import DataFileError, IndexStringError
+from navbook.io.errors import DataFileError, IndexStringError, excerpt
 from navbook.io.indexstr import IndexPlan, _IndexFit, _short
 from navbook.io.setup import Experiment, SensorSettings, _file_problem, _os_reason
 
 __all__ = [
     "Reading", "Step", "SensorData", "StepIterator", "iter_steps", "read_steps", "count_steps",
-    "load_sensor_data",
+    "load_sensor_data", "MAX_DATA_VALUE", "MAX_TIME",
 ]
 
 _NUMERIC_START = frozenset(b"0123456789+-.")
@@ -156,6 +161,35 @@ def _split_lines(data: bytes) -> list[bytes]:
     return lines
 
 
+#: Bytes of a data file parsed at a time: the Python objects of one chunk (lines,
+#: tokens) are all that exists at once, whatever the file's size.
+_CHUNK = 1 << 20
+#: Largest magnitude of a data value (every token but the timestamp): no sensor reading
+#: in the toolbox's units comes near it, and the arithmetic stays far from overflow.
+MAX_DATA_VALUE = 1e12
+#: Largest magnitude of a timestamp (room for nanoseconds since 1970).
+MAX_TIME = 1e19
+
+
+def _chunks(data: bytes) -> Iterator[tuple[int, bytes, list[bytes]]]:
+    """``(index of the first line, chunk bytes, lines)`` over whole lines of ``data``
+    (LF, CRLF or lone CR endings; no trailing empty line)."""
+    n = len(data)
+    pos = line0 = 0
+    while pos < n:
+        end = data.find(b"\n", pos + _CHUNK) if pos + _CHUNK < n else -1
+        end = n if end < 0 else end + 1
+        chunk = data[pos:end] if (pos or end != n) else data
+        if b"\r" in chunk:
+            chunk = chunk.replace(b"\r\n", b"\n").replace(b"\r", b"\n")
+        lines = chunk.split(b"\n")
+        if lines[-1] == b"":
+            lines.pop()
+        yield line0, chunk, lines
+        line0 += len(lines)
+        pos = end
+
+
 def _is_number(tok: bytes) -> bool:
     if tok[0] not in _NUMERIC_START and tok[:1].lower() not in (b"n", b"i"):
         return False
@@ -166,8 +200,232 @@ def _is_number(tok: bytes) -> bool:
     return True
 
 
+def _tok_text(tok: bytes) -> str:
+    return excerpt(tok, 24)
+
+
+_LABEL_LIKE = re.compile(rb"[A-Za-z_][A-Za-z0-9_]{0,15}")
+_LINE_STARTS = tuple(bytes([c]) for c in b"0123456789+-.nNiI \t\f\v")
+_AFTER_NL = tuple(b"\n" + c for c in _LINE_STARTS)
+
+
+def _may_start_numeric(chunk: bytes) -> bool:
+    """Whether a line of ``chunk`` may start with a number (or a blank): a fast test
+    (a few ``find`` calls in C) before the line-by-line check."""
+    return chunk.startswith(_LINE_STARTS) or any(p in chunk for p in _AFTER_NL)
+
+
+class _Parser:
+    """Parses the lines of one sensor chunk by chunk into compact arrays."""
+
+    def __init__(self, sensor: SensorSettings, source: str) -> None:
+        self.sensor = sensor
+        self.source = source
+        self.ix = sensor.index
+        self.labelled = bool(sensor.label)
+        self.label_b = sensor.label.encode("utf-8")
+        self.plans: dict[int, IndexPlan] = {}
+        self.scalar_ok = all(self.ix.scalar_fields)
+        self.n_data = self.ix.n_data
+        self.phys: list[NDArray] = []
+        self.times: list[NDArray] = []
+        self.ntok: list[NDArray] = []
+        self.scalar: list[NDArray] = []
+        self.values: list[NDArray] = []
+        self.n_values = 0
+        self.last: tuple[float, int] | None = None  # (time, line) of the previous line
+
+    def fail(self, message: str, line: int, cls: type = DataFileError) -> None:
+        raise cls(message, file=self.source, line=line + 1)
+
+    def feed(self, line0: int, chunk: bytes, lines: list[bytes]) -> None:
+        labelled, label_b = self.labelled, self.label_b
+        lab_n = len(label_b) + 64
+        rows: list[int] = []
+        ntoks: list[int] = []
+        tokens: list[bytes] = []
+        extend, add_row, add_n = tokens.extend, rows.append, ntoks.append
+        if labelled and label_b not in chunk:
+            return
+        for n, line in enumerate(lines):
+            if labelled and label_b not in line[:lab_n] and line[:64].strip():
+                continue  # cheap pre-filter: the label cannot be the first token
+            toks = line.split()
+            if not toks:
+                continue
+            if labelled:
+                if toks[0] != label_b:
+                    continue
+                if len(toks) == 1:
+                    self.fail(f"the line has the label {excerpt(self.sensor.label, 24)!r} but "
+                              "no timestamp", line0 + n)
+                extend(toks[1:])
+            else:
+                if not _is_number(toks[0]):
+                    continue
+                extend(toks)
+            add_row(n)
+            add_n(len(toks))
+        if not rows:
+            return
+        vals = self._convert(tokens, chunk, lines, line0, rows)
+        del tokens
+        phys = np.asarray(rows, dtype=np.int64)
+        ntok = np.asarray(ntoks, dtype=np.int32)
+        nnum = ntok - (1 if labelled else 0)
+        offs = np.zeros(len(rows), dtype=np.int64)
+        np.cumsum(nnum[:-1], out=offs[1:])
+        time_pos = np.empty(len(rows), dtype=np.int64)
+        pos_mat = np.empty((len(rows), self.n_data), dtype=np.int64) if self.scalar_ok else None
+        uniq, first_at, inverse = np.unique(ntok, return_index=True, return_inverse=True)
+        for u in np.argsort(first_at).tolist():  # in file order: report the first line
+            nt = int(uniq[u])
+            members = inverse == u
+            plan = self.plans.get(nt)
+            if plan is None:
+                try:
+                    plan = self.ix.plan(nt, self.sensor.sdownsample)
+                except _IndexFit as err:
+                    self.fail(
+                        f"index string {_short(self.ix.text)} (params.sensor{self.sensor.id}"
+                        f".indexstr) does not fit the line: {err}",
+                        line0 + rows[int(first_at[u])], IndexStringError)
+                self.plans[nt] = plan
+            time_pos[members] = plan.time
+            if pos_mat is not None:
+                pos_mat[members] = plan.data
+        tidx = offs + time_pos
+        times = vals[tidx]
+        self._check_values(vals, times, tidx, offs, ntok, phys, lines, line0, rows)
+        self._check_order(times, phys + line0)
+        self.phys.append(phys + line0)
+        self.times.append(times)
+        if pos_mat is not None:
+            self.scalar.append(vals[offs[:, None] + pos_mat])
+        else:
+            self.ntok.append(ntok)
+            self.values.append(vals)
+        self.n_values += len(vals)
+
+    def _convert(self, tokens: list[bytes], chunk: bytes, lines: list[bytes], line0: int,
+                 rows: list[int]) -> NDArray:
+        if b"_" not in chunk:  # float() would read 1_3 as 13 (PEP 515)
+            try:  # float() on bytes is the fastest converter here (faster than astype/loadtxt)
+                return np.fromiter(map(float, tokens), dtype=float, count=len(tokens))
+            except ValueError:
+                pass
+        first = 2 if self.labelled else 1
+        for n in rows:  # find the culprit for the message
+            toks = lines[n].split()
+            for t, tok in enumerate(toks[first - 1:], start=first):
+                try:
+                    if b"_" in tok:
+                        raise ValueError
+                    float(tok)
+                except ValueError:
+                    self.fail(f"token {t} {_tok_text(tok)!r} is not a number", line0 + n)
+        return np.fromiter(map(float, tokens), dtype=float, count=len(tokens))
+
+    def _check_values(self, vals, times, tidx, offs, ntok, phys, lines, line0, rows) -> None:
+        """Every token finite and within bounds (timestamps: ``MAX_TIME``, others:
+        ``MAX_DATA_VALUE``), used by the index string or not."""
+        with np.errstate(invalid="ignore"):
+            bad = ~(np.abs(vals) <= MAX_DATA_VALUE)
+            bad[tidx] = ~(np.abs(times) <= MAX_TIME)
+        if not bad.any():
+            return
+        k = int(np.argmax(bad))
+        i = int(np.searchsorted(offs, k, side="right")) - 1
+        n = rows[i]
+        shift = 2 if self.labelled else 1
+        p = k - int(offs[i])  # numeric position on the line
+        tok = lines[n].split()[p + shift - 1]
+        v = float(vals[k])
+        if k == int(tidx[i]):
+            if not math.isfinite(v):
+                self.fail(f"the timestamp is {v}, not a finite number", line0 + n)
+            self.fail(f"the timestamp {_tok_text(tok)} is out of range (|t| > {MAX_TIME:g})",
+                      line0 + n)
+        what = ""
+        plan = self.plans[int(ntok[i])]
+        for j, dp in enumerate(plan.data):
+            if np.any(np.atleast_1d(dp) == p):
+                what = f"field data{j + 1} of sensor {self.sensor.id}"
+                if self.sensor.id == 1:
+                    what += ", the wheel encoders"
+                break
+        where = f" ({what})" if what else ""
+        if not math.isfinite(v):
+            self.fail(f"token {p + shift} {_tok_text(tok)!r}{where} is not a finite number",
+                      line0 + n)
+        self.fail(f"token {p + shift} {_tok_text(tok)!r}{where} is out of range (|value| > "
+                  f"{MAX_DATA_VALUE:g})", line0 + n)
+
+    def _check_order(self, times: NDArray, lines: NDArray) -> None:
+        """Timestamps must not decrease (every sensor, master or not)."""
+        if self.last is not None and len(times) and times[0] < self.last[0]:
+            self._decreasing(float(times[0]), int(lines[0]), *self.last)
+        if len(times) > 1:
+            dec = times[1:] < times[:-1]
+            if dec.any():
+                j = int(np.argmax(dec)) + 1
+                self._decreasing(float(times[j]), int(lines[j]), float(times[j - 1]),
+                                 int(lines[j - 1]))
+        if len(times):
+            self.last = (float(times[-1]), int(lines[-1]))
+
+    def _decreasing(self, t: float, line: int, t0: float, line0: int) -> None:
+        s = self.sensor
+        self.fail(
+            f"timestamp {_py(t)} is earlier than {_py(t0)} on line {line0 + 1}: the "
+            f"timestamps of sensor {s.id} ({excerpt(s.name or s.label or 'unlabelled', 30)}) "
+            "must not decrease", line)
+
+    def finish(self, n_lines: int) -> SensorData:
+        d = SensorData.__new__(SensorData)
+        d.sensor = self.sensor
+        d.path = self.sensor.datafile
+        d.source = self.source
+        d.n_lines = n_lines
+        d._plans = self.plans
+        d.phys = _cat(self.phys, np.int64)
+        self.phys = []
+        d.times = _cat(self.times, float)
+        self.times = []
+        if self.scalar_ok:
+            d.scalar = (np.concatenate(self.scalar) if self.scalar
+                        else np.empty((0, self.n_data)))
+            self.scalar = []
+            d.values = d.offsets = d.ntok = None
+        else:
+            d.scalar = None
+            d.ntok = _cat(self.ntok, np.int32)
+            self.ntok = []
+            d.values = _cat(self.values, float)
+            self.values = []
+            nnum = d.ntok.astype(np.int64) - (1 if self.labelled else 0)
+            d.offsets = np.zeros(len(nnum), dtype=np.int64)
+            if len(nnum) > 1:
+                np.cumsum(nnum[:-1], out=d.offsets[1:])
+        d._has_label = self.ix.has_label
+        d._block = -1
+        d._brows = d._btimes = d._bphys = None
+        return d
+
+
+def _cat(parts: list[NDArray], dtype) -> NDArray:
+    if not parts:
+        return np.empty(0, dtype=dtype)
+    if len(parts) == 1:
+        return parts[0]
+    return np.concatenate(parts)
+
+
+_BLOCK = 4096
+
+
 class SensorData:
-    """The lines of one sensor in its data file, parsed once.
+    """The lines of one sensor in its data file, parsed once into compact arrays.
 
     Parameters
     ----------
@@ -182,206 +440,95 @@ class SensorData:
     phys : ndarray of int, shape (n,)
         0-based physical line index of each of the sensor's lines.
     times : ndarray, shape (n,)
-        Their timestamps.
+        Their timestamps (non-decreasing).
     scalar : ndarray, shape (n, n_data), or None
         All data fields of all lines when every field is a scalar (the fast path of
         :meth:`Step.array`), else ``None``.
 
+    Notes
+    -----
+    Memory: the file is parsed in chunks of about a megabyte, and only numbers are kept
+    (8 bytes per data field and timestamp, 8 per line for its position; for vector fields
+    every numeric token and the line's token count and offset) -- no Python object per
+    line. :class:`Reading` objects are built on demand and not kept.
+
     Raises
     ------
     DataFileError
-        A non-numeric token, a line with a label but no timestamp.
+        A non-numeric, non-finite or out-of-range token, a line with a label but no
+        timestamp, timestamps that decrease.
     IndexStringError
         An index beyond the end of a line (message names data file and line).
     """
 
+    sensor: SensorSettings
+    phys: NDArray
+    times: NDArray
+    scalar: NDArray | None
+
     def __init__(
         self, sensor: SensorSettings, lines: list[bytes] | None = None, source: str | None = None
     ) -> None:
-        self.sensor = sensor
-        self.path = sensor.datafile
-        self.source = source if source is not None else str(sensor.datafile)
+        src = source if source is not None else str(sensor.datafile)
+        p = _Parser(sensor, src)
         if lines is None:
-            lines = _split_lines(_read_bytes(sensor))
-        self.n_lines = len(lines)
-        ix = sensor.index
-        labelled = bool(sensor.label)
-        label_b = sensor.label.encode("utf-8")
-        rows: list[int] = []
-        ntoks: list[int] = []
-        tokens: list[bytes] = []
-        for n, line in enumerate(lines):
-            if labelled and label_b not in line[: len(label_b) + 64] and line[:64].strip():
-                continue  # cheap pre-filter: the label cannot be the first token
-            toks = line.split()
-            if not toks:
-                continue
-            if labelled:
-                if toks[0] != label_b:
-                    continue
-                if len(toks) == 1:
-                    raise DataFileError(
-                        f"the line has the label {sensor.label!r} but no timestamp",
-                        file=self.source, line=n + 1,
-                    )
-                tokens.extend(toks[1:])
-            else:
-                if not _is_number(toks[0]):
-                    continue
-                tokens.extend(toks)
-            rows.append(n)
-            ntoks.append(len(toks))
-        self.phys = np.asarray(rows, dtype=np.intp)
-        self.ntok = np.asarray(ntoks, dtype=np.intp)
-        nnum = self.ntok - (1 if labelled else 0)
-        self.offsets = np.zeros(len(rows), dtype=np.intp)
-        if len(rows) > 1:
-            np.cumsum(nnum[:-1], out=self.offsets[1:])
-        self.values = self._convert(tokens, lines, labelled)
-        # resolve the index string once per distinct token count
-        self._plans: dict[int, IndexPlan] = {}
-        time_pos = np.empty(len(rows), dtype=np.intp)
-        scalar_ok = all(ix.scalar_fields)
-        n_data = ix.n_data
-        pos_mat = np.empty((len(rows), n_data), dtype=np.intp) if scalar_ok else None
-        if len(rows):
-            uniq, first_at, inverse = np.unique(
-                self.ntok, return_index=True, return_inverse=True
-            )
-            for u in np.argsort(first_at).tolist():  # in file order: report the first line
-                nt = int(uniq[u])
-                members = inverse == u
-                try:
-                    plan = ix.plan(nt, sensor.sdownsample)
-                except _IndexFit as err:
-                    first = int(self.phys[np.argmax(members)])
-                    raise IndexStringError(
-                        f"index string {_short(ix.text)} (params.sensor{sensor.id}.indexstr) does "
-                        f"not fit the line: {err}",
-                        file=self.source, line=first + 1, kind="data file",
-                    ) from None
-                self._plans[nt] = plan
-                time_pos[members] = plan.time
-                if pos_mat is not None:
-                    pos_mat[members] = plan.data
-        self.times = self.values[self.offsets + time_pos] if len(rows) else np.empty(0)
-        bad = ~np.isfinite(self.times)
-        if bad.any():
-            j = int(np.argmax(bad))
-            raise DataFileError(
-                f"the timestamp is {self.times[j]}, not a finite number",
-                file=self.source, line=int(self.phys[j]) + 1,
-            )
-        if pos_mat is not None and len(rows):
-            self.scalar = self.values[self.offsets[:, None] + pos_mat]
-        elif pos_mat is not None:
-            self.scalar = np.empty((0, n_data))
+            data = _read_bytes(sensor)
+            n = 0
+            for line0, chunk, part in _chunks(data):
+                p.feed(line0, chunk, part)
+                n = line0 + len(part)
         else:
-            self.scalar = None
-        if sensor.id == 1 and len(rows):
-            self._check_finite_fields(lines, labelled)
-        self._phys_list = self.phys.tolist()
-        self._times_list = self.times.tolist()
-        self._readings: dict[int, Reading] = {}
-        self._scalar_rows: list[tuple] | None = None
-
-    def _convert(self, tokens: list[bytes], lines: list[bytes], labelled: bool) -> NDArray:
-        if not tokens:
-            return np.empty(0)
-        if b"_" not in b"".join(tokens):  # float() would read 1_3 as 13 (PEP 515)
-            try:  # float() on bytes is the fastest converter here (faster than astype/loadtxt)
-                return np.fromiter(map(float, tokens), dtype=float, count=len(tokens))
-            except ValueError:
-                pass
-        # find the culprit for the message
-        for n in self.phys.tolist():
-            toks = lines[n].split()
-            for t, tok in enumerate(toks[1:] if labelled else toks, start=2 if labelled else 1):
-                try:
-                    if b"_" in tok:
-                        raise ValueError
-                    float(tok)
-                except ValueError:
-                    raise DataFileError(
-                        f"token {t} {tok.decode('utf-8', 'replace')!r} is not a number",
-                        file=self.source, line=n + 1,
-                    ) from None
-        raise DataFileError("cannot read the numbers", file=self.source)  # pragma: no cover
-
-    def _check_finite_fields(self, lines: list[bytes], labelled: bool) -> None:
-        """Sensor 1 (the wheel encoders): its data fields must be finite numbers."""
-        if np.isfinite(self.values).all():
-            return
-        shift = 2 if labelled else 1  # numeric position p -> 1-based token p + shift
-        if self.scalar is not None:
-            bad = ~np.isfinite(self.scalar)
-            if not bad.any():
-                return
-            i, j = (int(v) for v in np.argwhere(bad)[0])
-            pos = self._plans[int(self.ntok[i])].data[j]
-            row, field_no = i, j + 1
-        else:
-            row = field_no = pos = None
-            for i in range(len(self.phys)):
-                off = int(self.offsets[i])
-                for j, p in enumerate(self._plans[int(self.ntok[i])].data):
-                    ps = np.atleast_1d(p)
-                    vals = self.values[off + ps]
-                    if not np.isfinite(vals).all():
-                        row, field_no = i, j + 1
-                        pos = int(ps[int(np.argmax(~np.isfinite(vals)))])
-                        break
-                if row is not None:
-                    break
-            if row is None:
-                return
-        n = int(self.phys[row])
-        tok = lines[n].split()[pos + shift - 1].decode("utf-8", "replace")
-        raise DataFileError(
-            f"token {pos + shift} {tok!r} (field data{field_no} of sensor 1, the wheel "
-            "encoders) is not a finite number",
-            file=self.source, line=n + 1,
-        )
+            p.feed(0, b"\n".join(lines), list(lines))
+            n = len(lines)
+        self.__dict__.update(p.finish(n).__dict__)
 
     def __len__(self) -> int:
-        return len(self._phys_list)
+        return len(self.phys)
+
+    def _load_block(self, b: int) -> None:
+        s = b * _BLOCK
+        e = s + _BLOCK
+        self._block = b
+        self._bread: dict[int, Reading] = {}
+        self._btimes = self.times[s:e].tolist()
+        self._bphys = self.phys[s:e].tolist()
+        self._brows = ([tuple(r) for r in self.scalar[s:e].tolist()]
+                       if self.scalar is not None else None)
 
     def reading(self, i: int) -> Reading:
-        """The :class:`Reading` of the sensor's ``i``-th line (0-based, cached)."""
-        r = self._readings.get(i)
-        if r is not None:
-            return r
-        plan = self._plans[int(self.ntok[i])]
-        if self.scalar is not None:  # all fields scalar: rows converted once, in bulk
-            rows = self._scalar_rows
-            if rows is None:
-                rows = self._scalar_rows = [tuple(r) for r in self.scalar.tolist()]
-            data = rows[i]
+        """The :class:`Reading` of the sensor's ``i``-th line (0-based)."""
+        b, k = divmod(i, _BLOCK)
+        if b != self._block:
+            self._load_block(b)
+        got = self._bread.get(k)
+        if got is not None:  # the same object for a boundary line read by two steps
+            return got
+        if self._brows is not None:  # all fields scalar: rows converted in bulk
+            data = self._brows[k]
         else:
+            plan = self._plans[int(self.ntok[i])]
             off = int(self.offsets[i])
             vals = self.values
             data = tuple(
                 vals[off + p] if isinstance(p, np.ndarray) else float(vals[off + p])
                 for p in plan.data
             )
-        r = Reading(self.sensor.label if plan.label else None, self._times_list[i], data,
-                    self._phys_list[i] + 1)
-        self._readings[i] = r
+        r = Reading(self.sensor.label if self._has_label else None, self._btimes[k], data,
+                    self._bphys[k] + 1)
+        self._bread[k] = r
         return r
 
     def check_monotonic(self) -> None:
-        """Raise :class:`DataFileError` where a timestamp is earlier than the one before."""
+        """Raise :class:`DataFileError` where a timestamp is earlier than the one before
+        (checked while parsing; kept for callers)."""
         if len(self.times) < 2:
             return
-        dec = np.diff(self.times) < 0
+        dec = self.times[1:] < self.times[:-1]
         if dec.any():
             j = int(np.argmax(dec)) + 1
-            raise DataFileError(
-                f"timestamp {_py(self.times[j])} is earlier than {_py(self.times[j - 1])} on "
-                f"line {int(self.phys[j - 1]) + 1}: the master sensor's (sensor "
-                f"{self.sensor.id}) timestamps must not decrease",
-                file=self.source, line=int(self.phys[j]) + 1,
-            )
+            p = _Parser(self.sensor, self.source)
+            p._decreasing(float(self.times[j]), int(self.phys[j]), float(self.times[j - 1]),
+                          int(self.phys[j - 1]))
 
 
 def _read_bytes(sensor: SensorSettings) -> bytes:
@@ -398,6 +545,13 @@ def _read_bytes(sensor: SensorSettings) -> bytes:
             f"cannot be read ({_os_reason(e)}; params.sensor{sensor.id}.datafile)",
             file=sensor.datafile,
         ) from None
+
+
+def _take(a: NDArray, rows: range | list[int]) -> NDArray:
+    """The rows of ``a`` a step read (a copy)."""
+    if isinstance(rows, range):
+        return a[rows.start:rows.stop].copy()
+    return a[np.asarray(rows, dtype=np.intp)]
 
 
 class _SensorMap(Mapping):
@@ -443,7 +597,7 @@ class Step:
 
     __slots__ = ("k", "time", "_rows", "_data", "_cache", "master")
 
-    def __init__(self, k: int, time: float, master: int, rows: dict[int, list[int]],
+    def __init__(self, k: int, time: float, master: int, rows: dict[int, range | list[int]],
                  data: dict[int, SensorData]) -> None:
         self.k = k
         self.time = time
@@ -471,7 +625,7 @@ class Step:
 
     def times(self, sensor_id: int) -> NDArray[np.float64]:
         """Timestamps of a sensor's readings, shape ``(n_readings,)``."""
-        return self._data[sensor_id].times[self._rows[sensor_id]]
+        return _take(self._data[sensor_id].times, self._rows[sensor_id])
 
     def array(self, sensor_id: int) -> NDArray[np.float64]:
         """Data fields of a sensor's readings as one array (fast path).
@@ -493,7 +647,7 @@ class Step:
                 f"sensor {sensor_id} has vector fields (index string {d.sensor.indexstr!r}); "
                 "use step.sensors[...] for its readings"
             )
-        return d.scalar[self._rows[sensor_id]]
+        return _take(d.scalar, self._rows[sensor_id])
 
     def as_dict(self) -> dict[str, Any]:
         """``{"step": k, "sensors": {"1": [reading, ...], ...}}`` with plain values (JSON)."""
@@ -534,7 +688,7 @@ class StepIterator(Iterator[Step]):
         self.returned = 0
         self.eof: tuple[int, int] | None = None
         self.data = load_sensor_data(exp)
-        self._pos = {sid: 0 for sid in exp.sensors}
+        self._cur = {sid: 0 for sid in exp.sensors}  # index of each sensor's next line
         self._order = [exp.master] + [s for s in sorted(exp.sensors) if s != exp.master]
         self._done = False
 
@@ -543,44 +697,54 @@ class StepIterator(Iterator[Step]):
 
     def _read_step(self) -> Step | None:
         exp = self.exp
-        pos = self._pos
+        cur = self._cur
         k = self.k + 1
-        rows: dict[int, list[int]] = {}
-        # master sensor
+        rows: dict[int, range] = {}
+        # master sensor: skip tdownsample - 1 physical lines, then read its next line
         m = exp.master
         md = self.data[m]
-        p = pos[m] + exp.sensors[m].tdownsample - 1
-        i = bisect_left(md._phys_list, p)
-        if i >= len(md._phys_list):
+        n = exp.sensors[m].tdownsample
+        i = cur[m]
+        if n > 1 and i < len(md.phys):
+            p = (int(md.phys[i - 1]) + 1 if i > 0 else 0) + n - 1
+            i = int(np.searchsorted(md.phys, p, side="left"))
+        if i >= len(md.phys):
             self.eof = (k, m)
             return None
-        tk = md._times_list[i]
-        pos[m] = md._phys_list[i] + 1
-        rows[m] = [i]
+        tk = float(md.times[i])
+        cur[m] = i + 1
+        rows[m] = range(i, i + 1)
         for sid in self._order[1:]:
             s = exp.sensors[sid]
             d = self.data[sid]
-            phys, times = d._phys_list, d._times_list
-            n = s.tdownsample
+            phys, times = d.phys, d.times
             nl = len(phys)
-            i = bisect_left(phys, pos[sid])
-            got: list[int] = []
-            while True:
-                if i >= nl:
-                    self.eof = (k, sid)
-                    return None
-                got.append(i)
-                t = times[i]
-                if t >= tk:
-                    break
-                i = i + 1 if n == 1 else bisect_left(phys, phys[i] + n, i + 1)
+            i = cur[sid]
+            n = s.tdownsample
+            got: range | list[int]
+            if n == 1:  # times are sorted: the first line at or after t_k
+                j = max(i, int(np.searchsorted(times, tk, side="left")))
+                got = range(i, j + 1)
+            else:  # the lines read: i, then the first line n physical lines further, ...
+                j = i
+                got = []
+                while j < nl:
+                    got.append(j)
+                    if times[j] >= tk:
+                        break
+                    j = int(np.searchsorted(phys, phys[j] + n, side="left"))
+            if j >= nl:
+                self.eof = (k, sid)
+                return None
+            t = float(times[j])
             if s.isrelative:
-                pos[sid] = phys[i]
+                cur[sid] = j
             elif t > tk:
-                got.pop()
-                pos[sid] = phys[i]
+                got = got[:-1]
+                cur[sid] = j
             else:
-                pos[sid] = phys[i] + n
+                cur[sid] = j + 1 if n == 1 else int(
+                    np.searchsorted(phys, phys[j] + n, side="left"))
             rows[sid] = got
         self.k = k
         return Step(k, tk, m, {sid: rows[sid] for sid in sorted(rows)}, self.data)
@@ -603,6 +767,10 @@ class StepIterator(Iterator[Step]):
 def load_sensor_data(exp: Experiment) -> dict[int, SensorData]:
     """Read and parse every sensor's data file once (each file read only once).
 
+    Each file is parsed in chunks by every sensor that reads it, then released: the
+    memory it takes is its bytes while it is parsed plus the numbers kept (see
+    :class:`SensorData`).
+
     Returns
     -------
     dict[int, SensorData]
@@ -610,18 +778,17 @@ def load_sensor_data(exp: Experiment) -> dict[int, SensorData]:
     Raises
     ------
     DataFileError
-        A missing, unreadable or empty file, a sensor without lines, a line missing its
-        label (see the module docstring), decreasing master timestamps, a non-numeric
-        token, a non-finite encoder value.
+        A missing, unreadable, empty or binary file, a sensor without lines, a line
+        missing its label (see the module docstring), decreasing timestamps, a
+        non-numeric, non-finite or out-of-range token.
     IndexStringError
         An index string that does not fit a line.
     """
-    files: dict[Path, list[bytes]] = {}
     readers: dict[Path, list[SensorSettings]] = {}
     for sid in sorted(exp.sensors):
         s = exp.sensors[sid]
         key = Path(s.datafile)
-        if key not in files:
+        if key not in readers:
             problem = _file_problem(key)
             if problem is not None:
                 line = exp.lines.get(f"sensor{sid}.datafile")
@@ -632,40 +799,69 @@ def load_sensor_data(exp: Experiment) -> dict[int, SensorData]:
                     f"are looked for relative to the setup file's folder {exp.base_dir})",
                     file=key,
                 )
-            files[key] = _split_lines(_read_bytes(s))
         readers.setdefault(key, []).append(s)
-    for key, lines in files.items():
-        if not lines or not any(line.strip() for line in lines):
-            raise DataFileError(
-                "the file is empty (no line to read; sensors "
-                + ", ".join(str(s.id) for s in readers[key]) + " read it)",
-                file=key,
-            )
-        if all(s.label for s in readers[key]):  # a numeric first token: a missing label
+    data: dict[int, SensorData] = {}
+    for key, sensors in readers.items():
+        for s, d in zip(sensors, _parse_file(key, sensors), strict=True):
+            data[s.id] = d
+    order = [exp.master] + [s for s in sorted(exp.sensors) if s != exp.master]
+    for sid in order:  # checked while parsing; the master's problems are reported first
+        data[sid].check_monotonic()
+    return {sid: data[sid] for sid in sorted(data)}
+
+
+def _parse_file(key: Path, sensors: list[SensorSettings]) -> list[SensorData]:
+    """Parse one data file for every sensor that reads it."""
+    raw = _read_bytes(sensors[0])
+    if raw.startswith(b"\xef\xbb\xbf"):  # a UTF-8 byte order mark
+        raw = raw[3:]
+    if b"\x00" in raw:
+        raise DataFileError("is not a text file (it contains NUL bytes)", file=key)
+    source = str(key)
+    parsers = [_Parser(s, source) for s in sensors]
+    all_labelled = all(s.label for s in sensors)
+    labels = ", ".join(repr(excerpt(s.label, 24)) for s in sensors)
+    firsts: list[bytes] = []
+    n_lines = 0
+    nonblank = False
+    for line0, chunk, lines in _chunks(raw):
+        if not nonblank:
+            nonblank = bool(chunk.strip())
+        if len(firsts) < 2000:
+            firsts.extend(t for ln in lines[:2000] for t in ln.split(None, 1)[:1])
+        if all_labelled and _may_start_numeric(chunk):  # a numeric first token: no label
             for n, line in enumerate(lines):
                 toks = line.split(None, 1)
                 if toks and _is_number(toks[0]):
-                    labels = ", ".join(repr(s.label) for s in readers[key])
                     raise DataFileError(
                         f"the line has no label (it starts with the number "
-                        f"{toks[0].decode('utf-8', 'replace')!r}); expected a label: {labels}",
-                        file=key, line=n + 1,
+                        f"{_tok_text(toks[0])!r}); expected a label: {labels}",
+                        file=key, line=line0 + n + 1,
                     )
-    data: dict[int, SensorData] = {}
-    for sid in sorted(exp.sensors):
-        s = exp.sensors[sid]
-        d = SensorData(s, files[Path(s.datafile)])
+        for p in parsers:
+            p.feed(line0, chunk, lines)
+        n_lines = line0 + len(lines)
+    del raw
+    if not nonblank:
+        raise DataFileError(
+            "the file is empty (no line to read; sensors "
+            + ", ".join(str(s.id) for s in sensors) + " read it)",
+            file=key,
+        )
+    out = []
+    for s, p in zip(sensors, parsers, strict=True):
+        d = p.finish(n_lines)
         if len(d) == 0:
-            what = f"with the label {s.label!r}" if s.label else "starting with a number"
-            firsts = sorted({ln.split(None, 1)[0].decode("utf-8", "replace")
-                             for ln in files[Path(s.datafile)][:2000] if ln.strip()})[:8]
+            what = (f"with the label {excerpt(s.label, 24)!r}" if s.label
+                    else "starting with a number")
+            found = sorted({t.decode("ascii") for t in firsts if _LABEL_LIKE.fullmatch(t)})
+            shown = ", ".join(found[:5]) + (", ..." if len(found) > 5 else "")
             raise DataFileError(
-                f"has no line {what} for sensor {sid} (labels found: {', '.join(firsts)})",
+                f"has no line {what} for sensor {s.id} (labels found: {shown or 'none'})",
                 file=s.datafile,
             )
-        data[sid] = d
-    data[exp.master].check_monotonic()
-    return data
+        out.append(d)
+    return out
 
 
 def iter_steps(exp: Experiment, start: int = 1, steps: int | None = None) -> StepIterator:
@@ -700,8 +896,9 @@ def iter_steps(exp: Experiment, start: int = 1, steps: int | None = None) -> Ste
     starting with a number is an error (``the line has no label``), where the original
     toolbox skips it. Such a line is almost always a reading that lost its label, and
     skipping it would silently move the step boundaries; give an unlabelled stream its
-    own sensor (``label = ''``) or remove it. Sensor 1's data fields (the wheel encoders)
-    must be finite; no token may contain ``_``. See :mod:`navbook.io.data`.
+    own sensor (``label = ''``) or remove it. Every token a sensor reads must be a finite
+    number of sane magnitude; no token may contain ``_``; no sensor's timestamps may
+    decrease. See :mod:`navbook.io.data`.
     """
     return StepIterator(exp, start, steps)
 
