@@ -213,9 +213,27 @@ def _experiment_unchecked(spec: str, root: str | None = None):
 
 
 def _missing_observation_files(exp) -> list[Path]:
-    """Data files of sensors other than the encoders (sensor 1) that do not exist."""
-    return [Path(s.datafile) for i, s in sorted(exp.sensors.items())
-            if i != 1 and not Path(s.datafile).is_file()]
+    """Data files of sensors other than the encoders (sensor 1) that do not exist.
+
+    Raises
+    ------
+    DataFileError
+        For a file that exists but cannot be read as one (a folder, a FIFO, a device,
+        no permission): that is not a missing file.
+    """
+    from navbook.io.errors import DataFileError
+    from navbook.io.setup import _file_problem
+
+    missing = []
+    for i, s in sorted(exp.sensors.items()):
+        if i == 1:
+            continue
+        problem = _file_problem(s.datafile)
+        if problem == "not found":
+            missing.append(Path(s.datafile))
+        elif problem is not None:
+            raise DataFileError(f"{problem} (params.sensor{i}.datafile)", file=s.datafile)
+    return missing
 
 
 def _parse_set(items: Sequence[str]) -> dict:
@@ -246,6 +264,20 @@ class _Outputs:
         self._items: list[tuple[str, Path, Callable[[Path], object]]] = []
 
     @staticmethod
+    def check_distinct(*outputs: tuple[str, Path | None]) -> None:
+        """Raise NavbookInputError now if two options name the same file."""
+        seen: dict[Path, str] = {}
+        for option, path in outputs:
+            if path is None:
+                continue
+            key = Path(os.path.abspath(path))
+            if key in seen:
+                raise NavbookInputError(
+                    f"{option} {path}: the same file as {seen[key]}; give each output its "
+                    "own file")
+            seen[key] = option
+
+    @staticmethod
     def check(option: str, path: Path | None, *, figure: bool = False) -> None:
         """Raise NavbookInputError now if ``path`` cannot be written later."""
         if path is None:
@@ -272,9 +304,10 @@ class _Outputs:
 
     def commit(self) -> None:
         done: list[tuple[Path, Path]] = []
+        placed: list[Path] = []
         try:
-            for option, path, write in self._items:
-                tmp = path.with_name(f".{path.name}.part")
+            for k, (option, path, write) in enumerate(self._items):
+                tmp = path.with_name(f".{os.getpid()}.{k}.{path.name}.part")
                 done.append((tmp, path))
                 try:
                     write(tmp)
@@ -282,10 +315,14 @@ class _Outputs:
                     raise NavbookInputError(f"{option} {path}: {e.strerror or e}") from None
             for tmp, path in done:
                 tmp.replace(path)
+                placed.append(path)
+            placed = []
         finally:
             for tmp, _ in done:
                 if tmp.exists():
                     tmp.unlink()
+            for path in placed:  # a rename failed: no partial set of outputs either
+                path.unlink(missing_ok=True)
 
 
 def _figure_writer(fig) -> Callable[[Path], object]:
@@ -330,6 +367,8 @@ def _cmd_slam(args: argparse.Namespace) -> int:
     _Outputs.check("--save-map", args.save_map)
     _Outputs.check("--history", args.history)
     _Outputs.check("--plot", args.plot, figure=True)
+    _Outputs.check_distinct(("--save-map", args.save_map), ("--history", args.history),
+                            ("--plot", args.plot))
     overrides = _parse_set(args.set)
     unchecked = _experiment_unchecked(args.experiment, args.root)
     missing = _missing_observation_files(unchecked)
@@ -413,21 +452,32 @@ def _cmd_rawdata(args: argparse.Namespace) -> int:
 
     _check_steps(args)
     _Outputs.check("--plot", args.plot, figure=True)
+    from navbook.io.errors import DataFileError
+    from navbook.io.setup import _file_problem
+
     exp = _experiment_unchecked(args.experiment, args.root)
-    if not Path(exp.sensors[1].datafile).is_file():
-        raise NavbookInputError(f"encoder file {exp.sensors[1].datafile} not found")
+    enc = exp.sensors[1]
+    problem = _file_problem(enc.datafile)
+    if problem is not None:
+        raise DataFileError(f"{problem} (the encoder file, params.sensor1.datafile)",
+                            file=enc.datafile)
+    # what rawdata needs of SLAM's prerequisites: the encoders and the robot model
+    for pr in exp.slam_problems():
+        if pr.field in ("params.sensor1.indexstr", "params.robot.class"):
+            raise pr
     missing = _missing_observation_files(exp)
     fig = Figure(figsize=(8, 7))
     ax = fig.add_subplot()
-    out = draw_raw_data(exp, start=args.start, steps=args.steps, ax=ax)
+    drawn = draw_raw_data(exp, start=args.start, steps=args.steps, ax=ax)
     what = "odometry only: " + ", ".join(f.name for f in missing) + " missing" if missing \
         else "odometry, scans and beacons"
-    ax.set_title(f"{exp.path.name}: raw data ({what})")
+    name = exp.path.name if exp.path is not None else exp.name
+    ax.set_title(f"{name}: raw data ({what})")
     out = _Outputs()
     out.add("--plot", args.plot, _figure_writer(fig))
     out.commit()
-    n = len(out["poses"]) if isinstance(out, dict) and "poses" in out else "?"
-    print(f"{exp.path.name}: {n} odometry poses drawn ({what}); figure written to {args.plot}")
+    n = len(drawn["poses"])
+    print(f"{name}: {n} odometry poses drawn ({what}); figure written to {args.plot}")
     return 0
 
 
@@ -485,25 +535,49 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help(sys.stderr)
         return 2
     try:
-        return int(handler(args) or 0)
-    except (NavbookInputError, FileNotFoundError) as e:
-        sys.stdout.flush()
-        print(f"navbook: error: {_one_line(e)}", file=sys.stderr)
-        return 2
-    except OSError as e:  # an input that cannot be read (permissions, a folder, ...)
-        sys.stdout.flush()
-        where = f"{e.filename}: " if getattr(e, "filename", None) else ""
-        print(f"navbook: error: {where}{e.strerror or _one_line(e)}", file=sys.stderr)
-        return 2
-    except BrokenPipeError:  # e.g. `navbook import ... --json | head`
-        import os
-
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", RuntimeWarning)
+            status = int(handler(args) or 0)
+            sys.stdout.flush()  # a closed pipe shows here, inside the try
+        _report_warnings(caught)
+        return status
+    except BrokenPipeError:  # e.g. `navbook import ... --json | head`: exit quietly
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())  # no second error when Python flushes stdout
         return 0
+    except (NavbookInputError, FileNotFoundError) as e:
+        _flush_quietly()
+        print(f"navbook: error: {_one_line(e)}", file=sys.stderr)
+        return 2
+    except OSError as e:  # an input that cannot be read (permissions, a folder, ...)
+        _flush_quietly()
+        where = f"{e.filename}: " if getattr(e, "filename", None) else ""
+        print(f"navbook: error: {where}{e.strerror or _one_line(e)}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print("navbook: interrupted", file=sys.stderr)
         return 130
+
+
+def _flush_quietly() -> None:
+    try:
+        sys.stdout.flush()
+    except OSError:
+        pass
+
+
+def _report_warnings(caught: list) -> None:
+    """Numerical warnings (numpy's RuntimeWarning) of a run as one note line, instead of
+    Python's two lines per warning with a source path; other warnings one line each."""
+    numeric = [w for w in caught if issubclass(w.category, RuntimeWarning)]
+    others = [w for w in caught if not issubclass(w.category, RuntimeWarning)]
+    if numeric:
+        first = _one_line(numeric[0].message)[:80]
+        n = len(numeric)
+        print(f"navbook: note: {n} numerical warning{'s' if n != 1 else ''} during the run "
+              f"(first: {first}); the results may be unreliable", file=sys.stderr)
+    for w in others[:3]:
+        print(f"navbook: note: {_one_line(w.message)[:200]}", file=sys.stderr)
 
 
 if __name__ == "__main__":  # pragma: no cover

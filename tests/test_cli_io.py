@@ -132,3 +132,17 @@ def test_set_with_a_typo_is_an_error_before_the_run(data_dir, capsys):
     cap = capsys.readouterr()
     assert rc == 2 and cap.err.count("\n") == 1
     assert "params.aplha" in cap.err and "did you mean 'alpha'?" in cap.err
+
+
+@pytest.mark.data
+def test_import_json_into_a_closed_pipe_exits_quietly(data_dir):
+    """Issue 13.10: `navbook import ... --json | head` printed 'Broken pipe' and exited 2
+    (the OSError branch shadowed BrokenPipeError)."""
+    p = subprocess.Popen([sys.executable, "-m", "navbook", "import", "bakery1", "--root",
+                          str(data_dir), "--json"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    p.stdout.readline()
+    p.stdout.close()  # like `head -1` exiting
+    err = p.stderr.read().decode()
+    assert p.wait(timeout=120) == 0
+    assert "error" not in err and "Broken pipe" not in err and "Traceback" not in err

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import argparse
 import csv
 import json
+import os
 
 import numpy as np
 import pytest
 
+from navbook import cli
 from navbook.cli import main
 from navbook.slam import HISTORY_HEADER, run_slam
 
@@ -137,3 +140,86 @@ def test_usage_errors_are_one_line(capsys):
     assert main(["slam", "bakery3", "--steps", "many"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("navbook: error:") and "--steps" in err[0]
+
+
+# ------------------------------------------------------------- issue 13.10: CLI edges
+
+
+@pytest.mark.data
+def test_same_file_for_two_outputs_is_refused_and_leaves_nothing(data_dir, tmp_path, capsys):
+    o = tmp_path / "o"
+    o.mkdir()
+    setup = str(data_dir / "sjursflat" / "sjursflatlinesetup.m")
+    assert cli.main(["slam", setup, "--steps", "3", "--quiet", "--save-map", str(o / "x"),
+                     "--history", str(o / "x")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "the same file as --save-map" in err
+    assert list(o.iterdir()) == []
+
+
+@pytest.mark.data
+def test_rawdata_counts_the_poses_it_draws(data_dir, tmp_path, capsys):
+    setup = str(data_dir / "sjursflat" / "sjursflatlinesetup.m")
+    assert cli.main(["rawdata", setup, "--steps", "3", "--plot", str(tmp_path / "r.png")]) == 0
+    out = capsys.readouterr().out
+    assert "? odometry" not in out
+    n = int(out.split(": ", 1)[1].split()[0])
+    assert n > 3
+
+
+def _copy_setup(data_dir, tmp_path, replace=()):
+    text = (data_dir / "sjursflat" / "sjursflatlinesetup.m").read_text()
+    for a, b in replace:
+        text = text.replace(a, b)
+    text = text.replace("'sjursflat.enc'", f"'{data_dir / 'sjursflat' / 'sjursflat.enc'}'")
+    p = tmp_path / "s.m"
+    p.write_text(text)
+    return p
+
+
+@pytest.mark.data
+@pytest.mark.parametrize("kind", ["fifo", "folder", "device"])
+def test_rawdata_and_slam_name_an_unreadable_scan_file(data_dir, tmp_path, capsys, kind):
+    scan = {"fifo": tmp_path / "scan.fifo", "folder": tmp_path / "scandir",
+            "device": "/dev/null"}[kind]
+    if kind == "fifo":
+        os.mkfifo(scan)
+    elif kind == "folder":
+        scan.mkdir()
+    p = _copy_setup(data_dir, tmp_path, [("'sjursflat.scn'", f"'{scan}'")])
+    for cmd in (["rawdata", str(p), "--plot", str(tmp_path / "r.png")],
+                ["slam", str(p), "--quiet"]):
+        assert cli.main(cmd) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and str(scan) in err and "missing" not in err
+        assert ("folder" in err) if kind == "folder" else ("not a regular file" in err)
+    assert not (tmp_path / "r.png").exists()
+
+
+@pytest.mark.data
+def test_rawdata_checks_the_encoder_settings_like_slam(data_dir, tmp_path, capsys):
+    p = _copy_setup(data_dir, tmp_path, [("'1,2,4,3'", "'1,2,3:end'")])
+    assert cli.main(["rawdata", str(p), "--plot", str(tmp_path / "r.png")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "params.sensor1.indexstr" in err
+    p = _copy_setup(data_dir, tmp_path, [("'robotdd'", "'nosuchrobot'")])
+    assert cli.main(["rawdata", str(p), "--plot", str(tmp_path / "r.png")]) == 2
+    assert "params.robot.class" in capsys.readouterr().err
+
+
+def test_numerical_warnings_are_one_note_line(monkeypatch, capsys):
+    def handler(args):
+        for _ in range(5):
+            np.float64(1e300) * np.float64(1e300)
+        print("done")
+        return 0
+
+    parser = cli.build_parser()
+    monkeypatch.setattr(cli, "build_parser", lambda: parser)
+    monkeypatch.setattr(parser, "parse_args",
+                        lambda argv=None: argparse.Namespace(handler=handler))
+    assert cli.main([]) == 0
+    cap = capsys.readouterr()
+    assert cap.out == "done\n"
+    assert cap.err.count("\n") == 1 and "5 numerical warnings" in cap.err
+    assert "RuntimeWarning" not in cap.err and ".py" not in cap.err
