@@ -373,12 +373,14 @@ def _cmd_slam(args: argparse.Namespace) -> int:
     unchecked = _experiment_unchecked(args.experiment, args.root)
     missing = _missing_observation_files(unchecked)
     if missing:
+        from navbook.io.errors import excerpt
+
         f = missing[0]
         raise NavbookInputError(
-            f"{f.name} is missing: SLAM needs it; put it at {f} (it is not in every copy of "
-            "the CAS toolbox data, see the README); "
-            f"'navbook rawdata {args.experiment}' replays the odometry from the encoder "
-            "file alone")
+            f"{excerpt(f.name)} is missing: SLAM needs it; put it at {excerpt(f, 200)} (it is "
+            "not in every copy of the CAS toolbox data, see the README); "
+            f"'navbook rawdata {excerpt(args.experiment, 200)}' replays the odometry from the "
+            "encoder file alone")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         exp = load_experiment(args.experiment, root=args.root)

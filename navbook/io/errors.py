@@ -54,7 +54,8 @@ def where(kind: str, file: str | PathLike | None, line: int | None, field: str |
     """Return the location prefix ``"<kind> <file>, line <n>, field <f>"`` of a message."""
     parts = []
     if file is not None:
-        parts.append(f"{kind} {file}" if kind else str(file))
+        shown = excerpt(file, 200)  # a file name is user input too
+        parts.append(f"{kind} {shown}" if kind else shown)
     elif kind:
         parts.append(kind)
     if line is not None:

@@ -41,7 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from navbook.io.errors import IndexStringError
+from navbook.io.errors import IndexStringError, excerpt
 
 __all__ = ["IndexString", "IndexPlan", "parse_index_string", "MAX_DEPTH"]
 
@@ -80,7 +80,8 @@ def _tokenize(text: str) -> list[tuple[str, object]]:
         if num is not None:
             v = float(num)
             if not math.isfinite(v):
-                raise _Syntax(f"the number {num} is not finite (too large for a float)")
+                raise _Syntax(f"the number {excerpt(num, 30)} is not finite (too large for a "
+                              "float)")
             out.append(("num", v))
         elif ident is not None:
             if ident == "end":
@@ -88,7 +89,8 @@ def _tokenize(text: str) -> list[tuple[str, object]]:
             elif ident in _FUNCS:
                 out.append(("fn", ident))
             else:
-                raise _Syntax(f"unknown name {ident!r} (allowed: end, floor, ceil, round, fix)")
+                raise _Syntax(f"unknown name {excerpt(ident, 30)!r} (allowed: end, floor, ceil, "
+                              "round, fix)")
         elif ch in "+-*/():":
             out.append((ch, None))
         else:

@@ -749,7 +749,10 @@ class Experiment:
         try:
             get_robot_class(self.robot.cls)
         except KeyError as exc:
-            problem("robot.class", str(exc).strip('"'))
+            msg = str(exc).strip('"')
+            known = msg.split("; known: ", 1)[1] if "; known: " in msg else ""
+            problem("robot.class", f"unknown robot class {_q(self.robot.cls)!r}"
+                    + (f"; known: {excerpt(known, 120)}" if known else ""))
         enc = self.sensors.get(1)
         if enc is not None:
             sf = enc.index.scalar_fields
