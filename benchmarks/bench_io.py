@@ -1,13 +1,17 @@
 """Data import speed and memory.
 
 Speed: reading every step of the experiments (target: sjursflat < 0.5 s).
-Memory (issue 13.8): peak memory of reading a large data file, in a child process, as a
-multiple of the file's size (target <= 3x), and the time it takes. The file is generated
-here: a 46 MB encoder file (1.4 million lines like sjursflat.enc's) read as the master
-sensor, and a scan file of the same size (lines of 361 points like sjursflat.scn's).
-Measured before the change (commit a6d5805, the parser that kept every line and token as
-Python objects): encoder file 27.9x its size (1.29 GB) in 7.7 s; see the table's notes
-for the numbers after it.
+Memory (issue 13.8): peak memory of reading a large data file, in a child process, above
+the child's baseline (Python, numpy, navbook.io imported), as a multiple of the file's
+size (target <= 3x), and the time it takes (target: not slower than before). The files
+are generated here: a 46 MB encoder file (1.12 million lines like sjursflat.enc's) read
+as the master sensor, and a 46 MB scan file (lines of 361 points like sjursflat.scn's);
+every step is read and its Reading objects built, as ``navbook import --json`` does.
+Before the change (the parser of commit a6d5805, which kept every line and token as a
+Python object), measured on this machine in the same session: encoder file 14.9x its
+size (680 MB above the baseline) in 13.8 s, scan file 16.8x (775 MB) in 4.4 s -- the
+issue's 27x counts the whole RSS. The machine is shared, so times vary by 2x between
+runs; the rows give the best of one run.
 """
 
 from __future__ import annotations
@@ -22,9 +26,9 @@ from pathlib import Path
 
 from benchmarks import row, timeit
 
-#: Measured at commit a6d5805 (before issue 13.8) on this benchmark's files:
-#: (peak memory / file size, seconds to read every step).
-BEFORE = {"enc": (27.9, 7.7), "scn": (11.6, 6.3)}
+#: Measured at commit a6d5805 (before issue 13.8) on this benchmark's files, best of two
+#: runs: (peak memory above the baseline / file size, seconds to read every step).
+BEFORE = {"enc": (14.9, 13.8), "scn": (16.8, 4.4)}
 
 _CHILD = r"""
 import json, os, resource, sys, time

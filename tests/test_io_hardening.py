@@ -11,6 +11,7 @@ import pytest
 
 from navbook.io import (
     DataFileError,
+    Experiment,
     IndexString,
     SetupFileError,
     load_sensor_data,
@@ -414,3 +415,58 @@ def test_labels_found_are_few_and_label_like(tmp_path):
     e = _bad_data(tmp_path, scan=scan)
     msg = str(e)
     assert "labels found: L0, L1, L10, L11, L12, ...)" in msg and "root:x" not in msg
+
+
+def _steps_both_ways(exp, **kw):
+    from navbook.io.data import StepIterator
+
+    planned = StepIterator(exp, **kw)
+    assert planned._plan is not None
+    one_by_one = StepIterator(exp, **kw)
+    one_by_one._plan = None
+    a = [(s.k, s.time, s.as_dict()) for s in planned]
+    b = [(s.k, s.time, s.as_dict()) for s in one_by_one]
+    assert planned.eof == one_by_one.eof and planned.returned == one_by_one.returned
+    return a, b
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_vectorised_stepping_is_the_sequential_rule(tmp_path, seed):
+    """Issue 13.8: the steps are planned at once (searchsorted on sorted times) when no
+    sensor downsamples in time; they must be exactly the one-at-a-time rule's."""
+    rng = np.random.default_rng(seed)
+    tm = np.unique(rng.integers(0, 60, 12))  # master times, strictly increasing
+    te = np.sort(rng.integers(0, 70, 40))  # encoder times: repeats and ties with t_k
+    tb = np.sort(rng.integers(0, 70, 15))
+    enc = "".join(f"E {t} {i} {2 * i}\n" for i, t in enumerate(te))
+    scan = "".join(f"S {t} 1 1.0 2.0\n" for t in tm)
+    bcn = "".join(f"B {t} {i}\n" for i, t in enumerate(tb))
+    lines = (enc + scan + bcn).splitlines(keepends=True)
+    rng.shuffle(lines)  # one file, the sensors' lines interleaved (each keeps its order)
+    by = {c: [ln for ln in (enc + scan + bcn).splitlines(keepends=True) if ln[0] == c]
+          for c in "ESB"}
+    mixed, pos = [], {c: 0 for c in "ESB"}
+    for ln in lines:
+        c = ln[0]
+        mixed.append(by[c][pos[c]])
+        pos[c] += 1
+    (tmp_path / "all.txt").write_text("".join(mixed))
+    exp = Experiment.from_dict({
+        "sensor1": {"datafile": "all.txt", "label": "E", "indexstr": "1,2,4,3",
+                    "isrelative": int(rng.integers(2))},
+        "sensor2": {"datafile": "all.txt", "label": "S", "indexstr": "1,2,3,4:2:end"},
+        "sensor3": {"datafile": "all.txt", "label": "B", "indexstr": "1,2,3",
+                    "isrelative": int(rng.integers(2))},
+        "mastersensid": 2}, base_dir=tmp_path)
+    for start in (1, 3):
+        a, b = _steps_both_ways(exp, start=start)
+        assert a == b
+
+
+@pytest.mark.data
+@pytest.mark.parametrize("name", ["sjursflat-lines", "sjursflat-beacons", "bakery1"])
+def test_vectorised_stepping_on_the_datasets(data_dir, name):
+    from navbook import datasets
+
+    a, b = _steps_both_ways(datasets.load(name, root=data_dir), steps=60)
+    assert a == b and len(a) == 60

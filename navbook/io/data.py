@@ -205,14 +205,13 @@ def _tok_text(tok: bytes) -> str:
 
 
 _LABEL_LIKE = re.compile(rb"[A-Za-z_][A-Za-z0-9_]{0,15}")
-_LINE_STARTS = tuple(bytes([c]) for c in b"0123456789+-.nNiI \t\f\v")
-_AFTER_NL = tuple(b"\n" + c for c in _LINE_STARTS)
+_LINE_STARTS = frozenset(bytes([c]) for c in b"0123456789+-.nNiI \t\f\v")
 
 
-def _may_start_numeric(chunk: bytes) -> bool:
-    """Whether a line of ``chunk`` may start with a number (or a blank): a fast test
-    (a few ``find`` calls in C) before the line-by-line check."""
-    return chunk.startswith(_LINE_STARTS) or any(p in chunk for p in _AFTER_NL)
+def _may_start_numeric(lines: list[bytes]) -> bool:
+    """Whether a line may start with a number (or a blank): a fast test on the lines'
+    first bytes before the line-by-line check."""
+    return not _LINE_STARTS.isdisjoint({ln[:1] for ln in lines})
 
 
 class _Parser:
@@ -547,6 +546,61 @@ def _read_bytes(sensor: SensorSettings) -> bytes:
         ) from None
 
 
+class _StepPlan:
+    """Every step's lines, computed at once: step ``k`` reads master line ``k - 1`` and
+    lines ``rows[sid][0][k-1] .. rows[sid][1][k-1] - 1`` of each other sensor."""
+
+    def __init__(self, master: int, times: NDArray, rows: dict[int, tuple[NDArray, NDArray]],
+                 eof_step: int, eof_sensor: int) -> None:
+        self.master = master
+        self.times = times
+        self.rows = rows
+        self.eof_step = eof_step
+        self.eof_sensor = eof_sensor
+
+
+def _plan_steps(exp: Experiment, data: dict[int, SensorData], order: list[int]
+                ) -> _StepPlan | None:
+    """The stepping rules of :class:`StepIterator` vectorised, for the common case: no
+    temporal downsampling. Returns ``None`` (step one at a time) otherwise, or when two
+    master readings share a timestamp (where the rules need the sequential form).
+
+    Each sensor's timestamps are sorted, so the line that ends step ``k`` is the first at
+    or after ``t_k``, ``J_k = searchsorted(times, t_k)``; the next step starts there
+    (``isrelative``, or a line later than ``t_k``) or just after it (a line at ``t_k``).
+    """
+    if any(s.tdownsample != 1 for s in exp.sensors.values()):
+        return None
+    m = order[0]
+    T = data[m].times
+    if len(T) > 1 and not bool(np.all(T[1:] > T[:-1])):
+        return None
+    eof_step, eof_sensor = len(T) + 1, m
+    rows: dict[int, tuple[NDArray, NDArray]] = {}
+    for sid in order[1:]:
+        ts = data[sid].times
+        nl = len(ts)
+        J = np.searchsorted(ts, T, side="left")
+        inside = J < nl
+        if exp.sensors[sid].isrelative:
+            d = np.zeros(len(T), dtype=np.int64)
+            stop = J + 1
+        else:
+            d = np.zeros(len(T), dtype=np.int64)
+            d[inside] = ts[J[inside]] == T[inside]
+            stop = J + d
+        start = np.empty_like(J)
+        if len(J):
+            start[0] = 0
+            start[1:] = J[:-1] + d[:-1]
+        if not inside.all():
+            k = int(np.argmin(inside)) + 1
+            if k < eof_step:
+                eof_step, eof_sensor = k, sid
+        rows[sid] = (start, stop)
+    return _StepPlan(m, T, rows, eof_step, eof_sensor)
+
+
 def _take(a: NDArray, rows: range | list[int]) -> NDArray:
     """The rows of ``a`` a step read (a copy)."""
     if isinstance(rows, range):
@@ -691,6 +745,9 @@ class StepIterator(Iterator[Step]):
         self._cur = {sid: 0 for sid in exp.sensors}  # index of each sensor's next line
         self._order = [exp.master] + [s for s in sorted(exp.sensors) if s != exp.master]
         self._done = False
+        self._plan = _plan_steps(exp, self.data, self._order)
+        self._pblock = -1
+        self._prows: list[tuple] = []
 
     def __iter__(self) -> StepIterator:
         return self
@@ -749,11 +806,37 @@ class StepIterator(Iterator[Step]):
         self.k = k
         return Step(k, tk, m, {sid: rows[sid] for sid in sorted(rows)}, self.data)
 
+    def _planned_step(self) -> Step | None:
+        """The next step from the precomputed plan (see :func:`_plan_steps`)."""
+        plan = self._plan
+        k = self.k + 1
+        if k >= plan.eof_step:
+            self.eof = (plan.eof_step, plan.eof_sensor)
+            return None
+        b, j = divmod(k - 1, _BLOCK)
+        if b != self._pblock:
+            self._pblock = b
+            lo, hi = b * _BLOCK, (b + 1) * _BLOCK
+            cols = [plan.times[lo:hi].tolist()]
+            for start, stop in plan.rows.values():
+                cols.append(start[lo:hi].tolist())
+                cols.append(stop[lo:hi].tolist())
+            self._prows = list(zip(*cols, strict=True))
+        got = self._prows[j]
+        rows: dict[int, range] = {plan.master: range(k - 1, k)}
+        for n, sid in enumerate(plan.rows):
+            rows[sid] = range(got[2 * n + 1], got[2 * n + 2])
+        self.k = k
+        return Step(k, got[0], plan.master, {sid: rows[sid] for sid in sorted(rows)},
+                    self.data)
+
     def __next__(self) -> Step:
+        if self._plan is not None and self.k < self.start - 1:  # skip without building
+            self.k = min(self.start - 1, self._plan.eof_step - 1)
         while not self._done:
             if self.steps is not None and self.returned >= self.steps:
                 break
-            step = self._read_step()
+            step = self._read_step() if self._plan is None else self._planned_step()
             if step is None:
                 break
             if step.k < self.start:
@@ -829,7 +912,7 @@ def _parse_file(key: Path, sensors: list[SensorSettings]) -> list[SensorData]:
             nonblank = bool(chunk.strip())
         if len(firsts) < 2000:
             firsts.extend(t for ln in lines[:2000] for t in ln.split(None, 1)[:1])
-        if all_labelled and _may_start_numeric(chunk):  # a numeric first token: no label
+        if all_labelled and _may_start_numeric(lines):  # a numeric first token: no label
             for n, line in enumerate(lines):
                 toks = line.split(None, 1)
                 if toks and _is_number(toks[0]):
