@@ -146,3 +146,29 @@ def test_import_json_into_a_closed_pipe_exits_quietly(data_dir):
     err = p.stderr.read().decode()
     assert p.wait(timeout=120) == 0
     assert "error" not in err and "Broken pipe" not in err and "Traceback" not in err
+
+
+def test_import_of_a_device_or_fifo_setup_is_one_line_at_once(tmp_path, capsys):
+    """Issue 13.1: `navbook import /dev/zero` read until memory ran out, a FIFO hung."""
+    import os
+
+    fifo = tmp_path / "x.m"
+    os.mkfifo(fifo)
+    for path in ("/dev/zero", str(fifo)):
+        assert cli.main(["import", path]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and path in err and "not a regular file" in err
+
+
+@pytest.mark.data
+@pytest.mark.parametrize("setting", ["robot.C=1e300*eye(3)", "robot.formtype=6",
+                                     "sensor1.kl=1e300", "sensor2.stdrho=1e300",
+                                     "robot.b=1e-320", "robot.x=[1e300;1e300;0]"])
+def test_slam_refuses_values_outside_sensible_ranges(data_dir, tmp_path, capsys, setting):
+    """Issue 13.6: these crashed (or wrote invalid JSON) later, without file or line."""
+    m = tmp_path / "m.json"
+    assert cli.main(["slam", "sjursflat-lines", "--root", str(data_dir), "--steps", "2",
+                     "--quiet", "--set", setting, "--save-map", str(m)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "params." + setting.split("=")[0] in err
+    assert not m.exists()
