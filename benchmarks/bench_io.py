@@ -11,7 +11,7 @@ Before the change (the parser of commit a6d5805, which kept every line and token
 Python object), measured on this machine in the same session: encoder file 14.9x its
 size (680 MB above the baseline) in 13.8 s, scan file 16.8x (775 MB) in 4.4 s -- the
 issue's 27x counts the whole RSS. The machine is shared, so times vary by 2x between
-runs; the rows give the best of one run.
+runs; the rows give the best time (and the highest peak) of two runs.
 """
 
 from __future__ import annotations
@@ -102,8 +102,10 @@ def memory_rows() -> list[dict]:
         files = _make_files(Path(tmp))
         for kind, path in files.items():
             size = path.stat().st_size
-            try:
-                got = _measure(kind, path)
+            try:  # best time and highest peak of two runs (the machine is shared)
+                runs = [_measure(kind, path) for _ in range(2)]
+                got = dict(runs[0], seconds=min(r["seconds"] for r in runs),
+                           peak=max(r["peak"] for r in runs))
             except Exception as e:  # report, do not fail the table
                 rows.append(row(f"io: read a {size / 1e6:.0f} MB .{kind} file", float("nan"),
                                 "x size", 3.0, note=f"{type(e).__name__}: {str(e)[:60]}"))

@@ -557,6 +557,8 @@ class _StepPlan:
         self.rows = rows
         self.eof_step = eof_step
         self.eof_sensor = eof_sensor
+        cols = {sid: 1 + 2 * n for n, sid in enumerate(rows)}
+        self.layout = [(sid, cols.get(sid, -1)) for sid in sorted([master, *rows])]
 
 
 def _plan_steps(exp: Experiment, data: dict[int, SensorData], order: list[int]
@@ -823,12 +825,11 @@ class StepIterator(Iterator[Step]):
                 cols.append(stop[lo:hi].tolist())
             self._prows = list(zip(*cols, strict=True))
         got = self._prows[j]
-        rows: dict[int, range] = {plan.master: range(k - 1, k)}
-        for n, sid in enumerate(plan.rows):
-            rows[sid] = range(got[2 * n + 1], got[2 * n + 2])
+        rows: dict[int, range] = {}
+        for sid, n in plan.layout:  # sensors in id order; n: column of start, or -1
+            rows[sid] = range(k - 1, k) if n < 0 else range(got[n], got[n + 1])
         self.k = k
-        return Step(k, got[0], plan.master, {sid: rows[sid] for sid in sorted(rows)},
-                    self.data)
+        return Step(k, got[0], plan.master, rows, self.data)
 
     def __next__(self) -> Step:
         if self._plan is not None and self.k < self.start - 1:  # skip without building
