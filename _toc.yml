@@ -10,10 +10,12 @@ parts:
   - caption: The book
     numbered: true
     chapters:
+      - file: chapters/01a_kalman_to_ekf
       - file: chapters/01_spatial_relationships
       - file: chapters/02_odometry
       - file: chapters/03_beacons
       - file: chapters/04_lines
+      - file: chapters/04b_localization
       - file: chapters/05_data_association
       - file: chapters/06_ekf_slam
       - file: chapters/07_five_datasets
