@@ -314,9 +314,13 @@ def _add_slam(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--save-map", type=Path, metavar="MAP.json", help="write the final map")
     p.add_argument("--history", type=Path, metavar="STEPS.csv",
                    help="write one row per step (counts, updated robot pose and covariance)")
-    p.add_argument("--plot", type=Path, metavar="MAP.png", help="draw the final map")
+    p.add_argument("--plot", type=Path, metavar="MAP.png",
+                   help="draw the final map as a floor plan: the observed segments of every "
+                   "line, the estimated path and the robot")
+    p.add_argument("--infinite", action="store_true",
+                   help="with --plot: also draw the infinite lines (the filter's state), faint")
     p.add_argument("--segments", action="store_true",
-                   help="with --plot: draw lines as their observed segments (a floor plan)")
+                   help=argparse.SUPPRESS)  # the default since the floor plan; kept for old scripts
     p.add_argument("--filterpy", action="store_true",
                    help="perform every EKF update through filterpy (a cross-check)")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
@@ -349,14 +353,18 @@ def _cmd_slam(args: argparse.Namespace) -> int:
         exp = exp.with_overrides(overrides, allow_new=args.allow_new)  # validated now
     exp.check_slam()
     bar = None
-    on_step = None
+    poses: list = []                     # the estimated path, for --plot
+
     if not args.quiet:
         from tqdm import tqdm
 
         bar = tqdm(total=args.steps, unit="step", file=sys.stderr, desc="slam",
                    dynamic_ncols=True, leave=False)
 
-        def on_step(res, m):
+    def on_step(res, m):
+        if args.plot:
+            poses.append(m.x[0:3].copy())
+        if bar is not None:
             bar.update(1)
             bar.set_postfix(features=len(m), refresh=False)
     try:
@@ -372,24 +380,29 @@ def _cmd_slam(args: argparse.Namespace) -> int:
     if args.history:
         out.add("--history", args.history, res.write_history_csv)
     if args.plot:
-        from matplotlib.figure import Figure
-
-        from navbook.plotting import draw_map
-
-        fig = Figure(figsize=(8, 7))
-        ax = fig.add_subplot()
-        axisvec = getattr(res.experiment.params, "axisvec", None)
-        draw_map(res.map, ax=ax, axisvec=axisvec, segments=args.segments)
-        ax.set_aspect("equal")
-        ax.set_xlabel("x [m]")
-        ax.set_ylabel("y [m]")
-        where = res.experiment.path.name if res.experiment.path else res.experiment.name
-        ax.set_title(f"{where}: {len(res.map)} features after {res.n_steps} steps")
+        fig = _floor_plan_figure(res.map, poses, res.experiment, res.n_steps, args.infinite)
         out.add("--plot", args.plot, _figure_writer(fig))
     out.commit()
     if not args.quiet:
         print(res.summary())
     return 0
+
+
+def _floor_plan_figure(m, poses, experiment, n_steps: int, infinite: bool = False):
+    """The figure of ``navbook slam --plot``: :func:`navbook.plotting.draw_floor_plan`."""
+    import numpy as np
+    from matplotlib.figure import Figure
+
+    from navbook.plotting import draw_floor_plan
+
+    fig = Figure(figsize=(8, 7), layout="constrained")
+    ax = fig.add_subplot()
+    axisvec = getattr(experiment.params, "axisvec", None)
+    path = np.asarray(poses, dtype=float).reshape(-1, 3) if len(poses) else None
+    where = experiment.path.name if experiment.path else experiment.name
+    draw_floor_plan(m, path, ax=ax, infinite=infinite, axisvec=axisvec,
+                    title=f"{where}: {len(m)} features after {n_steps} steps")
+    return fig
 
 
 @subcommand
@@ -419,14 +432,14 @@ def _cmd_rawdata(args: argparse.Namespace) -> int:
     missing = _missing_observation_files(exp)
     fig = Figure(figsize=(8, 7))
     ax = fig.add_subplot()
-    out = draw_raw_data(exp, start=args.start, steps=args.steps, ax=ax)
+    drawn = draw_raw_data(exp, start=args.start, steps=args.steps, ax=ax)
     what = "odometry only: " + ", ".join(f.name for f in missing) + " missing" if missing \
         else "odometry, scans and beacons"
     ax.set_title(f"{exp.path.name}: raw data ({what})")
     out = _Outputs()
     out.add("--plot", args.plot, _figure_writer(fig))
     out.commit()
-    n = len(out["poses"]) if isinstance(out, dict) and "poses" in out else "?"
+    n = len(drawn["poses"])
     print(f"{exp.path.name}: {n} odometry poses drawn ({what}); figure written to {args.plot}")
     return 0
 

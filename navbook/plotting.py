@@ -58,7 +58,15 @@ __all__ = [
     "draw_feature",
     "draw_map",
     "draw_corr",
+    "draw_corr_matrix",
+    "annotate_corr",
     "correlation_coefficients",
+    "draw_floor_plan",
+    "draw_path",
+    "draw_observations",
+    "legend_observations",
+    "draw_line_uncertainty",
+    "line_band",
     "draw_raw_data",
     "clip_line",
     "register_feature_drawer",
@@ -1031,6 +1039,364 @@ def draw_corr(m: Any, ax: Axes | None = None, color: bool = False, **kw: Any) ->
     kw.setdefault("vmax", 1.0)
     return ax.imshow(rho, extent=(0.5, n + 0.5, n + 0.5, 0.5), **kw)
 
+
+# ----------------------------------------------------------------- teaching figures
+# Beyond the toolbox: the figures the book and the CLI use to show what SLAM does.
+OBSERVATION_COLORS = {"matched": "tab:green", "new": "tab:orange", "ambiguous": "tab:purple"}
+
+
+def _entity_blocks(m: Any) -> list[tuple[str, int, int]]:
+    """``(label, start, stop)`` of every entity's block of the state (robot ``'R'``)."""
+    from navbook.features import Feature
+
+    ents = m.entities() if callable(getattr(m, "entities", None)) else []
+    out = []
+    for e in ents:
+        cls = getattr(e, "cls", None)
+        is_feature = isinstance(cls, type) and issubclass(cls, Feature)
+        out.append((str(e.id) if is_feature else "R", e.slice.start, e.slice.stop))
+    return out
+
+
+def annotate_corr(m: Any, ax: Axes | None = None, max_labels: int = 24,
+                  color: Any = "tab:blue", linewidth: float = 0.6) -> list[Artist]:
+    """Mark the entities' blocks on a :func:`draw_corr` image.
+
+    Ticks at the centre of every entity's block, labelled ``R`` for the robot and the
+    feature id for the others (at most ``max_labels`` labels, every n-th beyond), and thin
+    lines at the block boundaries.
+
+    Parameters
+    ----------
+    m : navbook.map.StochasticMap
+        The map whose correlations the axes show.
+    ax : Axes, optional
+    max_labels : int
+    color : color
+        Colour of the boundary lines.
+    linewidth : float
+
+    Returns
+    -------
+    list of Artist
+        The boundary lines.
+    """
+    ax = _axes(ax)
+    blocks = _entity_blocks(m)
+    n = blocks[-1][2] if blocks else 0
+    every = max(1, int(np.ceil(len(blocks) / max(int(max_labels), 1))))
+    centres = [(a + b - 1) / 2 + 1 for _, a, b in blocks]        # 1-based pixel centres
+    labels = [lab if (i % every == 0 or lab == "R") else "" for i, (lab, _, _) in enumerate(blocks)]
+    ax.set_xticks(centres, labels, fontsize=7)
+    ax.set_yticks(centres, labels, fontsize=7)
+    out: list[Artist] = []
+    for _, a, _b in blocks[1:]:
+        edge = a + 0.5
+        out.append(ax.axvline(edge, color=color, linewidth=linewidth, alpha=0.8))
+        out.append(ax.axhline(edge, color=color, linewidth=linewidth, alpha=0.8))
+    ax.set_xlim(0.5, n + 0.5)
+    ax.set_ylim(n + 0.5, 0.5)
+    ax.set_xlabel("entity (R = robot, numbers: feature ids)")
+    ax.set_ylabel("entity")
+    return out
+
+
+def draw_corr_matrix(m: Any, ax: Axes | None = None, colorbar: bool = True,
+                     title: str | None = None, **kw: Any) -> dict[str, Any]:
+    """:func:`draw_corr` with a colour bar and the entities marked (:func:`annotate_corr`).
+
+    Parameters
+    ----------
+    m : navbook.map.StochasticMap
+    ax : Axes, optional
+    colorbar : bool
+        Add a colour bar labelled ``|rho|`` beside the axes.
+    title : str, optional
+    **kw
+        Passed to :func:`draw_corr`.
+
+    Returns
+    -------
+    dict
+        ``"image"`` (AxesImage), ``"colorbar"`` (Colorbar or None), ``"boundaries"``
+        (list of Line2D).
+    """
+    ax = _axes(ax)
+    im = draw_corr(m, ax=ax, **kw)
+    out: dict[str, Any] = {"image": im, "colorbar": None,
+                           "boundaries": annotate_corr(m, ax=ax)}
+    if colorbar:
+        out["colorbar"] = ax.figure.colorbar(im, ax=ax, fraction=0.046, pad=0.03,
+                                             label=r"$|\rho_{ij}|$")
+    if title is not None:
+        ax.set_title(title)
+    return out
+
+
+def line_band(x: ArrayLike, C: ArrayLike, t: ArrayLike, alpha: float = 0.95
+              ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The ``alpha`` band of an uncertain (α, r)-line, at positions along it.
+
+    A point ``r n + t u`` of the line (``n = (cos α, sin α)``, ``u`` the direction) has
+    the perpendicular distance ``d = t δα − δr`` to the perturbed line, so its standard
+    deviation is ``σ_d(t) = sqrt(t² C_αα − 2 t C_αr + C_rr)``; the band is
+    ``± k σ_d(t)`` with ``k`` the two-sided normal quantile of ``alpha``.
+
+    Parameters
+    ----------
+    x : array_like, shape (2,)
+        ``(alpha [rad], r [m])``.
+    C : array_like, shape (2, 2)
+        Its covariance.
+    t : array_like, shape (m,)
+        Positions along the line from its closest point to the origin [m].
+    alpha : float
+        Probability level.
+
+    Returns
+    -------
+    lower, upper : ndarray, shape (m, 2)
+        World points of the band's two edges.
+    """
+    from scipy.stats import norm
+
+    a, r = (float(v) for v in np.asarray(x, dtype=float)[:2])
+    C = np.asarray(C, dtype=float)[:2, :2]
+    t = np.asarray(t, dtype=float).ravel()
+    n = np.array([np.cos(a), np.sin(a)])
+    u = np.array([-n[1], n[0]])
+    sd = np.sqrt(np.clip(t**2 * C[0, 0] - 2 * t * C[0, 1] + C[1, 1], 0.0, None))
+    k = float(norm.ppf(0.5 + alpha / 2))
+    centre = r * n + np.outer(t, u)
+    return centre - np.outer(k * sd, n), centre + np.outer(k * sd, n)
+
+
+def draw_line_uncertainty(feature: Any, ax: Axes | None = None, alpha: float = 0.95,
+                          extent: ArrayLike | None = None, color: Any = "tab:blue",
+                          **kw: Any) -> Artist | None:
+    """Shade the ``alpha`` band (:func:`line_band`) of an (α, r)-line feature.
+
+    Parameters
+    ----------
+    feature : navbook.features.ArLineFeature
+        World-frame line with covariance ``C`` (2, 2) and optionally ``endpoints``.
+    ax : Axes, optional
+    alpha : float
+    extent : array_like, shape (2, 2), optional
+        Two world points; the band spans their projections on the line. Default: the
+        feature's observed segments (their overall extent), else nothing is drawn.
+    color : color
+    **kw
+        Passed to :meth:`~matplotlib.axes.Axes.fill` (default ``alpha=0.25``, no edge).
+
+    Returns
+    -------
+    Polygon or None
+    """
+    ax = _axes(ax)
+    x = np.asarray(feature.x, dtype=float)
+    pts = extent
+    if pts is None:
+        e = getattr(feature, "endpoints", None)
+        if e is None or not len(e):
+            return None
+        pts = np.asarray(e, dtype=float).reshape(-1, 2)
+    pts = np.asarray(pts, dtype=float).reshape(-1, 2)
+    u = np.array([-np.sin(x[0]), np.cos(x[0])])
+    ts = pts @ u
+    t = np.linspace(ts.min(), ts.max(), 32)
+    lo, hi = line_band(x, feature.C, t, alpha)
+    poly = np.vstack([lo, hi[::-1]])
+    kw.setdefault("alpha", 0.25)
+    kw.setdefault("linewidth", 0)
+    (patch,) = ax.fill(poly[:, 0], poly[:, 1], color=color, **kw)
+    return patch
+
+
+def draw_path(poses: ArrayLike, ax: Axes | None = None, color: Any = "k",
+              label: str | None = None, robot: bool = True, **kw: Any) -> list[Artist]:
+    """Draw a robot path and, optionally, the robot at its last pose.
+
+    Parameters
+    ----------
+    poses : array_like, shape (n, 3) or (n, 2)
+        Poses ``(x [m], y [m], theta [rad])`` in order (or positions only).
+    ax : Axes, optional
+    color : color
+    label : str, optional
+        Legend label of the path line.
+    robot : bool
+        Draw the robot (``draw_robot``) at the last pose (needs theta).
+    **kw
+        Style keywords of the path line.
+
+    Returns
+    -------
+    list of Artist
+        The path line first, then the robot's artists.
+    """
+    ax = _axes(ax)
+    P = np.asarray(poses, dtype=float)
+    if P.ndim != 2 or P.shape[1] not in (2, 3) or not len(P):
+        raise ValueError(f"poses must have shape (n, 3) or (n, 2), got {P.shape}")
+    out: list[Artist] = [_line(ax, P[:, :2], color, label=label, **kw)]
+    if robot and P.shape[1] == 3:
+        out += draw_robot(P[-1], color=color, ax=ax, linewidth=0.8)
+    return out
+
+
+def _floor_box(m: Any, path: NDArray[np.float64] | None, margin: float) -> NDArray[np.float64]:
+    pts = [np.asarray(m.x[0:2], dtype=float)[None]]
+    for obj, extras in _map_items(m):
+        segs = extras.get("segments", extras.get("endpoints"))
+        if segs is not None and len(segs):
+            pts.append(np.asarray(segs, dtype=float).reshape(-1, 2))
+        elif getattr(obj, "kind", None) == "point":
+            pts.append(np.asarray(obj.x, dtype=float)[None, :2])
+    if path is not None and len(path):
+        pts.append(path[:, :2])
+    allp = np.vstack(pts)
+    lo, hi = allp.min(axis=0) - margin, allp.max(axis=0) + margin
+    return np.array([lo[0], hi[0], lo[1], hi[1]])
+
+
+def draw_floor_plan(m: Any, path: ArrayLike | None = None, ax: Axes | None = None,
+                    infinite: bool = False, ids: bool = True, ellipses: bool = True,
+                    uncertainty: bool = False, axisvec: ArrayLike | None = None,
+                    color: Any = "k", path_color: Any = "tab:blue",
+                    dead_reckoning: ArrayLike | None = None, margin: float = 1.0,
+                    title: str | None = None) -> dict[str, Any]:
+    """A map as a floor plan: finite segments, the path, the robot; labelled axes.
+
+    What ``navbook slam --plot`` draws (and ``navbook localize --plot`` can reuse):
+    every line feature as the segments observed on it (:func:`draw_map` with
+    ``segments=True``), point features with their ellipses, the robot at its final pose
+    with its ellipse, the estimated path, optionally the dead-reckoned path and the
+    toolbox's infinite lines (faint).
+
+    Parameters
+    ----------
+    m : navbook.map.StochasticMap
+        A global (world-frame) map.
+    path : array_like, shape (n, 3), optional
+        The estimated robot poses, drawn as a line.
+    ax : Axes, optional
+    infinite : bool
+        Also draw the infinite lines (light gray, under the segments).
+    ids, ellipses : bool
+        As :func:`draw_map`.
+    uncertainty : bool
+        Shade every line's 95 % band along its segments (:func:`draw_line_uncertainty`).
+    axisvec : array_like, shape (4,), optional
+        ``[xmin, xmax, ymin, ymax]`` in m; default: the segments, points and path plus
+        ``margin``.
+    color, path_color : color
+    dead_reckoning : array_like, shape (n, 3), optional
+        The odometry-only path, drawn dashed for comparison.
+    margin : float
+        Margin of the default view [m].
+    title : str, optional
+
+    Returns
+    -------
+    dict
+        ``"map"`` (artists of the segments map), ``"infinite"`` (list), ``"path"``,
+        ``"dead_reckoning"`` (Line2D or None), ``"bands"`` (list), ``"box"`` (the view
+        ``[xmin, xmax, ymin, ymax]``).
+    """
+    ax = _axes(ax)
+    P = None if path is None else np.asarray(path, dtype=float).reshape(-1, 3)
+    box = (np.asarray(axisvec, dtype=float).ravel()[:4] if axisvec is not None
+           else _floor_box(m, P, margin))
+    out: dict[str, Any] = {"infinite": [], "path": None, "dead_reckoning": None,
+                           "bands": [], "box": box}
+    if infinite:
+        out["infinite"] = draw_map(m, ax=ax, ids=False, ellipses=False, frame=None,
+                                   axisvec=box, color="0.8", linewidth=0.7)
+    if dead_reckoning is not None:
+        D = np.asarray(dead_reckoning, dtype=float).reshape(-1, 3)
+        (out["dead_reckoning"],) = ax.plot(D[:, 0], D[:, 1], "--", color="tab:red",
+                                           linewidth=1.0, label="dead reckoning")
+    if P is not None and len(P):
+        (out["path"],) = ax.plot(P[:, 0], P[:, 1], color=path_color, linewidth=1.2,
+                                 label="SLAM estimate")
+    if uncertainty:
+        for obj, extras in _map_items(m):
+            if getattr(obj, "kind", None) == "arline":
+                segs = extras.get("segments", extras.get("endpoints"))
+                if segs is not None and len(segs):
+                    band = draw_line_uncertainty(obj, ax=ax, extent=segs, color="tab:blue")
+                    if band is not None:
+                        out["bands"].append(band)
+    out["map"] = draw_map(m, ax=ax, ids=ids, ellipses=ellipses, segments=True,
+                          axisvec=box, color=color, linewidth=1.6)
+    ax.set_xlim(box[0], box[1])
+    ax.set_ylim(box[2], box[3])
+    ax.set_aspect("equal", adjustable="box")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    if out["path"] is not None or out["dead_reckoning"] is not None:
+        ax.legend(loc="best", fontsize=8)
+    if title is not None:
+        ax.set_title(title)
+    return out
+
+
+def draw_observations(observations: Any, pose: ArrayLike, matching: Any = None,
+                      ax: Axes | None = None, alpha: float = 0.95,
+                      colors: dict[str, Any] | None = None, **kw: Any) -> dict[str, list[Artist]]:
+    """Draw one step's observations in the world, coloured by what matching made of them.
+
+    Parameters
+    ----------
+    observations : sequence of Feature
+        The local map of the step (robot frame), e.g. ``StepResult.observations``.
+    pose : array_like, shape (3,)
+        The robot pose they are seen from (e.g. the step's updated pose).
+    matching : navbook.slam.Matching, optional
+        Its ``pairings`` (matched), ``new`` and ``ambiguous`` observation indices; without
+        it every observation counts as new.
+    ax : Axes, optional
+    alpha : float
+        Probability level of the points' ellipses.
+    colors : dict, optional
+        ``{"matched": c, "new": c, "ambiguous": c}`` (default
+        :data:`OBSERVATION_COLORS`).
+    **kw
+        Style keywords.
+
+    Returns
+    -------
+    dict
+        ``{"matched": [...], "new": [...], "ambiguous": [...]}``: the artists per class.
+    """
+    ax = _axes(ax)
+    colors = {**OBSERVATION_COLORS, **(colors or {})}
+    status = ["new"] * len(observations)
+    if matching is not None:
+        for p in getattr(matching, "pairings", []):
+            status[p.observation] = "matched"
+        for i in getattr(matching, "ambiguous", []):
+            status[i] = "ambiguous"
+    out: dict[str, list[Artist]] = {k: [] for k in colors}
+    pose = _pose(pose, "pose")
+    kw.setdefault("linewidth", 2.5)
+    for obs, st in zip(observations, status, strict=True):
+        out[st] += draw_feature(obs, ax=ax, frame=pose, ids=False, ellipse=True, alpha=alpha,
+                                color=colors[st], segments=True, **kw)
+    return out
+
+
+def legend_observations(ax: Axes | None = None, counts: dict[str, int] | None = None,
+                        colors: dict[str, Any] | None = None, **kw: Any) -> Artist:
+    """A legend for :func:`draw_observations` (with counts if given)."""
+    ax = _axes(ax)
+    colors = {**OBSERVATION_COLORS, **(colors or {})}
+    handles = [Line2D([], [], color=c, linewidth=2.5,
+                      label=k if counts is None else f"{k} ({counts.get(k, 0)})")
+               for k, c in colors.items()]
+    kw.setdefault("fontsize", 8)
+    return ax.legend(handles=handles, **kw)
 
 # ------------------------------------------------------------------------- raw data
 def _sensor_points(reading: Any) -> NDArray[np.float64] | None:

@@ -570,6 +570,110 @@ def test_draw_corr_of_a_map(ax):
     assert im.get_array()[0, 3] == pytest.approx(0.5)
 
 
+
+# ----------------------------------------------------------------- teaching figures
+def test_annotate_corr_ticks_at_entity_blocks(ax):
+    G = _mini_map()                      # robot (3), point 101 (2), line 201 (2)
+    res = P.draw_corr_matrix(G, ax=ax)
+    assert res["colorbar"] is not None and res["colorbar"].ax.get_ylabel()
+    # tick centres of the blocks 1-3, 4-5, 6-7 (1-based pixel centres), labelled by entity
+    np.testing.assert_allclose(ax.get_xticks(), [2.0, 4.5, 6.5])
+    assert [t.get_text() for t in ax.get_xticklabels()] == ["R", "101", "201"]
+    # boundary lines between the blocks, both directions
+    vertical = [h for h in res["boundaries"] if h.get_xdata()[0] == h.get_xdata()[1]]
+    xs = sorted({float(h.get_xdata()[0]) for h in vertical})
+    assert xs == [3.5, 5.5]
+    assert len(res["boundaries"]) == 4
+
+
+def test_line_band_is_the_perpendicular_sigma(rng):
+    x = np.array([0.3, 2.0])
+    A = rng.normal(size=(2, 2))
+    C = A @ A.T * 1e-3
+    t = np.linspace(-3, 3, 7)
+    lo, hi = P.line_band(x, C, t, alpha=0.95)
+    n = np.array([np.cos(x[0]), np.sin(x[0])])
+    half = (hi - lo) @ n / 2
+    # Monte Carlo: the perpendicular offset of r n + t u to sampled lines
+    s = rng.multivariate_normal(x, C, size=200_000)
+    u = np.array([-n[1], n[0]])
+    for ti, hw in zip(t, half, strict=True):
+        p = x[1] * n + ti * u
+        d = p @ np.array([np.cos(s[:, 0]), np.sin(s[:, 0])]) - s[:, 1]
+        assert hw == pytest.approx(1.959964 * d.std(), rel=0.02)
+    # the band's centre is the line
+    np.testing.assert_allclose(((hi + lo) / 2) @ n, x[1])
+
+
+def test_draw_line_uncertainty_spans_the_segments(ax):
+    from navbook.features import ArLineFeature
+
+    n = np.array([0.0, 1.0])                                   # alpha = pi/2, r = 1: y = 1
+    f = ArLineFeature(7, [np.pi / 2, 1.0], np.diag([1e-4, 1e-3]),
+                      endpoints=np.array([[[-2.0, 1.0], [0.5, 1.0]], [[1.0, 1.0], [3.0, 1.0]]]))
+    band = P.draw_line_uncertainty(f, ax=ax)
+    xy = _xy(band)
+    assert xy[:, 0].min() == pytest.approx(-2.0) and xy[:, 0].max() == pytest.approx(3.0)
+    # narrowest at the closest point (t = 0, x = 0): 1.96 sigma_r
+    width = np.abs(xy @ n - 1.0)
+    assert width.min() == pytest.approx(1.959964 * np.sqrt(1e-3), rel=1e-3)
+    assert P.draw_line_uncertainty(ArLineFeature(8, [0, 1], np.eye(2)), ax=ax) is None
+
+
+def test_draw_floor_plan_segments_path_and_optional_infinite_lines(ax):
+    G = _mini_map()
+    n = np.array([np.cos(-np.pi / 3), np.sin(-np.pi / 3)])
+    u = np.array([-n[1], n[0]])
+    G.entity(201).extras["segments"] = np.array([[2 * n - u, 2 * n + u]])
+    path = np.array([[0, 0, 0], [0.5, 1.0, 0.3], [1, 2, np.pi / 6]])
+    out = P.draw_floor_plan(G, path, ax=ax)
+    assert out["infinite"] == [] and out["dead_reckoning"] is None
+    np.testing.assert_allclose(_xy(out["path"]), path[:, :2])
+    # the line is a finite segment, not an axline
+    assert not any(hasattr(a, "get_xy1") for a in out["map"])
+    seg = [a for a in out["map"] if isinstance(a, Line2D) and np.isnan(_xy(a)).any()]
+    q = _xy(seg[0])
+    np.testing.assert_allclose(q[~np.isnan(q).any(axis=1)], [2 * n - u, 2 * n + u], atol=1e-12)
+    # the view holds segments, point and path, with the margin
+    box = out["box"]
+    pts = np.vstack([[2 * n - u, 2 * n + u], path[:, :2], [[-2, 2]]])
+    assert box[0] == pytest.approx(pts[:, 0].min() - 1)
+    assert box[3] == pytest.approx(pts[:, 1].max() + 1)
+    assert ax.get_xlabel() == "x [m]" and ax.get_ylabel() == "y [m]"
+    assert ax.get_legend() is not None
+    ax2 = Figure().add_subplot()
+    out2 = P.draw_floor_plan(G, path, ax=ax2, infinite=True, dead_reckoning=path + 0.1)
+    assert len(out2["infinite"]) >= 1
+    np.testing.assert_allclose(_xy(out2["dead_reckoning"]), path[:, :2] + 0.1)
+
+
+def test_draw_observations_colours_by_matching(ax):
+    from navbook.features import PointFeature
+    from navbook.slam import Matching, Pairing
+
+    obs = [PointFeature(i + 1, [1.0 + i, 0.0], 0.01 * np.eye(2)) for i in range(3)]
+    matching = Matching(pairings=[Pairing(observation=0, feature=0, feature_id=5, distance=0.1)],
+                        new=[2], ambiguous=[1], distances=np.zeros((3, 1)),
+                        candidates=np.zeros((3, 1), dtype=bool))
+    pose = np.array([1.0, 2.0, np.pi / 2])
+    out = P.draw_observations(obs, pose, matching, ax=ax)
+    marks = {k: [a for a in v if isinstance(a, Line2D) and len(_xy(a)) == 1]
+             for k, v in out.items()}
+    np.testing.assert_allclose(_xy(marks["matched"][0])[0], compound(pose, [1.0, 0.0, 0.0])[:2])
+    np.testing.assert_allclose(_xy(marks["ambiguous"][0])[0], compound(pose, [2.0, 0.0, 0.0])[:2])
+    np.testing.assert_allclose(_xy(marks["new"][0])[0], compound(pose, [3.0, 0.0, 0.0])[:2])
+    leg = P.legend_observations(ax, counts={"matched": 1, "new": 1, "ambiguous": 1})
+    assert [t.get_text() for t in leg.get_texts()] == ["matched (1)", "new (1)", "ambiguous (1)"]
+
+
+def test_draw_path(ax):
+    P_ = np.array([[0, 0, 0], [1, 0, 0.5]])
+    arts = P.draw_path(P_, ax=ax, label="estimate")
+    np.testing.assert_allclose(_xy(arts[0]), P_[:, :2])
+    assert arts[0].get_label() == "estimate" and len(arts) > 1
+    with pytest.raises(ValueError):
+        P.draw_path(np.zeros((3, 4)), ax=ax)
+
 # -------------------------------------------------------------------------- raw data
 def test_draw_raw_data_sjursflat_beacons(ax, data_dir, reference_dir):
     from navbook import io as nio
