@@ -23,8 +23,10 @@ windows); it uses matplotlib's object-oriented API only and leaves no pyplot sta
 
 from __future__ import annotations
 
+import html as _html
 import io
 import itertools
+import json
 import os
 import re
 from collections.abc import Callable, Mapping, Sequence
@@ -36,12 +38,15 @@ from matplotlib.figure import Figure
 
 __all__ = [
     "Slider",
+    "frame_label",
     "frame_parameters",
     "interact_figure",
+    "label_player",
     "is_static",
     "offline_jshtml",
     "render_animation",
     "step_player",
+    "stills",
 ]
 
 STATIC_ENV = "NAVBOOK_STATIC"
@@ -175,6 +180,7 @@ def render_animation(
     dpi: float = 72.0,
     interval: float = 600.0,
     default_mode: str = "once",
+    labels: Sequence[str] | None = None,
 ) -> str:
     """Draw every frame and return a self-contained HTML/JavaScript player.
 
@@ -191,6 +197,10 @@ def render_animation(
         Milliseconds between frames when playing.
     default_mode : {"once", "loop", "reflect"}
         What the player does at the last frame.
+    labels : sequence of str, optional
+        One caption per frame (e.g. ``"kl = 5e-05 m, kr = 5e-05 m"``), shown above the
+        player and updated with its slider (:func:`label_player`); default
+        :func:`frame_label` of every frame.
 
     Returns
     -------
@@ -213,7 +223,96 @@ def render_animation(
     anim = FuncAnimation(fig, update, frames=len(frames), interval=interval,
                          blit=False, repeat=False)
     # to_jshtml stores (not only shows) frames: every frame is drawn exactly once here.
-    return offline_jshtml(anim.to_jshtml(default_mode=default_mode))
+    html = offline_jshtml(anim.to_jshtml(default_mode=default_mode))
+    if labels is None:
+        labels = [frame_label(f) for f in frames]
+    return label_player(html, labels)
+
+
+def frame_label(params: Mapping[str, Any]) -> str:
+    """``"name = value, ..."`` of one frame's parameters (floats with 6 significant digits)."""
+    return ", ".join(f"{k} = {_label(v)}" for k, v in params.items())
+
+
+_ANIM_ID = re.compile(r"\b(anim[0-9a-f]{32}) = new Animation\(")
+
+
+def label_player(html: str, labels: Sequence[str]) -> str:
+    """Put a caption above a ``to_jshtml`` player that shows the current frame's label.
+
+    The caption (``<div class="navbook-frame-label">``) starts with the first frame's
+    label and follows the player's slider and buttons (the player's ``set_frame`` is
+    wrapped), so a reader of the static page always sees which parameter values the
+    frame shows.
+    """
+    m = _ANIM_ID.search(html)
+    labels = [str(x) for x in labels]
+    if m is None or not labels:
+        return html
+    name = m.group(1)
+    div_id = f"navbook_label_{name}"
+    js_labels = json.dumps(labels).replace("</", "<\\/")     # no "</script>" inside
+    caption = (f'<div class="navbook-frame-label" id="{div_id}" style="font-family: '
+               f'monospace; font-size: 0.95em; margin: 0.3em 0 0.2em 0;">'
+               f"frame 1/{len(labels)}: {_html.escape(labels[0])}</div>\n")
+    script = (
+        "<script>\n(function() {\n"
+        f"  var labels = {js_labels};\n"
+        "  setTimeout(function() {\n"
+        f"    var a = window[{json.dumps(name)}];\n"
+        f"    var el = document.getElementById({json.dumps(div_id)});\n"
+        "    if (!a || !el) { return; }\n"
+        "    var orig = a.set_frame.bind(a);\n"
+        "    a.set_frame = function(f) { orig(f); el.textContent = "
+        "'frame ' + (f + 1) + '/' + labels.length + ': ' + labels[f]; };\n"
+        "    a.set_frame(a.current_frame);\n"
+        "  }, 0);\n})();\n</script>\n")
+    return caption + html + script
+
+
+def stills(
+    draw: Callable[..., Any],
+    frames: Sequence[Mapping[str, Any]],
+    *,
+    ncols: int = 2,
+    size: tuple[float, float] = (5.0, 4.5),
+    dpi: float | None = None,
+) -> Figure:
+    """A grid of still images, one per parameter set: ``draw(ax, **params)`` in each.
+
+    For the combinations a text compares side by side (e.g. ``kl = kr`` against
+    ``kl != kr``); every axes gets :func:`frame_label` of its parameters as title unless
+    ``draw`` sets one.
+
+    Parameters
+    ----------
+    draw : callable
+        ``draw(ax, **params)``.
+    frames : sequence of dict
+    ncols : int
+    size : (float, float)
+        Size of one panel in inches.
+    dpi : float, optional
+
+    Returns
+    -------
+    Figure
+        A pyplot-free figure (display it, or ``fig.savefig``).
+    """
+    frames = [dict(f) for f in frames]
+    if not frames:
+        raise ValueError("stills needs at least one parameter set")
+    ncols = max(1, min(int(ncols), len(frames)))
+    nrows = -(-len(frames) // ncols)
+    fig = Figure(figsize=(size[0] * ncols, size[1] * nrows), dpi=dpi, layout="constrained")
+    axes = np.atleast_1d(fig.subplots(nrows, ncols, squeeze=False)).ravel()
+    for ax, params in zip(axes, frames, strict=False):
+        draw(ax, **params)
+        if not ax.get_title():
+            ax.set_title(frame_label(params))
+    for ax in axes[len(frames):]:
+        ax.set_axis_off()
+    return fig
 
 
 # The player's buttons use Font Awesome icons from a CDN; the book must work offline,

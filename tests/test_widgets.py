@@ -146,3 +146,40 @@ def test_offline_jshtml_replaces_icons():
     out = widgets.offline_jshtml(html)
     assert "http" not in out and "<i " not in out
     assert "\u25b6" in out and "\u25c0" in out
+
+
+def test_static_player_is_labelled_with_the_parameters_of_every_frame():
+    draw, _ = _recorder()
+    html = interact_figure(draw, static=True, k=[0.5, 2.0], c=["a"]).data
+    caption = re.search(r'<div class="navbook-frame-label" id="(navbook_label_(anim[0-9a-f]{32}))"'
+                        r'[^>]*>([^<]*)</div>', html)
+    assert caption, "no caption above the player"
+    assert caption.group(3) == "frame 1/2: k = 0.5, c = a"
+    # the script that follows the slider knows every frame's label, in frame order
+    labels = re.search(r"var labels = (\[[^\]]*\]);", html).group(1)
+    import json
+
+    assert json.loads(labels) == ["k = 0.5, c = a", "k = 2, c = a"]
+    name = caption.group(2)
+    assert f'window["{name}"]' in html and f"{name} = new Animation(" in html
+    assert len(_frames(html)) == 2
+
+
+def test_label_player_escapes_and_leaves_other_html_alone():
+    assert widgets.label_player("<p>no player</p>", ["x"]) == "<p>no player</p>"
+    html = widgets.render_animation(lambda ax, k=1: ax.plot([0, 1], [0, k]), [{"k": 1}],
+                                    labels=["a </script> & <b>"], dpi=20)
+    assert "a &lt;/script&gt; &amp; &lt;b&gt;" in html
+    assert "a <\\/script>" in html and html.count("</script>") == html.count("<script")
+
+
+def test_stills_draws_one_panel_per_parameter_set():
+    draw, calls = _recorder()
+    fig = widgets.stills(draw, [{"k": 1.0}, {"k": 2.0}, {"k": 3.0}], ncols=2)
+    assert calls == [{"k": 1.0}, {"k": 2.0}, {"k": 3.0}]
+    axes = fig.get_axes()
+    assert len(axes) == 4 and not axes[3].axison
+    assert [a.get_lines()[0].get_ydata()[1] for a in axes[:3]] == [1.0, 2.0, 3.0]
+    with pytest.raises(ValueError):
+        widgets.stills(draw, [])
+    assert widgets.frame_label({"kl": 5e-05, "kr": 0.001}) == "kl = 5e-05, kr = 0.001"
