@@ -68,6 +68,8 @@ __all__ = [
     "draw_line_uncertainty",
     "line_band",
     "draw_raw_data",
+    "dead_reckoning_poses",
+    "scan_points",
     "clip_line",
     "register_feature_drawer",
     "label_path",
@@ -1423,6 +1425,90 @@ def _encoder_only(exp: Any) -> Any:
     sensors = {1: exp.sensors[1]}
     return dataclasses.replace(exp, sensors=sensors, master=1)
 
+
+def dead_reckoning_poses(experiment: Any, start: int = 1, steps: int | None = None,
+                         compat: bool = False) -> NDArray[np.float64]:
+    """The robot pose after every step from the wheel encoders alone.
+
+    The same odometry the SLAM filter predicts with (``DiffDriveRobot.predict`` over each
+    step's encoder readings), without any update: what the robot believes without a map.
+
+    Parameters
+    ----------
+    experiment : navbook.io.Experiment or path-like
+    start, steps : int
+        As :func:`navbook.io.iter_steps`.
+    compat : bool
+        The original's odometry quirks (they change the covariance only, and steps with
+        fewer than three readings).
+
+    Returns
+    -------
+    ndarray, shape (n + 1, 3)
+        Row 0 the initial pose, row ``i`` the pose after the ``i``-th step [m, m, rad].
+    """
+    from navbook import io as nio
+    from navbook.robots import DiffDriveRobot
+
+    exp = experiment
+    if isinstance(exp, str | FilePath):
+        exp = nio.read_setup(exp)
+    robot = DiffDriveRobot.from_settings(exp.robot)
+    s1 = exp.sensors[1]
+    kl, kr = getattr(s1, "kl", 0.0) or 0.0, getattr(s1, "kr", 0.0) or 0.0
+    poses = [robot.x.copy()]
+    for step in nio.iter_steps(exp, start=start, steps=steps):
+        robot, _F, _path = robot.predict(step.sensors.get(1, []), kl, kr, compat=compat)
+        poses.append(robot.x.copy())
+    return np.asarray(poses, dtype=float)
+
+
+def scan_points(experiment: Any, poses: ArrayLike, start: int = 1,
+                every: int = 1) -> NDArray[np.float64]:
+    """Every step's range-scan points placed in the world with the given robot poses.
+
+    ``pose_k ⊕ x_S ⊕ p`` for the points ``p`` (``data2``, ``data3``, sensor frame) of
+    every scan sensor (not beacon sensors) of step ``start + k``: the same scans drawn
+    from SLAM poses or from dead-reckoned poses show how well each knows where the robot
+    was.
+
+    Parameters
+    ----------
+    experiment : navbook.io.Experiment or path-like
+    poses : array_like, shape (n, 3)
+        The robot pose at each of ``n`` steps from ``start`` on.
+    start : int
+        First step (1-based).
+    every : int
+        Keep every ``every``-th point of a scan.
+
+    Returns
+    -------
+    ndarray, shape (m, 2)
+        World points [m].
+    """
+    from navbook import io as nio
+    from navbook.geometry import compound
+
+    exp = experiment
+    if isinstance(exp, str | FilePath):
+        exp = nio.read_setup(exp)
+    P = np.asarray(poses, dtype=float).reshape(-1, 3)
+    out: list[NDArray[np.float64]] = []
+    for i, step in enumerate(nio.iter_steps(exp, start=start, steps=len(P))):
+        for sid, readings in step.sensors.items():
+            s = exp.sensors[sid]
+            if sid == 1 or not readings or _is_beacon_sensor(s):
+                continue
+            xs = getattr(s, "xs", None)
+            xs = np.zeros(3) if xs is None else np.asarray(xs, dtype=float).ravel()
+            xs = np.pad(xs, (0, 3 - xs.size)) if xs.size < 3 else xs[:3]
+            xws = compound(P[i], xs)
+            for rd in readings:
+                pts = _sensor_points(rd)
+                if pts is not None:
+                    out.append(_to_world(xws, pts[:: max(int(every), 1)]))
+    return np.vstack(out) if out else np.zeros((0, 2))
 
 def draw_raw_data(experiment: Any, start: int = 1, steps: int | None = None,
                   ax: Axes | None = None, robot_every: int = 50,

@@ -720,3 +720,32 @@ def test_draw_raw_data_atrium_encoders_only(ax, data_dir):
     _, _, path = r.predict(raw, 1e-5, 1e-5)
     np.testing.assert_allclose(out["poses"], path.x, atol=1e-9)
     assert np.ptp(out["poses"][:, 0]) > 1.0  # it moved
+
+
+def test_dead_reckoning_poses_and_scan_points(data_dir):
+    from navbook import io as nio
+    from navbook.robots import DiffDriveRobot
+
+    exp = nio.read_setup(data_dir / "sjursflat" / "sjursflatlinesetup.m")
+    D = P.dead_reckoning_poses(exp, steps=5)
+    assert D.shape == (6, 3)
+    steps = nio.read_steps(exp, steps=5)
+    r = DiffDriveRobot.from_settings(exp.robot)
+    np.testing.assert_array_equal(D[0], r.x)
+    for k, st in enumerate(steps, 1):
+        r, _, _ = r.predict(st.sensors[1], exp.sensors[1].kl, exp.sensors[1].kr)
+        np.testing.assert_allclose(D[k], r.x, rtol=0, atol=1e-12)
+    # scans placed with a pose: pose (+) x_S (+) p, beacon-free, every point of step 1..2
+    poses = np.array([[1.0, 2.0, 0.5], [-1.0, 0.0, -1.0]])
+    pts = P.scan_points(exp, poses)
+    want = []
+    for pose, st in zip(poses, steps[:2], strict=True):
+        for sid, rds in st.sensors.items():
+            if sid == 1:
+                continue
+            xs = np.asarray(exp.sensors[sid].xs, dtype=float)
+            for rd in rds:
+                local = np.column_stack([rd["data2"], rd["data3"], np.zeros(len(rd["data2"]))])
+                want.append(compound(compound(pose, xs), local)[:, :2])
+    np.testing.assert_allclose(pts, np.vstack(want), atol=1e-12)
+    assert len(P.scan_points(exp, poses, every=3)) < len(pts)

@@ -8,10 +8,12 @@ Every notebook runs top to bottom in a fresh kernel with ``chapters/`` as workin
 directory and ``NAVBOOK_STATIC=1``, exactly as ``make notebooks`` (nbval) and the book
 build run it: non-interactive runs never create ipywidgets, because a kernel client can
 block on widget messages (nbclient issue #312); the live sliders are tested in
-``tests/test_widgets.py``. Text outputs are kept; figure bitmaps (``image/png``) and the
-static animations' HTML, which nbval does not compare and which would bloat every diff,
-are dropped (the rendered book has them). Run it after a library change that changes
-what a chapter prints, then review the diff: it is the change readers will see.
+``tests/test_widgets.py``. Text outputs and the figures (``image/png``) are kept, so a
+notebook opened on a code host or downloaded from the book shows its figures; the static
+animations' HTML (megabytes of PNG frames, which nbval does not compare) and other image
+formats are dropped (the rendered book has the animations). Each notebook must stay
+under :data:`MAX_BYTES`. Run it after a library change that changes what a chapter
+prints, then review the diff: it is the change readers will see.
 """
 
 from __future__ import annotations
@@ -25,7 +27,8 @@ import nbformat
 from nbclient import NotebookClient
 
 CHAPTERS = Path(__file__).resolve().parents[1]
-DROP = ("image/png", "image/jpeg", "image/svg+xml")
+DROP = ("image/jpeg", "image/svg+xml")
+MAX_BYTES = 2_000_000          # a committed chapter, figures included
 
 
 def strip(nb: nbformat.NotebookNode) -> None:
@@ -42,7 +45,10 @@ def strip(nb: nbformat.NotebookNode) -> None:
             if data:
                 for key in DROP:
                     data.pop(key, None)
-                out.get("metadata", {}).clear()
+                meta = out.get("metadata", {})
+                keep = {k: v for k, v in meta.items() if k == "image/png"}   # width, height
+                meta.clear()
+                meta.update(keep)
             outputs.append(out)
         cell["outputs"] = outputs
 
@@ -56,6 +62,10 @@ def run(path: Path) -> float:
     dt = time.perf_counter() - t0
     strip(nb)
     nbformat.write(nb, path)
+    size = path.stat().st_size
+    if size > MAX_BYTES:
+        raise SystemExit(f"{path.name} is {size / 1e6:.1f} MB with its figures, more than "
+                         f"{MAX_BYTES / 1e6:.0f} MB: make its figures smaller or fewer")
     return dt
 
 
@@ -67,7 +77,7 @@ def main(argv: list[str]) -> int:
     for p in paths:
         dt = run(p)
         total += dt
-        print(f"{p.name}: {dt:.1f} s", flush=True)
+        print(f"{p.name}: {dt:.1f} s, {p.stat().st_size / 1e6:.2f} MB", flush=True)
     print(f"total: {total:.1f} s")
     return 0
 
