@@ -378,8 +378,9 @@ def _rawdata_figure(name: str, data_dir: Path) -> Callable[[Axes], None]:
     return fig
 
 
-# Line maps built by navbook.slam, drawn the toolbox's way (infinite lines, light) and as
-# the finite segments observed on every line (beyond the toolbox).
+# Line maps built by navbook.slam, drawn as floor plans (plotting.draw_floor_plan): the
+# finite segments observed on every line and the estimated path (beyond the toolbox), over
+# the toolbox's infinite lines (light).
 SLAMMAPS: dict[str, tuple[str, int]] = {
     "slam_sjursflatline": ("sjursflat/sjursflatlinesetup.m", 280),
     "slam_bakery3": ("bakery/bakery3setup.m", 72),
@@ -394,24 +395,15 @@ def _slam_figure(name: str, data_dir: Path) -> Callable[[Axes], None]:
         from navbook.slam import run_slam
 
         exp = read_setup(data_dir / setup)
-        res = run_slam(exp, 1, nsteps)
+        poses: list[np.ndarray] = []
+        res = run_slam(exp, 1, nsteps, on_step=lambda r, m: poses.append(m.x[0:3].copy()))
         box = exp.params.axisvec
         box = None if box is None else np.asarray(box, dtype=float).ravel()
-        if box is None:
-            from navbook.plotting import _map_items
-
-            pts = [np.asarray(extras["endpoints"]).reshape(-1, 2)
-                   for _, extras in _map_items(res.map) if "endpoints" in extras]
-            pts.append(res.map.x[None, 0:2])
-            allp = np.vstack(pts)
-            lo, hi = allp.min(axis=0) - 1.0, allp.max(axis=0) + 1.0
-            box = np.array([lo[0], hi[0], lo[1], hi[1]])
-        P.draw_map(res.map, ax=ax, ids=False, ellipses=False, frame=None, axisvec=box,
-                   color="0.8", linewidth=0.8)
-        P.draw_map(res.map, ax=ax, ids=True, ellipses=True, segments=True, axisvec=box,
-                   color="b", linewidth=2)
+        out = P.draw_floor_plan(res.map, np.array(poses), ax=ax, infinite=True, axisvec=box,
+                                color="b")
         _finish(ax, f"slam('{Path(setup).stem}', 1, {nsteps}): {len(res.map)} lines\n"
-                "observed segments (blue) on the toolbox's infinite lines (gray)", box)
+                "observed segments (blue), path; the toolbox's infinite lines (gray)",
+                out["box"])
 
     return fig
 

@@ -78,3 +78,13 @@ def test_slam_floor_plan_figure(data_dir):
                  and any(x != x for x in h.get_xdata())]
     assert len(seg_lines) >= 10
     assert "lines" in ax.get_title()
+    # the estimated path: the robot's pose after every step, ending at the final map's robot
+    from navbook.slam import run_slam
+
+    res = run_slam(data_dir / "bakery" / "bakery3setup.m", 1, 72)
+    paths = [h for h in ax.lines if h.get_label() == "SLAM estimate"]
+    assert len(paths) == 1
+    xy = paths[0].get_xydata()
+    assert len(xy) == 72 and abs(xy[-1] - res.map.x[0:2]).max() < 1e-12
+    # the infinite lines are there too, faint, clipped to the view
+    assert ax.get_xlim() == tuple(res.experiment.params.axisvec[:2])
