@@ -6,7 +6,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: book test lint unit notebooks browser chromium benchmarks clean help
+.PHONY: book test lint unit notebooks browser chromium benchmarks clean help lab
 
 help:
 	@echo "make book   - build the rendered book into _build/html (creates .venv if needed)"
@@ -14,6 +14,7 @@ help:
 	@echo "make benchmarks - print the speed and memory tables"
 	@echo "make notebooks - check the chapters' committed outputs against the library (nbval)"
 	@echo "make browser - open every built page in headless Chromium (after make book)"
+	@echo "make lab    - JupyterLab on the chapters and exercises, live sliders (installs the lab extra)"
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -63,10 +64,25 @@ chromium:
 
 # Every built page in headless Chromium: images, errors, math; screenshots in _build/screenshots.
 browser: $(STAMP) chromium
-	NAVBOOK_REQUIRE_BOOK=1 $(BIN)/python -m pytest -p no:cacheprovider tests/test_book_browser.py
+	NAVBOOK_REQUIRE_BOOK=1 $(BIN)/python -m pytest -p no:cacheprovider tests/test_book_browser.py tests/test_book_html.py
 
 benchmarks: $(STAMP)
 	$(BIN)/python -m benchmarks
+
+# --- working interactively ---------------------------------------------------------------
+# JupyterLab in the project's venv with the `lab` extra, rooted at the repository and
+# opened on the chapters (exercises/ is beside them). NAVBOOK_STATIC stays unset, so the
+# interactive figures are live sliders. LAB_ARGS adds options, e.g. LAB_ARGS=--no-browser.
+LAB_STAMP := $(VENV)/.lab-installed
+LAB_ARGS  ?=
+
+$(LAB_STAMP): $(STAMP) pyproject.toml
+	$(BIN)/python -m pip install -e ".[dev,lab]"
+	touch $(LAB_STAMP)
+
+lab: $(LAB_STAMP)
+	$(VENV_PATH) $(BIN)/jupyter lab --ServerApp.root_dir="$(CURDIR)" \
+	  --LabApp.default_url=/lab/tree/chapters $(LAB_ARGS)
 
 clean:
 	rm -rf _build .pytest_cache .ruff_cache node_modules

@@ -7,7 +7,12 @@ Runs after ``make book``: every page of ``_build/html`` is served from a local
 - it names a CDN or any other remote address in a ``src``/``href`` or script,
 - it shows error output, a traceback or stderr of a cell,
 - its math did not typeset (MathJax containers missing, raw ``\\(``, ``$$`` left),
-- a figure image is empty, or a widget/animation placeholder was not rendered.
+- a Markdown table was left as raw pipes (``|---|`` in the visible text),
+- a figure image is empty, or a widget/animation placeholder was not rendered, or a
+  static animation has no caption naming its parameters,
+- at a desktop (1280 px) or a phone (390 px) viewport, the page is wider than the
+  viewport, or a code block or cell output is cut horizontally (wider than its box and
+  neither it nor a box around it scrolls).
 
 Screenshots of every page go to ``_build/screenshots/``. Without a built book or a
 ``chromium`` the tests skip with the reason, unless ``NAVBOOK_REQUIRE_BOOK=1`` (set by
@@ -17,8 +22,11 @@ Screenshots of every page go to ``_build/screenshots/``. Without a built book or
 from __future__ import annotations
 
 import functools
+import html
 import html.parser
 import http.server
+import io
+import json
 import os
 import re
 import shutil
@@ -57,8 +65,50 @@ def _pages() -> list[Path]:
                   if "_static" not in p.parts and "_sources" not in p.parts)
 
 
+# Injected into a page served with ``?navbook-layout``: once MathJax and the animations have
+# run, measure the layout and leave the result in ``<body data-navbook-layout="...">``,
+# which ``--dump-dom`` returns.
+LAYOUT_PROBE = """
+<script>
+window.addEventListener("load", function () { setTimeout(function () {
+  var vw = document.documentElement.clientWidth, out = {viewport: vw,
+      width: document.documentElement.scrollWidth, cut: [], spill: []};
+  function scrolls(el) {
+    for (var e = el; e && e !== document.body; e = e.parentElement) {
+      var o = getComputedStyle(e).overflowX;
+      if (o === "auto" || o === "scroll") { return true; }
+    }
+    return false;
+  }
+  var sel = "pre, div.highlight, div.output, div.cell_output, table, img, mjx-container[display]";
+  document.querySelectorAll(sel).forEach(function (el) {
+    if (!el.offsetParent) { return; }                      // hidden (e.g. a folded cell)
+    var what = el.tagName.toLowerCase() + "." + (el.className || "").toString().split(" ")[0];
+    if (el.scrollWidth > el.clientWidth + 1 && !scrolls(el)) { out.cut.push(what); }
+    var r = el.getBoundingClientRect();
+    if (r.right > vw + 1 && !scrolls(el.parentElement)) { out.spill.push(what); }
+  });
+  document.body.setAttribute("data-navbook-layout", JSON.stringify(out));
+}, 4000); });
+</script>
+"""
+
+
 class _Handler(http.server.SimpleHTTPRequestHandler):
     log: list[tuple[int, str]]
+
+    def send_head(self):  # noqa: D102 - serves pages with the layout probe on request
+        if "navbook-layout" not in self.path or not self.path.split("?")[0].endswith(".html"):
+            return super().send_head()
+        path = Path(self.translate_path(self.path.split("?")[0]))
+        if not path.is_file():
+            return super().send_head()
+        body = path.read_bytes().replace(b"</body>", LAYOUT_PROBE.encode() + b"</body>", 1)
+        self.send_response(200)
+        self.send_header("Content-Type", "text/html; charset=utf-8")
+        self.send_header("Content-Length", str(len(body)))
+        self.end_headers()
+        return io.BytesIO(body)
 
     def log_request(self, code="-", size="-"):  # noqa: D102 - records every request
         try:
@@ -206,8 +256,36 @@ def test_page_renders(page: Path, server, chromium):
     for raw in ("\\(", "\\[", "$$", "\\begin{"):
         assert raw not in text, f"{rel}: raw TeX {raw!r} left in the text"
 
+    # Markdown tables were rendered as tables, not left as a paragraph of pipes
+    raw_table = re.search(r"\|\s*:?-{3,}:?\s*\|", text)
+    assert not raw_table, f"{rel}: a raw Markdown table is shown: {text[raw_table.start():][:80]!r}"
+
     # interactive parts work without a kernel
     n_anim = source.count('class="animation"')
     assert dom.count('class="animation"') == n_anim
+    # every static animation is captioned with the parameters of the frame it shows
+    assert dom.count('class="navbook-frame-label"') >= n_anim, (
+        f"{rel}: {n_anim} animations but fewer captions naming their parameters")
     if "application/vnd.jupyter.widget-view+json" in source:
         assert "jupyter-widgets" in classes, f"{rel}: widget views were not rendered"
+
+
+@pytest.mark.parametrize("width", [1280, 390], ids=["desktop", "phone"])
+@pytest.mark.parametrize("page", PAGES, ids=[p.relative_to(HTML).as_posix() for p in PAGES])
+def test_page_fits_the_viewport(page: Path, width: int, server, chromium):
+    """No page is wider than the viewport; code and outputs wrap or scroll in their box."""
+    base, _log = server
+    rel = page.relative_to(HTML).as_posix()
+    run = _run_chromium(chromium, f"{base}/{rel}?navbook-layout", "--dump-dom",
+                        f"--window-size={width},900")
+    assert run.returncode == 0, run.stderr[-2000:]
+    m = re.search(r'data-navbook-layout="([^"]*)"', run.stdout)
+    assert m, f"{rel}: the layout probe did not run"
+    layout = json.loads(html.unescape(m.group(1)))
+    assert layout["viewport"] <= width
+    assert layout["width"] <= layout["viewport"] + 1, (
+        f"{rel} at {width} px: the page is {layout['width']} px wide, wider than the viewport "
+        f"({layout['viewport']} px)")
+    assert not layout["cut"], f"{rel} at {width} px: cut horizontally: {sorted(set(layout['cut']))}"
+    assert not layout["spill"], (
+        f"{rel} at {width} px: reaches out of the page: {sorted(set(layout['spill']))}")
