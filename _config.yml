@@ -27,13 +27,20 @@ html:
   home_page_in_navbar: true
   use_multitoc_numbering: true
 
+# "Launch" buttons on every chapter: Binder (JupyterLab with navbook installed from binder/)
+# and Colab open the chapter's notebook from the repository below. Set the environment
+# variable NAVBOOK_REPOSITORY_URL when building a fork (`make book` passes it on; see
+# chapters/_ext/navbook_book.py); the value here is the default.
 launch_buttons:
+  notebook_interface: jupyterlab
+  binderhub_url: "https://mybinder.org"
+  colab_url: "https://colab.research.google.com"
   thebe: false
-  binderhub_url: ""
-  colab_url: ""
 
 repository:
-  url: ""
+  url: "https://github.com/navbook/navbook"
+  branch: main
+  path_to_book: ""
 
 latex:
   latex_documents:
@@ -50,4 +57,6 @@ sphinx:
       widgets/require.js: {}
       widgets/embed-amd.js: {}
     nb_merge_streams: true
+    # text/markdown outputs (the name table of appendix A1) are MyST, so tables render
+    nb_render_markdown_format: myst
     html_show_sourcelink: false

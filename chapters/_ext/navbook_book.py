@@ -8,6 +8,9 @@
   ipywidgets HTML manager with RequireJS (``_static/widgets/``, see
   ``nb_ipywidgets_js``). They come from the npm packages that ``make book`` installs into
   ``node_modules/`` (``package.json``); nothing is loaded from a CDN.
+- Points the launch buttons (Binder, Colab; ``launch_buttons`` in ``_config.yml``) at the
+  repository named by the environment variable ``NAVBOOK_REPOSITORY_URL``, when it is
+  set (a fork builds its own book without editing ``_config.yml``).
 - Blanks the Thebe CDN address that ``sphinx_thebe`` (always loaded by Jupyter Book,
   unused here: the book has no live-kernel buttons) writes into every page.
 """
@@ -69,8 +72,18 @@ def _drop_thebe_cdn(app: Sphinx, pagename, templatename, context, doctree) -> No
             scripts[i] = type(js)(js.filename, priority=js.priority, **new)
 
 
+def _repository_url(app: Sphinx, config) -> None:
+    """``NAVBOOK_REPOSITORY_URL`` replaces the repository of the launch buttons."""
+    url = os.environ.get("NAVBOOK_REPOSITORY_URL", "").strip()
+    if url:
+        options = dict(config.html_theme_options or {})
+        options["repository_url"] = url
+        config.html_theme_options = options
+
+
 def setup(app: Sphinx) -> dict:
     os.environ.setdefault("NAVBOOK_STATIC", "1")
+    app.connect("config-inited", _repository_url)
     app.connect("builder-inited", _check_assets)
     app.connect("build-finished", _copy_assets)
     app.connect("html-page-context", _drop_thebe_cdn)
