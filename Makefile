@@ -82,7 +82,7 @@ $(LAB_STAMP): $(STAMP) pyproject.toml
 
 lab: $(LAB_STAMP)
 	$(VENV_PATH) $(BIN)/jupyter lab --ServerApp.root_dir="$(CURDIR)" \
-	  --LabApp.default_url=/lab/tree/chapters $(LAB_ARGS)
+	  --LabApp.default_url=/lab/tree/chapters $(if $(filter 0,$(shell id -u)),--allow-root) $(LAB_ARGS)
 
 clean:
 	rm -rf _build .pytest_cache .ruff_cache node_modules
