@@ -1312,9 +1312,11 @@ def draw_floor_plan(m: Any, path: ArrayLike | None = None, ax: Axes | None = Non
            else _floor_box(m, P, margin))
     out: dict[str, Any] = {"infinite": [], "path": None, "dead_reckoning": None,
                            "bands": [], "box": box}
-    if infinite:
-        out["infinite"] = draw_map(m, ax=ax, ids=False, ellipses=False, frame=None,
-                                   axisvec=box, color="0.8", linewidth=0.7)
+    if infinite:                       # the lines only, clipped to the view, faint
+        for obj, _extras in _map_items(m):
+            if getattr(obj, "kind", None) == "arline":
+                out["infinite"] += _draw_arline(obj, ax, None, False, False, box, "0.8",
+                                                {"linewidth": 0.7})
     if dead_reckoning is not None:
         D = np.asarray(dead_reckoning, dtype=float).reshape(-1, 3)
         (out["dead_reckoning"],) = ax.plot(D[:, 0], D[:, 1], "--", color="tab:red",

@@ -25,7 +25,9 @@ MACHINE_PATH = re.compile(
     r"(?<![\w.:/-])(?:/(?:work|home|root|tmp|var|opt|usr|srv|mnt|private|Users)/[\w.-]+"
     r"|[A-Za-z]:\\\\[\w.-]+)"
 )
-BUILD_WORDS = re.compile(r"site-packages|\.venv/|\bCI (?:machines?|runners?|servers?)\b|"
+# (the project's own relative ``.venv/bin/...``, which the exercises page tells a reader to
+# run, is not a machine path)
+BUILD_WORDS = re.compile(r"site-packages|\bCI (?:machines?|runners?|servers?)\b|"
                          r"\bbuild (?:machine|server)s?\b", re.IGNORECASE)
 
 
@@ -71,7 +73,8 @@ def test_the_patterns_find_what_they_are_for():
                 "from the CI machines", ".venv/lib/python3.11/site-packages/navbook"):
         assert MACHINE_PATH.search(bad) or BUILD_WORDS.search(bad), bad
     for good in ("atrium/atrium.scn is not in the dataset folder", "this build",
-                 "http://127.0.0.1/work/x", "s/m", "units m/s", "data/cas/atrium"):
+                 "http://127.0.0.1/work/x", "s/m", "units m/s", "data/cas/atrium",
+                 ".venv/bin/navbook grade exercises/ex01_geometry.py"):
         assert not MACHINE_PATH.search(good) and not BUILD_WORDS.search(good), good
 
 

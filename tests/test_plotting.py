@@ -749,3 +749,36 @@ def test_dead_reckoning_poses_and_scan_points(data_dir):
                 want.append(compound(compound(pose, xs), local)[:, :2])
     np.testing.assert_allclose(pts, np.vstack(want), atol=1e-12)
     assert len(P.scan_points(exp, poses, every=3)) < len(pts)
+
+
+@pytest.mark.parametrize("infinite", [False, True])
+def test_cli_slam_plot_is_a_floor_plan(data_dir, tmp_path, monkeypatch, infinite):
+    """`navbook slam --plot`: segments, the estimated path and the robot; lines on request."""
+    from navbook import cli
+    from navbook.slam import run_slam
+
+    figs = []
+    real = cli._figure_writer
+    monkeypatch.setattr(cli, "_figure_writer", lambda fig: (figs.append(fig), real(fig))[1])
+    png = tmp_path / "map.png"
+    argv = ["slam", "bakery3", "--steps", "20", "--plot", str(png), "--quiet"]
+    assert cli.main(argv + (["--infinite"] if infinite else [])) == 0
+    assert png.stat().st_size > 10_000
+    (ax,) = figs[0].axes
+    res = run_slam(data_dir / "bakery" / "bakery3setup.m", 1, 20)
+    (path,) = [h for h in ax.lines if h.get_label() == "SLAM estimate"]
+    assert len(path.get_xydata()) == 20
+    np.testing.assert_allclose(path.get_xydata()[-1], res.map.x[0:2], atol=1e-12)
+    axlines = [h for h in ax.get_children() if hasattr(h, "get_xy1")]
+    segs = [h for h in ax.lines if np.isnan(_xy(h)).any()]
+    assert len(segs) == len(res.map)             # every line as its observed segments
+    infinite_lines = [h for h in ax.lines if len(_xy(h)) == 2 and h.get_color() == "0.8"]
+    assert not axlines
+    if not infinite:
+        assert not infinite_lines
+    else:                           # each a map line, clipped to the view (axisvec)
+        assert 0 < len(infinite_lines) <= len(res.map)
+        lines = [(np.array([np.cos(e.x[0]), np.sin(e.x[0])]), e.x[1]) for e in res.map]
+        for h in infinite_lines:
+            assert any(np.allclose(_xy(h) @ n, r, atol=1e-9) for n, r in lines)
+    assert ax.get_xlabel() == "x [m]" and ax.get_ylabel() == "y [m]"
