@@ -8,9 +8,10 @@ Subcommands
     The steps the importer reads (a summary, or with ``--json`` a JSON list with one
     object ``{"step": k, "sensors": {"1": [reading, ...], ...}}`` per step).
 ``navbook slam SETUP|EXPERIMENT [--start N] [--steps M] [--compat] [--set KEY=VALUE]...``
-``[--save-map MAP.json] [--history STEPS.csv] [--plot MAP.png] [--quiet]``
+``[--save-map MAP.json] [--history STEPS.csv] [--plot MAP.png [--infinite]] [--quiet]``
     EKF-SLAM with NNSF (:func:`navbook.slam.run_slam`), a progress bar on stderr and a
-    summary.
+    summary. ``--plot`` draws the floor plan (:func:`navbook.plotting.draw_floor_plan`:
+    observed segments, estimated path, robot); ``--infinite`` adds the infinite lines.
 ``navbook rawdata SETUP|EXPERIMENT [--start N] [--steps M] --plot RAW.png``
     The raw data as the toolbox's ``drawrawdata`` draws them; needs only the encoders.
 ``navbook grade [PATH] [-o results.json] [-e KEY]... [--batch] [--seed N] [--list]``
