@@ -33,6 +33,7 @@ import shutil
 import subprocess
 import tempfile
 import threading
+import urllib.parse
 from pathlib import Path
 
 import pytest
@@ -80,7 +81,8 @@ window.addEventListener("load", function () { setTimeout(function () {
     }
     return false;
   }
-  var sel = "pre, div.highlight, div.output, div.cell_output, table, img, mjx-container[display]";
+  var sel = "pre, div.highlight, div.output, div.cell_output, table, img, code.literal, " +
+            "mjx-container[display]";
   document.querySelectorAll(sel).forEach(function (el) {
     if (!el.offsetParent) { return; }                      // hidden (e.g. a folded cell)
     var what = el.tagName.toLowerCase() + "." + (el.className || "").toString().split(" ")[0];
@@ -94,16 +96,44 @@ window.addEventListener("load", function () { setTimeout(function () {
 """
 
 
+# A phone-sized viewport: the page in an iframe of that width (a window cannot be made
+# narrower than 500 px); the probe's result is copied to the top document.
+VIEWPORT_FRAME = """<!DOCTYPE html><html><body style="margin:0">
+<iframe id="f" src="{src}" style="width:{w}px;height:900px;border:0"></iframe>
+<script>
+var f = document.getElementById("f");
+function copy() {{
+  var d = f.contentDocument, v = d && d.body && d.body.getAttribute("data-navbook-layout");
+  if (v) {{ document.body.setAttribute("data-navbook-layout", v); }}
+  else {{ setTimeout(copy, 500); }}
+}}
+f.addEventListener("load", function () {{ setTimeout(copy, 500); }});
+</script></body></html>
+"""
+
+
 class _Handler(http.server.SimpleHTTPRequestHandler):
     log: list[tuple[int, str]]
 
     def send_head(self):  # noqa: D102 - serves pages with the layout probe on request
+        if self.path.startswith("/__navbook_viewport"):
+            return self._viewport_frame()
         if "navbook-layout" not in self.path or not self.path.split("?")[0].endswith(".html"):
             return super().send_head()
         path = Path(self.translate_path(self.path.split("?")[0]))
         if not path.is_file():
             return super().send_head()
         body = path.read_bytes().replace(b"</body>", LAYOUT_PROBE.encode() + b"</body>", 1)
+        return self._html(body)
+
+    def _viewport_frame(self):
+        """The page in an iframe ``w`` px wide: Chromium's window is at least 500 px wide."""
+        q = urllib.parse.parse_qs(urllib.parse.urlsplit(self.path).query)
+        page, width = q["page"][0], int(q["w"][0])
+        body = VIEWPORT_FRAME.format(src=html.escape(page + "?navbook-layout"), w=width)
+        return self._html(body.encode())
+
+    def _html(self, body: bytes):
         self.send_response(200)
         self.send_header("Content-Type", "text/html; charset=utf-8")
         self.send_header("Content-Length", str(len(body)))
@@ -276,13 +306,15 @@ def test_page_fits_the_viewport(page: Path, width: int, server, chromium):
     """No page is wider than the viewport; code and outputs wrap or scroll in their box."""
     base, _log = server
     rel = page.relative_to(HTML).as_posix()
-    run = _run_chromium(chromium, f"{base}/{rel}?navbook-layout", "--dump-dom",
-                        f"--window-size={width},900")
+    if 'http-equiv="Refresh"' in page.read_text("utf-8"):
+        pytest.skip(f"{rel} only redirects")
+    frame = f"{base}/__navbook_viewport?w={width}&page=" + urllib.parse.quote(f"/{rel}")
+    run = _run_chromium(chromium, frame, "--dump-dom", f"--window-size={width + 120},1000")
     assert run.returncode == 0, run.stderr[-2000:]
     m = re.search(r'data-navbook-layout="([^"]*)"', run.stdout)
     assert m, f"{rel}: the layout probe did not run"
     layout = json.loads(html.unescape(m.group(1)))
-    assert layout["viewport"] <= width
+    assert layout["viewport"] <= width, layout      # (a vertical scrollbar may take some)
     assert layout["width"] <= layout["viewport"] + 1, (
         f"{rel} at {width} px: the page is {layout['width']} px wide, wider than the viewport "
         f"({layout['viewport']} px)")

@@ -11,6 +11,8 @@
 - Points the launch buttons (Binder, Colab; ``launch_buttons`` in ``_config.yml``) at the
   repository named by the environment variable ``NAVBOOK_REPOSITORY_URL``, when it is
   set (a fork builds its own book without editing ``_config.yml``).
+- Adds ``navbook.css`` (beside this file) to every page: wide tables in cell outputs
+  wrap, animations stay in the text column.
 - Blanks the Thebe CDN address that ``sphinx_thebe`` (always loaded by Jupyter Book,
   unused here: the book has no live-kernel buttons) writes into every page.
 """
@@ -47,10 +49,15 @@ def _check_assets(app: Sphinx) -> None:
         )
 
 
+CSS = Path(__file__).with_name("navbook.css")
+
+
 def _copy_assets(app: Sphinx, exception: Exception | None) -> None:
     if exception is not None or app.builder.format != "html":
         return
     static = Path(app.outdir) / "_static"
+    static.mkdir(parents=True, exist_ok=True)
+    shutil.copy2(CSS, static / CSS.name)
     for src, dst, ignore in ASSETS:
         source, target = NODE / src, static / dst
         target.parent.mkdir(parents=True, exist_ok=True)
@@ -85,6 +92,7 @@ def setup(app: Sphinx) -> dict:
     os.environ.setdefault("NAVBOOK_STATIC", "1")
     app.connect("config-inited", _repository_url)
     app.connect("builder-inited", _check_assets)
+    app.add_css_file(CSS.name)
     app.connect("build-finished", _copy_assets)
     app.connect("html-page-context", _drop_thebe_cdn)
     return {"parallel_read_safe": True, "parallel_write_safe": True}
