@@ -50,6 +50,7 @@ __all__ = [
 ]
 
 STATIC_ENV = "NAVBOOK_STATIC"
+STATIC_DPI = 96.0      # static frames: a 7-inch figure fills the book's text column
 
 
 def is_static() -> bool:
@@ -177,7 +178,7 @@ def render_animation(
     figsize: tuple[float, float] = (7.0, 5.0),
     nrows: int = 1,
     ncols: int = 1,
-    dpi: float = 72.0,
+    dpi: float = 96.0,
     interval: float = 600.0,
     default_mode: str = "once",
     labels: Sequence[str] | None = None,
@@ -377,7 +378,7 @@ def interact_figure(
         Which parameter sets the static animation shows (see :func:`frame_parameters`),
         or the list of them.
     dpi : float, optional
-        Resolution (default 72 for static frames, 100 live).
+        Resolution (default 96 for static frames, the book column's scale; 100 live).
     interval : float
         Milliseconds between frames of the static animation.
     **sliders
@@ -415,7 +416,7 @@ def interact_figure(
                         f"static_frames entries must set exactly {sorted(names)}, got {sorted(f)}"
                     )
         html = render_animation(draw, frames, figsize=figsize, nrows=nrows, ncols=ncols,
-                                dpi=72.0 if dpi is None else dpi, interval=interval)
+                                dpi=STATIC_DPI if dpi is None else dpi, interval=interval)
         return HTML(html)
     return _live(draw, specs, figsize=figsize, nrows=nrows, ncols=ncols,
                  dpi=100.0 if dpi is None else dpi)
