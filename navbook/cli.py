@@ -11,9 +11,10 @@ Subcommands
     The steps the importer reads (a summary, or with ``--json`` a JSON list with one
     object ``{"step": k, "sensors": {"1": [reading, ...], ...}}`` per step).
 ``navbook slam SETUP|EXPERIMENT [--start N] [--steps M] [--compat] [--set KEY=VALUE]...``
-``[--save-map MAP.json] [--history STEPS.csv] [--plot MAP.png] [--quiet]``
+``[--save-map MAP.json] [--history STEPS.csv] [--plot MAP.png [--infinite]] [--quiet]``
     EKF-SLAM with NNSF (:func:`navbook.slam.run_slam`), a progress bar on stderr and a
-    summary.
+    summary. ``--plot`` draws the floor plan (:func:`navbook.plotting.draw_floor_plan`:
+    observed segments, estimated path, robot); ``--infinite`` adds the infinite lines.
 ``navbook rawdata SETUP|EXPERIMENT [--start N] [--steps M] --plot RAW.png``
     The raw data as the toolbox's ``drawrawdata`` draws them; needs only the encoders.
 ``navbook grade [PATH] [-o results.json] [-e KEY]... [--batch] [--seed N] [--list]``
@@ -413,9 +414,13 @@ def _add_slam(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--save-map", type=Path, metavar="MAP.json", help="write the final map")
     p.add_argument("--history", type=Path, metavar="STEPS.csv",
                    help="write one row per step (counts, updated robot pose and covariance)")
-    p.add_argument("--plot", type=Path, metavar="MAP.png", help="draw the final map")
+    p.add_argument("--plot", type=Path, metavar="MAP.png",
+                   help="draw the final map as a floor plan: the observed segments of every "
+                   "line, the estimated path and the robot")
+    p.add_argument("--infinite", action="store_true",
+                   help="with --plot: also draw the infinite lines (the filter's state), faint")
     p.add_argument("--segments", action="store_true",
-                   help="with --plot: draw lines as their observed segments (a floor plan)")
+                   help=argparse.SUPPRESS)  # the default since the floor plan; kept for old scripts
     p.add_argument("--filterpy", action="store_true",
                    help="perform every EKF update through filterpy (a cross-check)")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
@@ -452,14 +457,18 @@ def _cmd_slam(args: argparse.Namespace) -> int:
         exp = exp.with_overrides(overrides, allow_new=args.allow_new)  # validated now
     exp.check_slam()
     bar = None
-    on_step = None
+    poses: list = []                     # the estimated path, for --plot
+
     if not args.quiet:
         from tqdm import tqdm
 
         bar = tqdm(total=args.steps, unit="step", file=sys.stderr, desc="slam",
                    dynamic_ncols=True, leave=False)
 
-        def on_step(res, m):
+    def on_step(res, m):
+        if args.plot:
+            poses.append(m.x[0:3].copy())
+        if bar is not None:
             bar.update(1)
             bar.set_postfix(features=len(m), refresh=False)
     try:
@@ -475,24 +484,29 @@ def _cmd_slam(args: argparse.Namespace) -> int:
     if args.history:
         out.add("--history", args.history, res.write_history_csv)
     if args.plot:
-        from matplotlib.figure import Figure
-
-        from navbook.plotting import draw_map
-
-        fig = Figure(figsize=(8, 7))
-        ax = fig.add_subplot()
-        axisvec = getattr(res.experiment.params, "axisvec", None)
-        draw_map(res.map, ax=ax, axisvec=axisvec, segments=args.segments)
-        ax.set_aspect("equal")
-        ax.set_xlabel("x [m]")
-        ax.set_ylabel("y [m]")
-        where = res.experiment.path.name if res.experiment.path else res.experiment.name
-        ax.set_title(f"{where}: {len(res.map)} features after {res.n_steps} steps")
+        fig = _floor_plan_figure(res.map, poses, res.experiment, res.n_steps, args.infinite)
         out.add("--plot", args.plot, _figure_writer(fig))
     out.commit()
     if not args.quiet:
         print(res.summary())
     return 0
+
+
+def _floor_plan_figure(m, poses, experiment, n_steps: int, infinite: bool = False):
+    """The figure of ``navbook slam --plot``: :func:`navbook.plotting.draw_floor_plan`."""
+    import numpy as np
+    from matplotlib.figure import Figure
+
+    from navbook.plotting import draw_floor_plan
+
+    fig = Figure(figsize=(8, 7), layout="constrained")
+    ax = fig.add_subplot()
+    axisvec = getattr(experiment.params, "axisvec", None)
+    path = np.asarray(poses, dtype=float).reshape(-1, 3) if len(poses) else None
+    where = experiment.path.name if experiment.path else experiment.name
+    draw_floor_plan(m, path, ax=ax, infinite=infinite, axisvec=axisvec,
+                    title=f"{where}: {len(m)} features after {n_steps} steps")
+    return fig
 
 
 @subcommand
