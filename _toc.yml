@@ -15,7 +15,9 @@ parts:
       - file: chapters/03_beacons
       - file: chapters/04_lines
       - file: chapters/05_data_association
+      - file: chapters/05b_known_correspondences
       - file: chapters/06_ekf_slam
+      - file: chapters/06b_consistency
       - file: chapters/07_five_datasets
       - file: chapters/08_own_data
       - file: chapters/09_extending
