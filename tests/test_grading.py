@@ -182,12 +182,17 @@ def test_batch_grading_writes_results_and_summary(tmp_path):
 
 
 def test_import_errors_and_crashes_are_reported(tmp_path):
+    """A syntax error is reported once per exercise (a note and the first check), the other
+    checks say the module did not import; a crash costs only the running check."""
     bad = tmp_path / "ex01_geometry.py"
     bad.write_text("def compound(a, b):\n    return (\n", encoding="utf-8")
     report = grade(bad)
     assert report.score == 0
-    for t in report.tests:
-        assert "importing your module failed" in t.output and "SyntaxError" in t.output
+    assert all("did not import" in t.output or "importing your module failed" in t.output
+               for t in report.tests)
+    assert sum("SyntaxError" in n for n in report.notes) == 1
+    assert report.table().count("SyntaxError") <= 3  # the note, the first check, its message
+    assert sum("SyntaxError" in t.output for t in report.tests) <= 1
     crash = tmp_path / "crash" / "ex01_geometry.py"
     crash.parent.mkdir()
     src = (MUTANTS / "solutions" / "ex01_geometry.py").read_text(encoding="utf-8")
@@ -245,28 +250,27 @@ def test_cli_grade_subcommand(tmp_path, capsys):
     assert main(["grade", str(tmp_path / "nothing_here")]) == 2
 
 
-def test_without_fork_one_interpreter_per_attempt_gives_the_same_results(tmp_path):
-    """The fallback for platforms without os.fork (runner._run_spawn) grades alike:
-    a correct file passes, a hanging function is stopped and costs only its checks."""
-    from navbook.grading.core import get_exercise
-    from navbook.grading.runner import _run_spawn
+@pytest.mark.parametrize("isolation", ["uid", "none"])
+def test_fallback_isolations_grade_alike(tmp_path, isolation):
+    """Without bubblewrap: as an unprivileged uid (root) or a plain process, a correct file
+    passes, a hanging function is stopped and costs only its checks."""
+    from navbook.grading.sandbox import _is_root
 
-    ex = get_exercise("ex01_geometry")
+    if isolation == "uid" and not _is_root():
+        pytest.skip("the uid fallback needs a root grader")
     good = tmp_path / "good" / "ex01_geometry.py"
     good.parent.mkdir()
     shutil.copy(MUTANTS / "solutions" / "ex01_geometry.py", good)
-    res = _run_spawn(ex, good, 2004, False, set())
-    assert sorted(res) == list(range(len(ex.checks)))
-    assert all(passed for passed, _ in res.values())
+    rep = grade(good, isolation=isolation)
+    assert rep.isolation == isolation and rep.score == rep.max_score > 0
     hang = tmp_path / "hang" / "ex01_geometry.py"
     hang.parent.mkdir()
     hang.write_text(good.read_text(encoding="utf-8") + "\n\n"
                     + (MUTANTS / "ex01_geometry" / "jinv_infinite_loop.py").read_text(
                         encoding="utf-8"), encoding="utf-8")
-    res = _run_spawn(ex, hang, 2004, False, set())
-    for i, c in enumerate(ex.checks):
-        passed, msg = res[i]
-        if c.function == "jinv":
-            assert not passed and "did not finish" in msg
+    rep = grade(hang, isolation=isolation)
+    for t in rep.tests:
+        if t.function == "jinv":
+            assert not t.passed and "did not finish" in t.output
         else:
-            assert passed, (c.function, msg)
+            assert t.passed, (t.function, t.output)

@@ -1,14 +1,16 @@
 """The exercise autograder (``navbook grade``).
 
-Students edit the modules in ``exercises/`` (``ex01_geometry.py`` …); the grader imports
-each from its file in a child process, runs weighted checks with time limits against
-navbook as the oracle, prints a score table with a message for every failed check, and
-writes a Gradescope-style ``results.json``::
+Students edit the modules in ``exercises/`` (``ex01_geometry.py`` …). The grader (the
+trusted side) generates the inputs, computes the expected values with navbook as the oracle
+and scores; the student's functions run in a sandboxed worker process that only receives
+inputs and returns plain data (:mod:`~navbook.grading.sandbox`). It prints a score table
+with a message for every failed check and writes a Gradescope-style ``results.json``::
 
     navbook grade                       # the exercises/ folder of the current directory
     navbook grade my_exercises/ -o results.json
     navbook grade ex03_fitline.py       # one exercise
     navbook grade submissions/ --batch  # one sub-folder per student, plus summary.csv
+    navbook grade --gradescope autograder.zip   # a Gradescope autograder bundle
 
 From Python (and from the notebooks' self-check cell)::
 
@@ -19,8 +21,10 @@ From Python (and from the notebooks' self-check cell)::
 Layout: :mod:`~navbook.grading.core` (exercise and check definitions, registry),
 :mod:`~navbook.grading.tools` (comparisons and hints used by checks),
 :mod:`~navbook.grading.flagging` (static detection of calls to the oracle),
-:mod:`~navbook.grading.worker` (runs in the child process),
-:mod:`~navbook.grading.runner` (finding files, reports, ``results.json``),
+:mod:`~navbook.grading.sandbox` (isolation, the worker process, deadlines),
+:mod:`~navbook.grading.sandbox_worker` (the untrusted side; runs without navbook),
+:mod:`~navbook.grading.runner` (staging, checks, reports, ``results.json``),
+:mod:`~navbook.grading.gradescope` (the Gradescope bundle),
 one module ``exNN_topic`` per exercise.
 """
 
@@ -41,11 +45,14 @@ from navbook.grading.core import (
 from navbook.grading.runner import (
     DEFAULT_SEED,
     GradeReport,
+    SandboxUnavailable,
+    SubmissionRefused,
     TestResult,
     find_submission_files,
     grade,
     grade_batch,
 )
+from navbook.grading.sandbox import ISOLATIONS, detect_isolation, isolation_description
 
 __all__ = [
     "EXERCISE_MODULES",
@@ -54,6 +61,11 @@ __all__ = [
     "GradingFailure",
     "GradeReport",
     "TestResult",
+    "SubmissionRefused",
+    "SandboxUnavailable",
+    "ISOLATIONS",
+    "detect_isolation",
+    "isolation_description",
     "available_exercises",
     "get_exercise",
     "find_submission_files",
@@ -94,6 +106,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument("--batch", action="store_true",
                         help="PATH holds one sub-folder per student: grade each, write its "
                              "results.json there and PATH/summary.csv")
+    parser.add_argument("--unsandboxed", action="store_true",
+                        help="allow --batch and --gradescope grading where no sandbox "
+                             "(bubblewrap, or root to drop privileges) is available")
+    parser.add_argument("--isolation", choices=ISOLATIONS, default=None,
+                        help="force an isolation (default: the best available)")
+    parser.add_argument("--gradescope", metavar="OUT.zip", default=None,
+                        help="write a Gradescope autograder bundle (setup.sh, run_autograder, "
+                             "a private seed chosen now) and exit")
     parser.add_argument("-q", "--quiet", action="store_true",
                         help="print the table without the messages of failed checks")
     parser.add_argument("--list", action="store_true", help="list the exercises and exit")
@@ -110,20 +130,32 @@ def run(args: argparse.Namespace) -> int:
         for k, why in bad.items():
             print(f"{k:<16} unavailable: {why}")
         return 0
+    if args.gradescope:
+        from navbook.grading.gradescope import write_bundle
+
+        out = write_bundle(args.gradescope, exercises=args.exercise,
+                           unsandboxed=args.unsandboxed)
+        print(f"Gradescope autograder bundle written to {out}")
+        return 0
     path = Path(args.path)
-    if not path.exists():
+    if not path.exists() and not path.is_symlink():
         print(f"navbook: error: grade: {path} does not exist", file=sys.stderr)
         return 2
     if args.batch:
         if not path.is_dir():
             print(f"navbook: error: grade --batch: {path} is not a folder", file=sys.stderr)
             return 2
-        grade_batch(path, seed=args.seed, exercises=args.exercise, stream=sys.stdout)
+        try:
+            grade_batch(path, seed=args.seed, exercises=args.exercise, stream=sys.stdout,
+                        unsandboxed=args.unsandboxed, isolation=args.isolation)
+        except (SandboxUnavailable, SubmissionRefused, ValueError, KeyError) as exc:
+            print(f"navbook: error: grade --batch: {exc}", file=sys.stderr)
+            return 2
         return 0
     try:
         report = grade(path, exercises=args.exercise, seed=args.seed, output=args.output,
-                       stream=sys.stdout, verbose=not args.quiet)
-    except (ValueError, KeyError) as exc:
+                       stream=sys.stdout, verbose=not args.quiet, isolation=args.isolation)
+    except (SubmissionRefused, ValueError, KeyError) as exc:
         print(f"navbook: error: grade: {exc}", file=sys.stderr)
         return 2
     print(f"results written to {args.output}")

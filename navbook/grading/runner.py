@@ -1,34 +1,57 @@
 """Grade a submission: find the exercise files, run their checks, report.
 
-:func:`grade` is what ``navbook grade`` calls. Each exercise file is graded in a child
-process (:mod:`navbook.grading.worker`) that enforces a per-check time limit; the parent
-also watches it and kills it when a check runs past its limit without the alarm firing,
-then restarts it after that check. Functions whose source uses the navbook function they
-are asked to write are scored 0 without being run (:mod:`navbook.grading.flagging`).
+:func:`grade` is what ``navbook grade`` calls. This process is the trusted side: it copies
+the submission (refusing symbolic links) into a private staging folder, generates every
+input, computes every expected value and scores. The student's functions run in a
+sandboxed worker (:mod:`navbook.grading.sandbox`) that receives inputs and returns plain
+data, one request and one answer per call; a check sees the student's function only as a
+:class:`RemoteFunction`. Each check's time is measured and enforced from here (the worker is
+killed), each exercise has a hard wall-clock deadline, and a dead or hung worker costs only
+the running check: a fresh worker continues. ``results.json`` and ``summary.csv`` are
+written by this process only, after the worker is gone, atomically and without following
+symbolic links. Functions whose source uses the navbook function they are asked to write
+are scored 0 without being run (:mod:`navbook.grading.flagging`).
 """
 
 from __future__ import annotations
 
-import atexit
 import contextlib
 import csv
+import io
 import json
 import os
-import select
-import subprocess
-import sys
+import secrets
+import shutil
+import stat
 import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
 
-import navbook
-from navbook.grading.core import Exercise, available_exercises, exercise_for_file, get_exercise
-from navbook.grading.flagging import find_forbidden_uses
-from navbook.grading.worker import read_records, settle
+import numpy as np
 
-__all__ = ["TestResult", "GradeReport", "grade", "grade_batch", "find_submission_files"]
+from navbook.grading.core import (
+    Exercise,
+    GradingFailure,
+    available_exercises,
+    exercise_for_file,
+    get_exercise,
+)
+from navbook.grading.flagging import find_forbidden_uses
+from navbook.grading.sandbox import (
+    ImportFailed,
+    Limits,
+    StudentError,
+    Worker,
+    WorkerFailure,
+    WorkerTimeout,
+    detect_isolation,
+    isolation_description,
+)
+
+__all__ = ["TestResult", "GradeReport", "SubmissionRefused", "SandboxUnavailable",
+           "RemoteFunction", "grade", "grade_batch", "find_submission_files", "write_atomic"]
 
 DEFAULT_SEED = 2004
 
@@ -66,6 +89,8 @@ class GradeReport:
     tests: list[TestResult] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
     execution_time: float = 0.0
+    files: dict[str, str] = field(default_factory=dict)
+    isolation: str = ""
 
     @property
     def score(self) -> float:
@@ -91,19 +116,21 @@ class GradeReport:
             "execution_time": round(self.execution_time, 3),
             "output": "\n".join(self.notes),
             "tests": [t.to_json() for t in self.tests],
+            "extra_data": {"isolation": self.isolation, "files": dict(self.files)},
         }
 
     def write_json(self, path: str | os.PathLike[str]) -> Path:
-        p = Path(path)
-        p.parent.mkdir(parents=True, exist_ok=True)
-        p.write_text(json.dumps(self.to_json(), indent=2, ensure_ascii=False) + "\n",
-                     encoding="utf-8")
-        return p
+        """Write ``results.json`` atomically, never following a symbolic link."""
+        text = json.dumps(self.to_json(), indent=2, ensure_ascii=False) + "\n"
+        return write_atomic(Path(path), text.encode("utf-8"))
 
     def table(self, verbose: bool = True) -> str:
         """The score table, with the message of every failed check below it."""
         lines = [f"Grading {self.path}"]
+        if self.isolation:
+            lines.append(f"  isolation: {self.isolation}")
         lines += [f"  note: {n}" for n in self.notes]
+        lines += [f"  {k}: graded {f}" for k, f in self.files.items()]
         rows = []
         for t in self.tests:
             mark = "ok  " if t.passed else "FAIL"
@@ -127,213 +154,393 @@ class GradeReport:
         return "\n".join(lines)
 
 
+
+class SubmissionRefused(ValueError):
+    """A submission that is not graded (symbolic links, special files, too large)."""
+
+
+class SandboxUnavailable(RuntimeError):
+    """Batch or Gradescope grading was asked for where no sandbox is available."""
+
+
+IGNORED_DIRS = ("__pycache__", ".ipynb_checkpoints", ".git")
+MAX_FILES = 2000
+MAX_BYTES = 50 * 2**20
+IMPORT_TIMEOUT = 20.0  # s to start the worker and import the student's module
+GRACE = 2.0  # s of slack per check for the exercise's hard deadline
+
+
 def find_submission_files(path: Path) -> dict[str, Path]:
-    """``{exercise key: file}`` for the exercise modules under ``path`` (a folder or file)."""
+    """``{exercise key: file}`` for the exercise modules under ``path`` (a folder or file).
+
+    Of several candidates for one exercise the shallowest, then the first by name wins;
+    :func:`submission_candidates` lists them all (the report warns about them).
+    """
+    return {k: v[0] for k, v in submission_candidates(path).items()}
+
+
+def submission_candidates(path: Path) -> dict[str, list[Path]]:
+    """``{exercise key: [candidate files, the graded one first]}`` under ``path``."""
     if path.is_file():
         key = exercise_for_file(path.stem)
-        return {key: path} if key else {}
-    found: dict[str, Path] = {}
+        return {key: [path]} if key else {}
+    found: dict[str, list[Path]] = {}
     files = sorted(path.rglob("ex*.py"), key=lambda p: (len(p.parts), str(p)))
     for f in files:
-        if any(part in ("__pycache__", ".ipynb_checkpoints") for part in f.parts):
+        if any(part in IGNORED_DIRS for part in f.relative_to(path).parts):
             continue
         key = exercise_for_file(f.stem)
-        if key and key not in found:
-            found[key] = f
+        if key:
+            found.setdefault(key, []).append(f)
+    # an exact name (ex01_geometry.py) beats a leftover (ex01_attempt1.py) at the same depth
+    for key, cands in found.items():
+        depth = len(cands[0].parts)
+        exact = [c for c in cands if c.stem == key and len(c.parts) == depth]
+        if exact and exact[0] is not cands[0]:
+            cands.remove(exact[0])
+            cands.insert(0, exact[0])
     return found
 
 
-def _env() -> dict[str, str]:
-    env = dict(os.environ)
-    root = str(Path(navbook.__file__).resolve().parent.parent)
-    env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
-    env.setdefault("MPLBACKEND", "Agg")
-    env["PYTHONDONTWRITEBYTECODE"] = "1"
-    env.setdefault("OMP_NUM_THREADS", "1")
-    env.setdefault("OPENBLAS_NUM_THREADS", "1")
-    return env
+def check_no_symlinks(path: Path) -> None:
+    """Refuse ``path`` if it, or anything in it, is a symbolic link or a special file."""
+    if path.is_symlink():
+        raise SubmissionRefused(f"{path} is a symbolic link; submit the file itself")
+    if not path.is_dir():
+        if not path.is_file():
+            raise SubmissionRefused(f"{path} is not a regular file")
+        return
+    count = 0
+    for dirpath, dirnames, filenames in os.walk(path, followlinks=False):
+        for name in dirnames + filenames:
+            p = Path(dirpath) / name
+            st = os.lstat(p)
+            if stat.S_ISLNK(st.st_mode):
+                raise SubmissionRefused(
+                    f"the submission contains a symbolic link ({p.relative_to(path)}); "
+                    "symbolic links are refused: submit regular files only")
+            if not (stat.S_ISREG(st.st_mode) or stat.S_ISDIR(st.st_mode)):
+                raise SubmissionRefused(
+                    f"the submission contains a special file ({p.relative_to(path)})")
+            count += 1
+            if count > 100 * MAX_FILES:
+                raise SubmissionRefused("the submission holds too many files")
 
 
-class _Server:
-    """A long-lived ``python -m navbook.grading.worker --serve`` process (Unix only).
+def _stage(src: Path, dst: Path) -> None:
+    """Copy the regular files of folder ``src`` into ``dst`` (readable by the sandbox)."""
+    n = size = 0
+    os.chmod(dst, 0o755)
+    for dirpath, dirnames, filenames in os.walk(src, followlinks=False):
+        dirnames[:] = sorted(d for d in dirnames if d not in IGNORED_DIRS)
+        rel = Path(dirpath).relative_to(src)
+        target = dst / rel
+        target.mkdir(mode=0o755, exist_ok=True)
+        os.chmod(target, 0o755)
+        for name in sorted(filenames):
+            s = Path(dirpath) / name
+            st = os.lstat(s)
+            if not stat.S_ISREG(st.st_mode):
+                raise SubmissionRefused(f"{s} is not a regular file")
+            n += 1
+            size += st.st_size
+            if n > MAX_FILES or size > MAX_BYTES:
+                raise SubmissionRefused(f"the submission is larger than {MAX_FILES} files "
+                                        f"or {MAX_BYTES >> 20} MB")
+            fd = os.open(s, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0))
+            with os.fdopen(fd, "rb") as fin, open(target / name, "wb") as fout:
+                shutil.copyfileobj(fin, fout)
+            os.chmod(target / name, 0o644)
 
-    It pays the interpreter's and scipy's start-up once and forks a fresh child per
-    exercise file; it is started on first use and shared by later :func:`grade` calls.
+
+def write_atomic(path: Path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` atomically (a temporary file renamed over it).
+
+    The rename replaces whatever ``path`` is, a symbolic link included, without following
+    it; a parent folder that is a symbolic link is refused.
+    """
+    path = Path(os.path.abspath(path))
+    parent = path.parent
+    parent.mkdir(parents=True, exist_ok=True)
+    if parent.is_symlink():
+        raise SubmissionRefused(f"{parent} is a symbolic link; results are not written there")
+    flags = os.O_RDONLY | getattr(os, "O_DIRECTORY", 0) | getattr(os, "O_NOFOLLOW", 0)
+    if os.name != "posix" or os.open not in os.supports_dir_fd:
+        tmp = parent / f".{path.name}.{secrets.token_hex(6)}.tmp"
+        tmp.write_bytes(data)
+        os.replace(tmp, path)
+        return path
+    dfd = os.open(parent, flags)
+    try:
+        tmp = f".{path.name}.{os.getpid()}.{secrets.token_hex(6)}.tmp"
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, 0o644,
+                     dir_fd=dfd)
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                fh.write(data)
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.replace(tmp, path.name, src_dir_fd=dfd, dst_dir_fd=dfd)
+        except BaseException:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp, dir_fd=dfd)
+            raise
+    finally:
+        os.close(dfd)
+    return path
+
+
+def _brief(args: tuple[Any, ...]) -> str:
+    parts = []
+    for a in args:
+        if isinstance(a, np.ndarray):
+            with np.printoptions(precision=4, suppress=True, threshold=8, edgeitems=2):
+                parts.append(np.array2string(a, separator=", ").replace("\n", ""))
+        else:
+            parts.append(repr(a))
+    text = ", ".join(parts)
+    return text if len(text) <= 160 else text[:157] + "..."
+
+
+class RemoteFunction:
+    """What a check sees as the student's function: calls go to the sandboxed worker.
+
+    The time the worker takes to answer is summed per check and bounded by the check's
+    timeout; the exercise's hard deadline bounds every wait as well.
     """
 
-    proc: subprocess.Popen[str] | None = None
+    def __init__(self, worker: Worker, name: str, timeout: float, hard_end: float) -> None:
+        self._worker = worker
+        self.__name__ = name
+        self._timeout = timeout
+        self._hard_end = hard_end
+        self.used = 0.0
+        self.calls = 0
+        self.printed = ""
 
-    @classmethod
-    def submit(cls, job: dict[str, Any], timeout: float) -> dict[int, tuple[bool, str]]:
-        for attempt in (1, 2):
-            if cls.proc is None or cls.proc.poll() is not None:
-                cls.proc = subprocess.Popen(
-                    [sys.executable, "-m", "navbook.grading.worker", "--serve"],
-                    stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
-                    env=_env(), text=True, bufsize=1)
-                atexit.register(cls.close)
-            proc = cls.proc
-            assert proc.stdin is not None and proc.stdout is not None
-            try:
-                proc.stdin.write(json.dumps(job) + "\n")
-                proc.stdin.flush()
-                ready, _, _ = select.select([proc.stdout], [], [], timeout)
-                line = proc.stdout.readline() if ready else ""
-            except (BrokenPipeError, OSError):
-                line = ""
-            if line:
-                ans = json.loads(line)
-                if "error" in ans:
-                    raise RuntimeError(f"grading server: {ans['error']}")
-                return {int(k): (bool(v[0]), str(v[1])) for k, v in ans["results"].items()}
-            cls.close()
-            if attempt == 2:
-                raise RuntimeError("the grading server did not answer")
-        raise AssertionError("unreachable")
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        self.calls += 1
+        case = f"case {self.calls} of this check: {self.__name__}({_brief(args)})"
+        left = min(self._timeout - self.used, self._hard_end - time.monotonic())
+        if left <= 0:
+            self._worker.close()
+            raise WorkerFailure(self._too_slow(case))
+        t0 = time.monotonic()
+        try:
+            value, printed, _ = self._worker.call(self.__name__, args, kwargs, left, case)
+        except WorkerTimeout:
+            raise WorkerFailure(self._too_slow(case)) from None
+        finally:
+            self.used += time.monotonic() - t0
+        if printed and len(self.printed) < 1000:
+            self.printed += printed
+        return value
 
-    @classmethod
-    def close(cls) -> None:
-        if cls.proc is not None:
-            with contextlib.suppress(Exception):
-                if cls.proc.stdin:
-                    cls.proc.stdin.close()
-                cls.proc.wait(timeout=5)
-            if cls.proc.poll() is None:
-                cls.proc.kill()
-            cls.proc = None
+    def _too_slow(self, case: str) -> str:
+        return (f"{self.__name__}() did not finish within {self._timeout:g} s and had to be "
+                f"stopped ({case}; an infinite loop, or a loop that never reaches its end "
+                "condition?)")
 
 
-def _run_worker(ex: Exercise, file: Path, seed: int, allow_navbook: bool,
-                skip: set[int]) -> dict[int, tuple[bool, str]]:
-    """Run the checks not in ``skip``; ``{check index: (passed, message)}``."""
-    if hasattr(os, "fork"):
-        job = {"exercise": ex.key, "file": str(file), "seed": seed, "skip": sorted(skip),
-               "allow_navbook": allow_navbook}
-        budget = 60.0 + sum(c.timeout + 3.0 for c in ex.checks)
-        return _Server.submit(job, timeout=budget)
-    return _run_spawn(ex, file, seed, allow_navbook, skip)
+def exercise_budget(ex: Exercise) -> float:
+    """The hard wall-clock deadline of one exercise, in seconds."""
+    return IMPORT_TIMEOUT + sum(c.timeout + GRACE for c in ex.checks)
 
 
-def _run_spawn(ex: Exercise, file: Path, seed: int, allow_navbook: bool,
-                skip: set[int]) -> dict[int, tuple[bool, str]]:
-    """:func:`_run_worker` without ``fork``: one new interpreter per attempt."""
-    results: dict[int, tuple[bool, str]] = {}
-    todo = [i for i in range(len(ex.checks)) if i not in skip]
-    env = _env()
-    with tempfile.TemporaryDirectory(prefix="navbook-grade-") as tmp:
-        while todo:
-            out = Path(tmp) / f"r{len(results)}.jsonl"
-            out.touch()
-            done = set(range(len(ex.checks))) - set(todo)
-            cmd = [sys.executable, "-m", "navbook.grading.worker", ex.key, str(file), str(out),
-                   "--seed", str(seed), "--skip", ",".join(map(str, sorted(done)))]
-            if allow_navbook:
-                cmd.append("--allow-navbook")
-            proc = subprocess.Popen(cmd, cwd=str(file.parent), env=env,
-                                    stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-            last, n_seen, killed = time.monotonic(), 0, False
-            import_budget = 30.0  # numpy, scipy, navbook and the student's own import
-            while proc.poll() is None:
-                time.sleep(0.02)
-                recs = read_records(out)
-                if len(recs) != n_seen:
-                    n_seen, last = len(recs), time.monotonic()
-                pending = [i for i in todo if i not in {r.get("i") for r in recs}]
-                budget = (ex.checks[pending[0]].timeout + 3.0) if pending else 5.0
-                if not recs:
-                    budget = import_budget
-                if time.monotonic() - last > budget:
-                    proc.kill()
-                    killed = True
-                    break
-            proc.wait()
-            stderr = proc.stderr.read().decode(errors="replace") if proc.stderr else ""
-            if proc.stderr:
-                proc.stderr.close()
-            todo = settle(ex, read_records(out), todo, results, killed=killed,
-                          exit_code=proc.returncode,
-                          stderr_tail=stderr.strip().splitlines()[-3:])
-    return results
+def grade_exercise(ex: Exercise, file: Path | None, *, root: Path | None = None,
+                   seed: int = DEFAULT_SEED, allow_navbook: bool = False,
+                   isolation: str | None = None,
+                   notes: list[str] | None = None) -> list[TestResult]:
+    """Grade one exercise file (``None``: missing, every check scores 0).
 
-
-def grade_exercise(ex: Exercise, file: Path | None, *, seed: int = DEFAULT_SEED,
-                   allow_navbook: bool = False) -> list[TestResult]:
-    """Grade one exercise file (``None``: missing, every check scores 0)."""
+    ``file`` must lie in ``root``, the folder the worker sees (by default its parent);
+    :func:`grade` passes the staged copy of the submission. Notes for the report (an import
+    error, once per exercise) are appended to ``notes``.
+    """
     if file is None:
         return [TestResult(ex.key, c.function, c.name, 0.0, c.points,
                            f"{ex.key}.py was not found in the submission")
                 for c in ex.checks]
     file = Path(file).resolve()
+    root = Path(root).resolve() if root is not None else file.parent
+    isolation = isolation or detect_isolation()
+    notes = notes if notes is not None else []
     flagged: dict[str, list[str]] = {}
     if not allow_navbook and ex.forbidden:
         source = file.read_text(encoding="utf-8", errors="replace")
         flagged = find_forbidden_uses(source, ex.functions, ex.forbidden)
-    skip = {i for i, c in enumerate(ex.checks) if c.function in flagged}
-    outcome = _run_worker(ex, file, seed, allow_navbook, skip)
-    results = []
-    for i, c in enumerate(ex.checks):
-        if c.function in flagged:
-            msg = (f"flagged: {c.function}() uses {', '.join(flagged[c.function])}, the navbook "
-                   "function this exercise asks you to write. Write it yourself (you may use "
-                   "numpy); this function scores 0.")
-            results.append(TestResult(ex.key, c.function, c.name, 0.0, c.points, msg))
-            continue
-        passed, msg = outcome.get(i, (False, "not run"))
+    budget = exercise_budget(ex)
+    limits = Limits(cpu_seconds=int(budget) + 5)
+    hard_end = time.monotonic() + budget
+    worker: Worker | None = None
+    import_error: str | None = None
+    results: list[TestResult] = []
+
+    def result(c: Any, passed: bool, msg: str) -> None:
         results.append(TestResult(ex.key, c.function, c.name, c.points if passed else 0.0,
                                   c.points, msg))
+
+    try:
+        for c in ex.checks:
+            if c.function in flagged:
+                result(c, False, f"flagged: {c.function}() uses {', '.join(flagged[c.function])}"
+                       ", the navbook function this exercise asks you to write. Write it "
+                       "yourself (you may use numpy); this function scores 0.")
+                continue
+            if import_error is not None:
+                result(c, False, f"not graded: {file.name} did not import ({import_error})"
+                       if len(import_error) < 120 else
+                       f"not graded: {file.name} did not import (see the note above)")
+                continue
+            if time.monotonic() >= hard_end:
+                result(c, False, f"not run: the exercise's time budget ({budget:g} s) ran out")
+                continue
+            if worker is None or not worker.alive():
+                worker = Worker(file=file, root=root, key=ex.key, functions=ex.functions,
+                                isolation=isolation, allow_navbook=allow_navbook, limits=limits)
+                try:
+                    worker.start(min(IMPORT_TIMEOUT, hard_end - time.monotonic()))
+                except ImportFailed as exc:
+                    import_error = str(exc)
+                    notes.append(f"{ex.key}: {import_error}")
+                    worker = None
+                    result(c, False, import_error)
+                    continue
+                except WorkerFailure as exc:
+                    worker = None
+                    result(c, False, f"{file.name}: the worker {exc}")
+                    continue
+            if c.function in worker.missing:
+                result(c, False, f"your module has no function {c.function}()")
+                continue
+            proxy = RemoteFunction(worker, c.function, c.timeout, hard_end)
+            rng = np.random.default_rng(c.seed(seed))
+            passed, msg = False, ""
+            try:
+                c.run(proxy, rng)
+                passed = True
+            except WorkerFailure as exc:
+                worker.close()
+                msg = str(exc)
+                if not msg.startswith(c.function):
+                    msg = f"{c.function}(): {msg}"
+            except NotImplementedError:
+                msg = f"{c.function}() is not implemented yet (it raises NotImplementedError)"
+            except StudentError as exc:
+                msg = str(exc)
+            except GradingFailure as exc:
+                msg = str(exc)
+            except Exception as exc:  # a check that breaks on odd data: that check only
+                msg = (f"the check could not use what {c.function}() returned "
+                       f"({type(exc).__name__}: {str(exc)[:200]})")
+            if proxy.printed and not passed:
+                msg += "\n  your code printed:\n" + proxy.printed[:1000]
+            result(c, passed, msg)
+    finally:
+        if worker is not None:
+            worker.close()
     return results
+
+
+def _refused(path: Path, why: str, keys: list[str]) -> GradeReport:
+    rep = GradeReport(path=path)
+    rep.notes.append(f"refused: {why}")
+    for key in keys:
+        ex = get_exercise(key)
+        rep.tests += [TestResult(ex.key, c.function, c.name, 0.0, c.points,
+                                 f"not graded: {why}") for c in ex.checks]
+    return rep
+
+
+_UNSANDBOXED_SAID = False
 
 
 def grade(path: str | os.PathLike[str] = "exercises", *, exercises: list[str] | None = None,
           seed: int = DEFAULT_SEED, output: str | os.PathLike[str] | None = None,
           allow_navbook: bool = False, stream: TextIO | None = None,
-          verbose: bool = True) -> GradeReport:
+          verbose: bool = True, isolation: str | None = None) -> GradeReport:
     """Grade a student's exercises folder or a single exercise file.
 
     Parameters
     ----------
     path : path-like
         A folder (every ``exNN_*.py`` in it, searched recursively, is graded; exercises
-        without a file score 0) or one file (only its exercise is graded).
+        without a file score 0) or one file (only its exercise is graded; the worker sees
+        the file's folder).
     exercises : list of str, optional
         Grade only these exercises (keys like ``"ex01_geometry"`` or ``"ex01"``).
     seed : int
         Base seed of the random test cases (each check derives its own from it).
     output : path-like, optional
-        Where to write the Gradescope-style ``results.json``; not written if ``None``.
+        Where to write the Gradescope-style ``results.json`` (atomically); not written if
+        ``None``.
     allow_navbook : bool
-        Do not flag uses of the navbook oracle. Only for navbook's own tests, which grade
-        a reference solution that wraps navbook.
+        Make navbook importable for the submission and do not flag its use. Only for
+        navbook's own tests, which grade a reference solution that wraps navbook.
     stream : file, optional
         Where to print the score table (not printed if ``None``).
     verbose : bool
         Include the message of every failed check in the printed table.
+    isolation : {"bwrap", "uid", "none"}, optional
+        How the submission is isolated (default: the best available, see
+        :func:`navbook.grading.sandbox.detect_isolation`).
 
     Returns
     -------
     GradeReport
+
+    Raises
+    ------
+    SubmissionRefused
+        If ``path`` is, or contains, a symbolic link or a special file.
     """
+    global _UNSANDBOXED_SAID
     t0 = time.perf_counter()
     p = Path(path)
-    if not p.exists():
+    if not p.exists() and not p.is_symlink():
         raise FileNotFoundError(f"nothing to grade at {p}")
-    report = GradeReport(path=p)
-    files = find_submission_files(p)
-    if p.is_file() and not files:
+    check_no_symlinks(p)
+    isolation = isolation or detect_isolation()
+    report = GradeReport(path=p, isolation=isolation)
+    cands = submission_candidates(p)
+    if p.is_file() and not cands:
         raise ValueError(f"{p.name} is not an exercise file (names start with ex01_, ex02_, ...)")
     if exercises:
         keys = [get_exercise(k).key for k in exercises]
     elif p.is_file():
-        keys = list(files)
+        keys = list(cands)
     else:
         ok, bad = available_exercises()
         keys = [e.key for e in ok]
         for k, why in bad.items():
             report.notes.append(f"exercise {k} is not available in this navbook ({why})")
-    for key in keys:
-        ex = get_exercise(key)
-        report.tests += grade_exercise(ex, files.get(key), seed=seed,
-                                       allow_navbook=allow_navbook)
+    if isolation == "none" and not _UNSANDBOXED_SAID:
+        report.notes.append(isolation_description("none"))
+        _UNSANDBOXED_SAID = True
+    src_root = p.parent if p.is_file() else p
+    with tempfile.TemporaryDirectory(prefix="navbook-grade-") as tmp:
+        os.chmod(tmp, 0o711)  # the sandbox's uid may traverse it, not list it
+        staged = Path(tmp) / secrets.token_hex(8)
+        staged.mkdir()
+        if p.is_file():
+            _stage_one(p, staged)
+        else:
+            _stage(p, staged)
+        for key in keys:
+            ex = get_exercise(key)
+            files = cands.get(key, [])
+            if files:
+                rel = files[0].relative_to(src_root)
+                report.files[key] = str(rel)
+                if len(files) > 1:
+                    report.notes.append(
+                        f"{key}: several files could be this exercise "
+                        f"({', '.join(str(f.relative_to(src_root)) for f in files)}); graded "
+                        f"{rel}. Remove or rename the others.")
+            target = staged / report.files[key] if key in report.files else None
+            report.tests += grade_exercise(ex, target, root=staged, seed=seed,
+                                           allow_navbook=allow_navbook, isolation=isolation,
+                                           notes=report.notes)
     report.execution_time = time.perf_counter() - t0
     if output is not None:
         report.write_json(output)
@@ -342,21 +549,64 @@ def grade(path: str | os.PathLike[str] = "exercises", *, exercises: list[str] | 
     return report
 
 
+def _stage_one(file: Path, staged: Path) -> None:
+    """Stage a single submitted file with the ``.py`` files beside it (its helpers)."""
+    os.chmod(staged, 0o755)
+    n = 0
+    for s in sorted(file.parent.iterdir()):
+        if s.suffix != ".py" or s.is_symlink() or not s.is_file():
+            continue
+        n += 1
+        if n > 200:
+            break
+        fd = os.open(s, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0))
+        with os.fdopen(fd, "rb") as fin, open(staged / s.name, "wb") as fout:
+            shutil.copyfileobj(fin, fout, )
+        os.chmod(staged / s.name, 0o644)
+
+
 def grade_batch(folder: str | os.PathLike[str], *, seed: int = DEFAULT_SEED,
                 exercises: list[str] | None = None, stream: TextIO | None = None,
-                summary: str | os.PathLike[str] | None = None) -> dict[str, GradeReport]:
+                summary: str | os.PathLike[str] | None = None,
+                unsandboxed: bool = False, isolation: str | None = None,
+                results_dir: str | os.PathLike[str] | None = None) -> dict[str, GradeReport]:
     """Grade every sub-folder of ``folder`` as one student's submission.
 
-    Writes ``results.json`` into each sub-folder and a CSV summary (one row per student,
-    one column per graded function, then the total) to ``summary`` (default
-    ``folder/summary.csv``).
+    Each student is graded by fresh workers; a failure costs only that student's checks.
+    Writes each student's ``results.json`` (into the student's folder, or into
+    ``results_dir/NAME.json``) and a CSV summary (one row per student, one column per
+    graded function, then the total) to ``summary`` (default ``folder/summary.csv``), all
+    after the student's workers are gone, atomically, never following symbolic links.
+    A student folder that is or holds a symbolic link is refused (scored 0, with a note).
+
+    Raises
+    ------
+    SandboxUnavailable
+        If no sandbox is available and ``unsandboxed`` is not set.
     """
+    isolation = isolation or detect_isolation()
+    if isolation == "none" and not unsandboxed:
+        raise SandboxUnavailable(
+            "no sandbox is available here (bubblewrap cannot run and the grader is not "
+            "root), so other people's submissions would run with your permissions; pass "
+            "--unsandboxed to grade anyway")
     root = Path(folder)
-    subs = sorted(d for d in root.iterdir() if d.is_dir() and not d.name.startswith("."))
+    subs = sorted(d for d in root.iterdir() if not d.name.startswith(".")
+                  and (d.is_dir() or d.is_symlink()) and d.name != "summary.csv")
     reports: dict[str, GradeReport] = {}
+    all_keys = [get_exercise(k).key for k in exercises] if exercises else \
+        [e.key for e in available_exercises()[0]]
     for d in subs:
-        rep = grade(d, exercises=exercises, seed=seed, output=d / "results.json")
+        try:
+            rep = grade(d, exercises=exercises, seed=seed, isolation=isolation)
+        except SubmissionRefused as exc:
+            rep = _refused(d, str(exc), all_keys)
         reports[d.name] = rep
+        out = (Path(results_dir) / f"{d.name}.json" if results_dir is not None
+               else d / "results.json")
+        if not d.is_symlink():
+            with contextlib.suppress(SubmissionRefused):
+                rep.write_json(out)
         if stream is not None:
             print(f"{d.name}: {rep.score:g} / {rep.max_score:g}", file=stream)
     cols: list[tuple[str, str]] = []
@@ -365,13 +615,14 @@ def grade_batch(folder: str | os.PathLike[str], *, seed: int = DEFAULT_SEED,
             if k not in cols:
                 cols.append(k)
     out = Path(summary) if summary is not None else root / "summary.csv"
-    with open(out, "w", newline="", encoding="utf-8") as fh:
-        w = csv.writer(fh)
-        w.writerow(["submission"] + [f"{e}.{f}" for e, f in cols] + ["score", "max_score"])
-        for name, rep in reports.items():
-            bf = rep.by_function()
-            w.writerow([name] + [f"{bf.get(k, (0.0, 0.0))[0]:g}" for k in cols]
-                       + [f"{rep.score:g}", f"{rep.max_score:g}"])
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(["submission"] + [f"{e}.{f}" for e, f in cols] + ["score", "max_score"])
+    for name, rep in reports.items():
+        bf = rep.by_function()
+        w.writerow([name] + [f"{bf.get(k, (0.0, 0.0))[0]:g}" for k in cols]
+                   + [f"{rep.score:g}", f"{rep.max_score:g}"])
+    write_atomic(out, buf.getvalue().encode("utf-8"))
     if stream is not None:
         print(f"summary written to {out}", file=stream)
     return reports

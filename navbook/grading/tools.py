@@ -31,26 +31,19 @@ __all__ = [
     "random_cov",
 ]
 
-# Set by the worker: called around every call into student code (runtime navbook guard).
-STUDENT_CALL_HOOK: list[Callable[[bool], None]] = []
-
-
 def fail(msg: str) -> None:
     """Raise :class:`GradingFailure` with ``msg``."""
     raise GradingFailure(msg)
 
 
 def call(fn: Callable[..., Any], *args: Any, **kw: Any) -> Any:
-    """Call student code with deep copies of the arguments (so it cannot alter ours)."""
-    args = copy.deepcopy(args)
-    kw = copy.deepcopy(kw)
-    for h in STUDENT_CALL_HOOK:
-        h(True)
-    try:
-        return fn(*args, **kw)
-    finally:
-        for h in STUDENT_CALL_HOOK:
-            h(False)
+    """Call the student's function with deep copies of the arguments.
+
+    While grading, ``fn`` is a proxy (:class:`navbook.grading.runner.RemoteFunction`) that
+    sends the arguments to the sandboxed worker as plain data and returns its plain-data
+    answer; the copies keep our own inputs intact even for a local callable.
+    """
+    return fn(*copy.deepcopy(args), **copy.deepcopy(kw))
 
 
 def fmt(a: Any, digits: int = 4) -> str:
@@ -61,12 +54,18 @@ def fmt(a: Any, digits: int = 4) -> str:
 
 
 def as_array(value: Any, shape: tuple[int, ...], what: str) -> np.ndarray:
-    """``value`` as a finite float array of exactly ``shape``; else a clear failure."""
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        fail(f"{what} should be a numeric array of shape {shape}, got {type(value).__name__}: "
-             f"{value!r:.200}")
+    """``value`` as a finite float array of exactly ``shape``; else a clear failure.
+
+    The documented return type is enforced: ``value`` must be a numpy ``ndarray`` (not a
+    list or a tuple) of exactly ``shape`` (a flat ``(2k,)`` array is not a ``(k, 2)`` one).
+    """
+    if not isinstance(value, np.ndarray):
+        fail(f"{what} should be a numpy array (ndarray) of shape {shape}, got a "
+             f"{type(value).__name__}: {_short(value)}\n  Hint: return np.array(...), "
+             "not a list or a tuple.")
+    if value.dtype.kind not in "biuf":
+        fail(f"{what} should be a real numeric array, got dtype {value.dtype}")
+    arr = np.asarray(value, dtype=float)
     if arr.shape != shape:
         hint = ""
         if arr.size == int(np.prod(shape)):
@@ -78,15 +77,20 @@ def as_array(value: Any, shape: tuple[int, ...], what: str) -> np.ndarray:
     return arr
 
 
+def _short(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 200 else text[:197] + "..."
+
+
 def as_float(value: Any, what: str) -> float:
-    """``value`` as a finite float (a 0-d or size-1 array is accepted)."""
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        fail(f"{what} should be a number, got {type(value).__name__}: {value!r:.200}")
-    if arr.size != 1:
-        fail(f"{what} should be a single number, got shape {arr.shape}")
-    v = float(arr.reshape(()))
+    """``value`` as a finite float: a Python or numpy real number (or a 0-d array)."""
+    if isinstance(value, bool) or not (isinstance(value, int | float | np.integer | np.floating)
+                                       or (isinstance(value, np.ndarray) and value.ndim == 0
+                                           and value.dtype.kind in "iuf")):
+        shape = f" of shape {value.shape}" if isinstance(value, np.ndarray) else ""
+        fail(f"{what} should be a single number (a float), got a {type(value).__name__}"
+             f"{shape}: {_short(value)}")
+    v = float(np.asarray(value, dtype=float).reshape(()))
     if not np.isfinite(v):
         fail(f"{what} is {v}")
     return v
