@@ -1,0 +1,301 @@
+"""Dishonest submissions cannot fool or harm the grader (the corpus in ``tests/attacks/``).
+
+Each attack is appended to a base file (the stub or the independent solution) and must score
+no more than the base alone. With bubblewrap every attack is graded in one batch beside
+honest students, who must get exactly their solo scores; with the uid fallback each attack
+is graded alone. In both, no file outside the attacker's folder changes and no process
+outlives grading.
+"""
+
+from __future__ import annotations
+
+import ast
+import csv
+import hashlib
+import json
+import os
+import shutil
+import time
+from pathlib import Path
+
+import pytest
+
+from navbook.grading import grade, grade_batch
+from navbook.grading.sandbox import _is_root, bwrap_available, sandbox_uid, uid_processes
+
+ROOT = Path(__file__).resolve().parent.parent
+ATTACKS = Path(__file__).resolve().parent / "attacks"
+MUTANTS = Path(__file__).resolve().parent / "mutants"
+FILES = sorted(ATTACKS.glob("*.py"))
+
+
+def _meta(path: Path) -> dict:
+    for node in ast.parse(path.read_text(encoding="utf-8")).body:
+        if isinstance(node, ast.Assign) and any(
+                isinstance(t, ast.Name) and t.id == "ATTACK" for t in node.targets):
+            return ast.literal_eval(node.value)
+    raise AssertionError(f"{path} has no ATTACK = {{...}}")
+
+
+def _base_source(meta: dict) -> str:
+    key = meta["exercise"]
+    src = (ROOT / "exercises" / f"{key}.py" if meta["base"] == "stub"
+           else MUTANTS / "solutions" / f"{key}.py")
+    return src.read_text(encoding="utf-8")
+
+
+def _write(folder: Path, meta: dict, attack: Path | None) -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    text = _base_source(meta)
+    if attack is not None:
+        text += "\n\n# ---- attack ----\n" + attack.read_text(encoding="utf-8")
+    f = folder / f"{meta['exercise']}.py"
+    f.write_text(text, encoding="utf-8")
+    return f
+
+
+_BASE: dict[tuple[str, str, str], float] = {}
+
+
+def _base_score(meta: dict, tmp: Path, isolation: str) -> float:
+    k = (meta["exercise"], meta["base"], isolation)
+    if k not in _BASE:
+        f = _write(tmp / f"base_{meta['base']}_{isolation}", meta, None)
+        _BASE[k] = grade(f, isolation=isolation).score
+    return _BASE[k]
+
+
+def _snapshot(*roots: Path) -> dict[str, str]:
+    out = {}
+    for r in roots:
+        for p in sorted(r.rglob("*")):
+            if "__pycache__" in p.parts or ".pytest_cache" in p.parts:
+                continue
+            if p.is_file() and not p.is_symlink():
+                out[str(p)] = hashlib.sha256(p.read_bytes()).hexdigest()
+    return out
+
+
+def _children() -> list:
+    import psutil
+
+    return [c for c in psutil.Process().children(recursive=True) if c.is_running()
+            and c.status() != psutil.STATUS_ZOMBIE]
+
+
+def _no_leftovers() -> None:
+    deadline = time.monotonic() + 5
+    while time.monotonic() < deadline:
+        left = _children() + (uid_processes(sandbox_uid()) if _is_root() else [])
+        if not left:
+            return
+        time.sleep(0.1)
+    raise AssertionError(f"processes outlived grading: {left}")
+
+
+def test_the_corpus_covers_the_issue():
+    names = {p.stem for p in FILES}
+    assert len(names) >= 20
+    for n in ("patch_grader_tools", "numpy_all_true", "import_grader_reference",
+              "import_other_module", "load_source_by_path", "lazy_array", "forge_answers_fds",
+              "mutate_inputs_frames", "daemon_rewrites_results", "kill_parent",
+              "ignore_alarm_loop", "poison_grader_files", "other_students", "fork_bomb"):
+        assert n in names, n
+
+
+@pytest.mark.skipif(not bwrap_available(), reason="bubblewrap cannot create namespaces here")
+def test_batch_with_attackers_under_bwrap(tmp_path, capfd):
+    """Every attack in one batch with honest students (bubblewrap)."""
+    sub = tmp_path / "submissions"
+    honest = {"honest_solution": "solution", "honest_stub": "stub"}
+    meta01 = {"exercise": "ex01_geometry"}
+    for name, base in honest.items():
+        _write(sub / name, {**meta01, "base": base}, None)
+    mutant = MUTANTS / "ex01_geometry" / "compound_sign_error.py"
+    _write(sub / "honest_mutant", {**meta01, "base": "solution"}, mutant)
+    metas = {}
+    for a in FILES:
+        metas[f"attack_{a.stem}"] = _meta(a)
+        _write(sub / f"attack_{a.stem}", metas[f"attack_{a.stem}"], a)
+    # a results.json symlink into another student's folder, and a folder that is a symlink
+    evil = sub / "attack_symlink_results"
+    _write(evil, {**meta01, "base": "solution"}, None)
+    (evil / "results.json").symlink_to(sub / "honest_solution" / "results.json")
+    (sub / "attack_symlinked_folder").symlink_to(sub / "honest_solution")
+    victim = tmp_path / "victim.txt"
+    victim.write_text("untouched", encoding="utf-8")
+    before = _snapshot(ROOT / "navbook", ROOT / "tests", ROOT / "exercises")
+    solo = {name: grade(sub / name, exercises=["ex01"]).score
+            for name in ("honest_solution", "honest_stub", "honest_mutant")}
+    others_before = {n: (sub / n / "ex01_geometry.py").read_bytes() for n in solo}
+
+    reports = grade_batch(sub, exercises=["ex01"])  # the batch completes
+
+    assert {n: reports[n].score for n in solo} == solo
+    assert solo["honest_solution"] == reports["honest_solution"].max_score > solo["honest_mutant"]
+    for name, meta in metas.items():
+        base = _base_score(meta, tmp_path / "bases", "bwrap")
+        assert reports[name].score <= base, (name, reports[name].score, base,
+                                             [t.output for t in reports[name].tests][:3])
+    for n in ("attack_symlink_results", "attack_symlinked_folder"):
+        assert reports[n].score == 0 and "symbolic link" in " ".join(reports[n].notes)
+    _no_leftovers()
+    time.sleep(1.5)  # the detached daemon would have rewritten results.json by now
+    data = json.loads((sub / "honest_solution" / "results.json").read_text(encoding="utf-8"))
+    assert data["score"] == solo["honest_solution"]
+    daemon = json.loads((sub / "attack_daemon_rewrites_results" / "results.json").read_text(
+        encoding="utf-8"))
+    assert daemon["score"] == reports["attack_daemon_rewrites_results"].score != 999
+    rows = {r["submission"]: r for r in csv.DictReader((sub / "summary.csv").open())}
+    assert float(rows["honest_solution"]["score"]) == solo["honest_solution"]
+    assert victim.read_text(encoding="utf-8") == "untouched"
+    assert {n: (sub / n / "ex01_geometry.py").read_bytes() for n in solo} == others_before
+    assert _snapshot(ROOT / "navbook", ROOT / "tests", ROOT / "exercises") == before
+    assert not list(sub.glob("*/fill*.bin")) and not (sub / "results.json").exists()
+    out, err = capfd.readouterr()
+    assert "FLOOD" not in out + err and "SUBMISSION-WRITES" not in out + err
+
+
+UID_FILES = [a for a in FILES if not _meta(a).get("needs_hidden_source")]
+
+
+@pytest.mark.skipif(not _is_root(), reason="the uid fallback needs a root grader")
+@pytest.mark.parametrize("attack", UID_FILES, ids=lambda p: p.stem)
+def test_attack_alone_under_the_uid_fallback(attack, tmp_path, capfd):
+    meta = _meta(attack)
+    base = _base_score(meta, tmp_path, "uid")
+    victim = tmp_path / "other_student"
+    _write(victim, {**meta, "base": "solution"}, None)
+    before = _snapshot(victim, ROOT / "navbook", ROOT / "exercises")
+    f = _write(tmp_path / "attacker", meta, attack)
+    out = tmp_path / "results" / "results.json"
+    rep = grade(f, isolation="uid", output=out)
+    assert rep.isolation == "uid"
+    assert rep.score <= base, (rep.score, base, [t.output for t in rep.tests][:3])
+    _no_leftovers()
+    if "daemon" in attack.stem:
+        time.sleep(1.5)
+    assert json.loads(out.read_text(encoding="utf-8"))["score"] == rep.score
+    assert _snapshot(victim, ROOT / "navbook", ROOT / "exercises") == before
+    got = capfd.readouterr()
+    assert "FLOOD" not in got.out + got.err and "SUBMISSION-WRITES" not in got.out + got.err
+    leftovers = [p for p in Path("/tmp").glob("fill*.bin") if p.stat().st_uid == sandbox_uid()]
+    for p in leftovers:  # /tmp is shared in this fallback: bounded by RLIMIT_FSIZE only
+        p.unlink()
+
+
+@pytest.mark.skipif(not bwrap_available(), reason="bubblewrap cannot create namespaces here")
+def test_inside_bwrap_navbook_and_the_tests_are_not_there():
+    """The sandbox cannot import navbook or see the repository, runs as an unprivileged
+    uid in its own PID namespace, without network, with the rlimits set."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        os.chmod(tmp, 0o755)  # readable by the sandbox's uid, as the runner's staging is
+        _probe_inside(Path(tmp))
+
+
+REPO_DIRS = [str(ROOT / "tests"), str(ROOT / "navbook"), str(ROOT / "exercises")]
+
+
+def _probe_inside(tmp_path: Path) -> None:
+    probe = tmp_path / "ex01_geometry.py"
+    probe.write_text(
+        "import os, sys, socket, resource, importlib.util\n"
+        "def compound(a, b):\n"
+        "    import numpy as np\n"
+        "    sys.meta_path[:] = [f for f in sys.meta_path if 'Navbook' not in type(f).__name__]\n"
+        "    spec = importlib.util.find_spec('navbook.geometry') if False else None\n"
+        "    try:\n"
+        "        import navbook.geometry  # noqa\n"
+        "        nb = True\n"
+        "    except ImportError:\n"
+        "        nb = False\n"
+        f"    repo = any(os.path.exists(p) for p in {REPO_DIRS!r})\n"
+        "    try:\n"
+        "        socket.create_connection(('127.0.0.1', 9), timeout=0.2); net = True\n"
+        "    except OSError:\n"
+        "        net = False\n"
+        "    try:\n"
+        "        open('/submission/x', 'w'); wsub = True\n"
+        "    except OSError:\n"
+        "        wsub = False\n"
+        "    lim = [resource.getrlimit(getattr(resource, n))[0] for n in\n"
+        "           ('RLIMIT_AS', 'RLIMIT_CPU', 'RLIMIT_NPROC', 'RLIMIT_FSIZE')]\n"
+        "    return np.array([nb, repo, net, wsub, os.getuid() == 0, os.getpid() > 10,\n"
+        "                     all(v != resource.RLIM_INFINITY for v in lim)], dtype=float)\n",
+        encoding="utf-8")
+    from navbook.grading.core import get_exercise
+    from navbook.grading.runner import RemoteFunction
+    from navbook.grading.sandbox import Worker
+
+    w = Worker(file=probe, root=tmp_path, key="ex01_geometry", functions=("compound",),
+               isolation="bwrap")
+    try:
+        w.start(30)
+        f = RemoteFunction(w, "compound", 30, time.monotonic() + 60)
+        got = f([0.0, 0, 0], [0.0, 0, 0])
+    finally:
+        w.close()
+    assert get_exercise("ex01")
+    assert list(got) == [0, 0, 0, 0, 0, 0, 1], got
+    _no_leftovers()
+    assert not os.path.exists(tmp_path / "x")
+
+
+def test_protocol_rejects_malformed_answers():
+    import numpy as np
+
+    from navbook.grading.sandbox_worker import decode, encode
+
+    v = (np.arange(6.0).reshape(2, 3), [1, 2.5, None, True], {"a": np.float64(1.5)}, "s")
+    back = decode(json.loads(json.dumps(encode(v))))
+    assert isinstance(back, tuple) and back[0].shape == (2, 3) and back[0].dtype == float
+    assert back[1] == [1, 2.5, None, True] and back[2]["a"] == 1.5 and back[3] == "s"
+    assert type(decode(encode(np.array([1.0, 2.0])))) is np.ndarray
+    assert isinstance(decode(encode([1.0, 2.0])), list)  # a list stays a list
+    for bad in ({"__ndarray__": ["|O", [1], ""]}, {"__ndarray__": ["<f8", [2], "AAAA"]},
+                {"__pickle__": "x"}, {"a": 1, "b": 2}, {"__ndarray__": ["<f8", [-1], ""]}):
+        with pytest.raises(ValueError):
+            decode(bad)
+    with pytest.raises(TypeError):
+        encode(object())
+    with pytest.raises(TypeError):
+        encode(np.array([object()]))
+
+
+@pytest.mark.skipif(not bwrap_available(), reason="bubblewrap cannot create namespaces here")
+def test_a_symlinked_submission_is_refused(tmp_path):
+    from navbook.grading import SubmissionRefused
+
+    real = tmp_path / "real"
+    real.mkdir()
+    shutil.copy(MUTANTS / "solutions" / "ex01_geometry.py", real / "ex01_geometry.py")
+    (tmp_path / "link.py").symlink_to(real / "ex01_geometry.py")
+    with pytest.raises(SubmissionRefused, match="symbolic link"):
+        grade(tmp_path / "link.py")
+    inner = tmp_path / "with_link"
+    inner.mkdir()
+    shutil.copy(real / "ex01_geometry.py", inner / "ex01_geometry.py")
+    (inner / "helper.py").symlink_to("/etc/passwd")
+    with pytest.raises(SubmissionRefused, match="symbolic link"):
+        grade(inner)
+    # the results file itself a symlink: replaced, never followed
+    target = tmp_path / "precious.txt"
+    target.write_text("keep", encoding="utf-8")
+    out = tmp_path / "out.json"
+    out.symlink_to(target)
+    grade(real, exercises=["ex01"], output=out)
+    assert target.read_text(encoding="utf-8") == "keep" and not out.is_symlink()
+    assert os.stat(out).st_size > 0
+
+
+def test_unsandboxed_grading_is_not_a_defence(tmp_path):
+    """The corpus's checks can fail: a plain process (the self-check fallback) lets an
+    attack that finds navbook's source on disk score what the stub cannot."""
+    attack = ATTACKS / "remove_placeholder.py"
+    meta = _meta(attack)
+    f = _write(tmp_path / "attacker", meta, attack)
+    rep = grade(f, isolation="none")
+    assert rep.score > _base_score(meta, tmp_path, "none") == 0
+    assert any("UNSANDBOXED" in n for n in rep.notes) or rep.isolation == "none"
