@@ -6,7 +6,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: book test lint unit notebooks browser chromium benchmarks clean help
+.PHONY: book test lint unit notebooks browser chromium bubblewrap benchmarks clean help
 
 help:
 	@echo "make book   - build the rendered book into _build/html (creates .venv if needed)"
@@ -26,7 +26,12 @@ $(STAMP): pyproject.toml | $(BIN)/python
 lint: $(STAMP)
 	$(BIN)/ruff check navbook tests benchmarks exercises chapters
 
-unit: $(STAMP)
+# The grader runs submissions under bubblewrap (tests/test_grading*.py exercise it).
+bubblewrap:
+	@command -v bwrap >/dev/null 2>&1 || (apt-get update && apt-get install -y bubblewrap) \
+	  || echo "bubblewrap could not be installed: the grading tests use the fallbacks"
+
+unit: $(STAMP) bubblewrap
 	$(BIN)/python -m pytest
 
 test: lint unit notebooks book browser
