@@ -274,3 +274,39 @@ def test_fallback_isolations_grade_alike(tmp_path, isolation):
             assert not t.passed and "did not finish" in t.output
         else:
             assert t.passed, (t.function, t.output)
+
+
+def test_batch_refuses_to_run_unsandboxed_unless_asked(tmp_path, monkeypatch, capsys):
+    from navbook.cli import main
+
+    root = tmp_path / "subs"
+    (root / "alice").mkdir(parents=True)
+    shutil.copy(MUTANTS / "solutions" / "ex01_geometry.py", root / "alice" / "ex01_geometry.py")
+    monkeypatch.setenv("NAVBOOK_GRADE_ISOLATION", "none")
+    assert main(["grade", str(root), "--batch", "-e", "ex01"]) == 2
+    assert "--unsandboxed" in capsys.readouterr().err
+    assert not (root / "summary.csv").exists()
+    assert main(["grade", str(root), "--batch", "-e", "ex01", "--unsandboxed"]) == 0
+    assert (root / "summary.csv").exists()
+    # a self-check still works unsandboxed and says so plainly, once
+    import navbook.grading.runner as runner
+
+    monkeypatch.setattr(runner, "_UNSANDBOXED_SAID", False)
+    assert main(["grade", str(root / "alice"), "-e", "ex01", "-o", str(tmp_path / "r.json")]) == 0
+    assert main(["grade", str(root / "alice"), "-e", "ex01", "-o", str(tmp_path / "r.json")]) == 0
+    assert capsys.readouterr().out.count("UNSANDBOXED") == 1
+
+
+def test_the_report_names_the_graded_file_and_warns_about_others(tmp_path):
+    sub = tmp_path / "s"
+    sub.mkdir()
+    shutil.copy(MUTANTS / "solutions" / "ex01_geometry.py", sub / "ex01_geometry.py")
+    (sub / "ex01_attempt1.py").write_text("def compound(a, b):\n    return a\n")
+    rep = grade(sub, exercises=["ex01"], output=tmp_path / "r.json")
+    assert rep.files == {"ex01_geometry": "ex01_geometry.py"}
+    assert rep.score == rep.max_score
+    assert any("several files" in n and "ex01_attempt1.py" in n for n in rep.notes)
+    data = json.loads((tmp_path / "r.json").read_text(encoding="utf-8"))
+    assert data["extra_data"]["files"] == {"ex01_geometry": "ex01_geometry.py"}
+    assert "ex01_geometry: graded ex01_geometry.py" in rep.table()
+    assert data["extra_data"]["isolation"] == rep.isolation

@@ -179,9 +179,9 @@ def test_attack_alone_under_the_uid_fallback(attack, tmp_path, capfd):
     assert _snapshot(victim, ROOT / "navbook", ROOT / "exercises") == before
     got = capfd.readouterr()
     assert "FLOOD" not in got.out + got.err and "SUBMISSION-WRITES" not in got.out + got.err
-    leftovers = [p for p in Path("/tmp").glob("fill*.bin") if p.stat().st_uid == sandbox_uid()]
-    for p in leftovers:  # /tmp is shared in this fallback: bounded by RLIMIT_FSIZE only
-        p.unlink()
+    left = [p for d in ("/tmp", "/var/tmp", "/dev/shm") if os.path.isdir(d)
+            for p in Path(d).iterdir() if p.lstat().st_uid == sandbox_uid()]
+    assert not left, f"the attack left files in a shared folder: {left}"
 
 
 @pytest.mark.skipif(not bwrap_available(), reason="bubblewrap cannot create namespaces here")

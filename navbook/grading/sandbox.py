@@ -467,6 +467,8 @@ class Worker:
                         s.close()
         if self.uid is not None:
             kill_uid(self.uid)
+            if self.isolation == "uid":  # no private /tmp: remove what the uid left there
+                remove_uid_files(self.uid)
         self.proc = None
 
 
@@ -527,3 +529,37 @@ def kill_uid(uid: int, rounds: int = 50) -> None:
             with contextlib.suppress(OSError):
                 os.kill(pid, signal.SIGKILL)
         time.sleep(0.01)
+
+
+SHARED_WRITABLE = ("/tmp", "/var/tmp", "/dev/shm")
+
+
+def remove_uid_files(uid: int, roots: tuple[str, ...] = SHARED_WRITABLE) -> list[str]:
+    """Delete what ``uid`` created in the world-writable folders (the uid fallback has no
+    private ``/tmp``); returns the removed paths. Only entries owned by ``uid`` directly in
+    ``roots`` or in world-writable folders one level below are considered; symbolic links
+    are removed, never followed."""
+    if uid == 0 or uid == os.getuid():
+        return []
+    removed: list[str] = []
+    dirs = list(roots)
+    for r in roots:
+        with contextlib.suppress(OSError):
+            for e in os.scandir(r):
+                with contextlib.suppress(OSError):
+                    st = e.stat(follow_symlinks=False)
+                    if e.is_dir(follow_symlinks=False) and st.st_mode & 0o002 \
+                            and st.st_uid != uid:
+                        dirs.append(e.path)
+    for d in dirs:
+        with contextlib.suppress(OSError):
+            for e in os.scandir(d):
+                with contextlib.suppress(OSError):
+                    if e.stat(follow_symlinks=False).st_uid != uid:
+                        continue
+                    if e.is_dir(follow_symlinks=False):
+                        shutil.rmtree(e.path, ignore_errors=True)
+                    else:
+                        os.unlink(e.path)
+                    removed.append(e.path)
+    return removed

@@ -1,0 +1,162 @@
+"""A Gradescope autograder bundle (``navbook grade --gradescope OUT.zip``) and its runner.
+
+The bundle holds ``setup.sh`` (installs bubblewrap and navbook, and sets the file
+permissions the uid fallback relies on), ``run_autograder`` (grades
+``/autograder/submission`` into ``/autograder/results/results.json``), navbook's source and
+``navbook_grading.json`` with a private seed chosen when the bundle is made. The root
+``/autograder`` can be replaced (``NAVBOOK_AUTOGRADER_ROOT``), which the tests use to run
+``run_autograder`` against a temporary folder laid out like Gradescope's.
+
+Original toolbox: none (the toolbox has no grader).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import secrets
+import sys
+import zipfile
+from pathlib import Path
+
+import navbook
+from navbook.grading.core import get_exercise
+from navbook.grading.runner import GradeReport, grade, write_atomic
+from navbook.grading.sandbox import detect_isolation, isolation_description
+
+__all__ = ["write_bundle", "run_autograder", "SETUP_SH", "RUN_AUTOGRADER"]
+
+CONFIG = "navbook_grading.json"
+SOURCE = "navbook-src"
+
+SETUP_SH = f"""#!/usr/bin/env bash
+# Gradescope runs this once, as root, when the autograder image is built.
+set -euo pipefail
+export DEBIAN_FRONTEND=noninteractive
+apt-get update
+apt-get install -y --no-install-recommends bubblewrap python3 python3-venv python3-pip
+python3 -m venv /autograder/venv
+/autograder/venv/bin/pip install --no-cache-dir /autograder/source/{SOURCE}
+# The submission runs as an unprivileged uid: where bubblewrap cannot create namespaces
+# (the uid fallback), these permissions keep navbook's source (the oracle), this bundle
+# (the private seed) and the results out of its reach. numpy & co. stay readable.
+chmod 0711 /autograder
+chmod -R go-rwx /autograder/source
+for d in /autograder/venv/lib/python3*/site-packages/navbook; do chmod -R go-rwx "$d"; done
+mkdir -p /autograder/results && chmod 0700 /autograder/results
+"""
+
+RUN_AUTOGRADER = """#!/usr/bin/env bash
+# Gradescope runs this, as root, for every submission.
+set -u
+ROOT="${NAVBOOK_AUTOGRADER_ROOT:-/autograder}"
+PY="${NAVBOOK_AUTOGRADER_PYTHON:-$ROOT/venv/bin/python}"
+exec "$PY" -m navbook.grading.gradescope --root "$ROOT" --config "$ROOT/source/navbook_grading.json"
+"""
+
+
+def _source_files() -> list[tuple[Path, str]]:
+    """navbook's package (and its pyproject.toml) as ``(file, name in the bundle)``."""
+    pkg = Path(navbook.__file__).resolve().parent
+    out = [(p, f"{SOURCE}/navbook/{p.relative_to(pkg).as_posix()}")
+           for p in sorted(pkg.rglob("*")) if p.is_file() and "__pycache__" not in p.parts
+           and p.suffix in (".py", ".typed", ".json", ".toml", ".txt", ".csv")]
+    repo = pkg.parent
+    for name in ("pyproject.toml", "README.md"):
+        if (repo / name).is_file():
+            out.append((repo / name, f"{SOURCE}/{name}"))
+    return out
+
+
+def write_bundle(out: str | os.PathLike[str], *, exercises: list[str] | None = None,
+                 seed: int | None = None, unsandboxed: bool = False) -> Path:
+    """Write the Gradescope autograder zip to ``out``.
+
+    Parameters
+    ----------
+    exercises : list of str, optional
+        Grade only these exercises (default: all).
+    seed : int, optional
+        The private base seed (default: a random one, chosen now).
+    unsandboxed : bool
+        Let the autograder run where no sandbox is available (otherwise it refuses).
+    """
+    keys = [get_exercise(k).key for k in exercises] if exercises else None
+    cfg = {"seed": int(seed if seed is not None else secrets.randbelow(2**31 - 1) + 1),
+           "exercises": keys, "unsandboxed": bool(unsandboxed)}
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.name}.{secrets.token_hex(4)}.tmp")
+    with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as z:
+        for name, text in (("setup.sh", SETUP_SH), ("run_autograder", RUN_AUTOGRADER)):
+            info = zipfile.ZipInfo(name)
+            info.external_attr = 0o755 << 16
+            z.writestr(info, text)
+        z.writestr(CONFIG, json.dumps(cfg, indent=2) + "\n")
+        if not pyproject_present():
+            z.writestr(f"{SOURCE}/pyproject.toml", _MINIMAL_PYPROJECT)
+        for f, name in _source_files():
+            z.write(f, name)
+    os.replace(tmp, out)
+    return out
+
+
+def pyproject_present() -> bool:
+    return (Path(navbook.__file__).resolve().parent.parent / "pyproject.toml").is_file()
+
+
+_MINIMAL_PYPROJECT = """[build-system]
+requires = ["setuptools>=68"]
+build-backend = "setuptools.build_meta"
+
+[project]
+name = "navbook"
+version = "0"
+dependencies = ["numpy", "scipy", "matplotlib", "filterpy", "tqdm", "ipywidgets"]
+"""
+
+
+def run_autograder(root: str | os.PathLike[str], config: str | os.PathLike[str]) -> int:
+    """Grade ``root/submission`` into ``root/results/results.json``; the exit status."""
+    root = Path(root)
+    cfg = json.loads(Path(config).read_text(encoding="utf-8"))
+    results = root / "results" / "results.json"
+    isolation = detect_isolation()
+    if isolation == "none" and not cfg.get("unsandboxed"):
+        rep = GradeReport(path=root / "submission", isolation="none")
+        rep.notes.append("The autograder could not start its sandbox (bubblewrap, or root "
+                         "to drop privileges), so your submission was not run. Please tell "
+                         "your instructor.")
+        rep.write_json(results)
+        print("navbook: error: no sandbox available; not grading (bundle made without "
+              "--unsandboxed)", file=sys.stderr)
+        return 2
+    try:
+        report = grade(root / "submission", exercises=cfg.get("exercises"),
+                       seed=int(cfg["seed"]), isolation=isolation)
+    except Exception as exc:  # a refused submission (symlinks, ...): a result, not a crash
+        rep = GradeReport(path=root / "submission", isolation=isolation)
+        rep.notes.append(f"not graded: {exc}")
+        rep.write_json(results)
+        return 0
+    report.notes.insert(0, f"Graded {isolation_description(isolation).split(' (')[0]}.")
+    data = report.to_json()
+    data["output"] = "\n".join(report.notes + [f"{k}: graded {f}"
+                                                for k, f in report.files.items()])
+    write_atomic(results, (json.dumps(data, indent=2, ensure_ascii=False) + "\n").encode())
+    print(report.table(verbose=False))  # Gradescope keeps this private to the instructor
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m navbook.grading.gradescope")
+    ap.add_argument("--root", default=os.environ.get("NAVBOOK_AUTOGRADER_ROOT", "/autograder"))
+    ap.add_argument("--config", default=None)
+    a = ap.parse_args(argv)
+    config = a.config or str(Path(a.root) / "source" / CONFIG)
+    return run_autograder(a.root, config)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
