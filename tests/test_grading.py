@@ -152,6 +152,22 @@ def test_mutant_is_rejected_with_a_pointed_message(mutant, tmp_path):
         f"no message of {fn} contains {meta['expect']!r}: {messages}")
 
 
+@pytest.mark.parametrize("seed", [1, 7])
+@pytest.mark.parametrize("mutant", MUTANT_FILES, ids=lambda p: f"{p.parent.name}/{p.stem}")
+def test_mutant_is_caught_at_other_seeds(mutant, seed, tmp_path):
+    """Caught at seeds 1 and 7 too (2004, the default, is above): the hand-built edge cases
+    in every check do not depend on the seed."""
+    key = mutant.parent.name
+    fn = _mutant_meta(mutant)["function"]
+    src = (MUTANTS / "solutions" / f"{key}.py").read_text(encoding="utf-8")
+    target = tmp_path / f"{key}.py"
+    target.write_text(src + "\n\n# ---- mutant ----\n" + mutant.read_text(encoding="utf-8"),
+                      encoding="utf-8")
+    report = grade(target, seed=seed, functions=[fn])
+    got, full = _scores(report)[fn]
+    assert got < full, f"mutant {mutant.name} escaped at seed {seed}: {fn} scored {got}/{full}"
+
+
 def test_single_exercise_option_and_missing_files(tmp_path):
     sub = tmp_path / "student"
     sub.mkdir()

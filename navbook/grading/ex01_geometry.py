@@ -40,6 +40,44 @@ def _compound_raw(a: np.ndarray, b: np.ndarray, rot_of: float | None = None,
     return np.array([*(R @ b[:2] + a[:2]), a[2] + b[2]])
 
 
+# Hand-built cases that every check runs before its random ones, so that a wrong solution
+# is caught at every seed: the identity, pure translations and pure rotations, an
+# orientation in each quadrant, sums that wrap past 2π and below 0 (from both sides), and
+# orientations outside [0, 2π) (negative, or above 2π).
+_QUADRANTS = (0.4, 2.1, 3.6, 5.3)
+EDGE_POSES = [np.array(p, dtype=float) for p in (
+    (0.0, 0.0, 0.0), (2.0, -1.5, 0.0), (0.0, 0.0, np.pi / 2), (-3.0, 0.5, np.pi),
+    *((1.5 * np.cos(t), -2.0 + t, t) for t in _QUADRANTS),
+    (1.0, 2.0, 2 * np.pi - 1e-3), (-1.0, -2.0, 1e-3), (0.7, -0.4, -0.6), (2.5, 1.0, 7.0),
+)]
+EDGE_PAIRS = [(np.array(a, dtype=float), np.array(b, dtype=float)) for a, b in (
+    ((0, 0, 0), (1.5, -2.0, 0.7)),            # identity first
+    ((1.5, -2.0, 0.7), (0, 0, 0)),            # identity second
+    ((1.0, 2.0, 0.0), (3.0, -1.0, 0.0)),      # pure translations
+    ((0.0, 0.0, 2.0), (0.0, 0.0, 1.0)),       # pure rotations
+    *(((1.0, -1.0, ta), (0.5, 2.0, tb)) for ta in _QUADRANTS for tb in _QUADRANTS),
+    ((0.3, 0.2, 6.0), (1.0, 1.0, 0.5)),       # wraps past 2π
+    ((0.3, 0.2, 0.2), (1.0, 1.0, 2 * np.pi - 0.1)),  # wraps past 2π from the other side
+    ((0.3, 0.2, -0.5), (1.0, 1.0, 0.2)),      # a negative sum (input outside [0, 2π))
+    ((0.3, 0.2, 0.2), (-1.0, 1.0, -0.9)),     # a negative sum from the other side
+    ((0.0, 0.0, np.pi), (0.0, 0.0, np.pi)),   # exactly 2π
+)]
+
+
+def _pose_pairs(rng: np.random.Generator, n: int):
+    """The hand-built pairs, then ``n`` random ones."""
+    yield from ((a.copy(), b.copy()) for a, b in EDGE_PAIRS)
+    for _ in range(n):
+        yield random_pose(rng), random_pose(rng)
+
+
+def _poses(rng: np.random.Generator, n: int):
+    """The hand-built poses, then ``n`` random ones."""
+    yield from (p.copy() for p in EDGE_POSES)
+    for _ in range(n):
+        yield random_pose(rng)
+
+
 def _ctx2(k: int, a: np.ndarray, b: np.ndarray) -> str:
     return f"\n  (case {k}: x_ij = {fmt(a)}, x_jk = {fmt(b)})"
 
@@ -51,8 +89,7 @@ def _ctx1(k: int, a: np.ndarray) -> str:
 # ---------------------------------------------------------------- compound
 @ex.check("compound", "x_ij ⊕ x_jk on 40 random pose pairs (θ compared modulo 2π)", 2)
 def _compound_values(fn, rng):
-    for k in range(N_CASES):
-        a, b = random_pose(rng), random_pose(rng)
+    for k, (a, b) in enumerate(_pose_pairs(rng, N_CASES)):
         got = as_array(call(fn, a, b), (3,), "compound(x_ij, x_jk)")
         want = G.compound(a, b)
         assert_close(got, want, "compound(x_ij, x_jk)", angular=[2], labels=XYT,
@@ -72,9 +109,8 @@ def _compound_values(fn, rng):
 
 @ex.check("compound", "orientation folded once into [0, 2π)", 1)
 def _compound_fold(fn, rng):
-    for k in range(N_CASES):
-        a, b = random_pose(rng), random_pose(rng)
-        if k % 2 == 0:  # make θ_ij + θ_jk >= 2π half of the time
+    for k, (a, b) in enumerate(_pose_pairs(rng, N_CASES)):
+        if k >= len(EDGE_PAIRS) and k % 2 == 0:  # make θ_ij + θ_jk >= 2π half of the time
             a[2], b[2] = rng.uniform(np.pi, 2 * np.pi, 2)
         got = as_array(call(fn, a, b), (3,), "compound(x_ij, x_jk)")
         t = got[2]
@@ -92,8 +128,7 @@ def _compound_fold(fn, rng):
 # ---------------------------------------------------------------- icompound
 @ex.check("icompound", "⊖x_ij on 40 random poses (θ compared modulo 2π)", 2)
 def _icompound_values(fn, rng):
-    for k in range(N_CASES):
-        a = random_pose(rng)
+    for k, a in enumerate(_poses(rng, N_CASES)):
         got = as_array(call(fn, a), (3,), "icompound(x_ij)")
         want = G.icompound(a)
         c, s = np.cos(a[2]), np.sin(a[2])
@@ -110,9 +145,11 @@ def _icompound_values(fn, rng):
 
 @ex.check("icompound", "orientation −θ folded into [0, 2π); x ⊕ (⊖x) = 0", 1)
 def _icompound_fold(fn, rng):
-    for k in range(N_CASES):
-        a = random_pose(rng)
-        a[2] = rng.uniform(0.1, 2 * np.pi - 0.1)
+    for k, a in enumerate(_poses(rng, N_CASES)):
+        if k >= len(EDGE_POSES):
+            a[2] = rng.uniform(0.1, 2 * np.pi - 0.1)
+        elif not 0.0 <= a[2] < 2 * np.pi:
+            continue  # −θ folded once is in [0, 2π) only for θ in [0, 2π)
         got = as_array(call(fn, a), (3,), "icompound(x_ij)")
         t = got[2]
         if not (0.0 <= t < 2 * np.pi):
@@ -135,8 +172,7 @@ def _jac_hints(got_fd: np.ndarray, extra=()):
 
 @ex.check("j1comp", "∂(x_ij ⊕ x_jk)/∂x_ij vs central finite differences, 30 cases", 2)
 def _j1(fn, rng):
-    for k in range(30):
-        a, b = random_pose(rng), random_pose(rng)
+    for k, (a, b) in enumerate(_pose_pairs(rng, 30)):
         got = as_array(call(fn, a, b), (3, 3), "j1comp(x_ij, x_jk)")
         fd = num_jacobian(lambda v, b=b: G.compound(v, b), a, angular_out=[2])
         flip = fd.copy()
@@ -152,8 +188,7 @@ def _j1(fn, rng):
 
 @ex.check("j2comp", "∂(x_ij ⊕ x_jk)/∂x_jk vs central finite differences, 30 cases", 2)
 def _j2(fn, rng):
-    for k in range(30):
-        a, b = random_pose(rng), random_pose(rng)
+    for k, (a, b) in enumerate(_pose_pairs(rng, 30)):
         got = as_array(call(fn, a), (3, 3), "j2comp(x_ij)")
         fd = num_jacobian(lambda v, a=a: G.compound(a, v), b, angular_out=[2])
         assert_close(got, fd, "j2comp(x_ij)", atol=1e-6, context=_ctx1(k, a),
@@ -165,8 +200,7 @@ def _j2(fn, rng):
 
 @ex.check("jinv", "∂(⊖x_ij)/∂x_ij vs central finite differences, 30 cases", 2)
 def _jinv(fn, rng):
-    for k in range(30):
-        a = random_pose(rng)
+    for k, a in enumerate(_poses(rng, 30)):
         got = as_array(call(fn, a), (3, 3), "jinv(x_ij)")
         fd = num_jacobian(G.icompound, a, angular_out=[2])
         flip = fd.copy()

@@ -29,7 +29,29 @@ ex = EXERCISE
 XYT = ["x", "y", "θ"]
 
 
+# Hand-built increments every check runs before its random ones (a wrong solution is caught
+# at every seed): zero motion, straight ahead and back, on the spot both ways with the
+# orientation wrapping past 2π and below 0, one wheel still, and each quadrant.
+EDGE_CASES = [
+    ((1.0, 2.0, 0.5), 0.0, 0.0, 0.5),            # zero motion
+    ((0.0, 0.0, 0.0), 0.1, 0.1, 0.4),            # straight ahead
+    ((0.0, 0.0, np.pi), -0.1, -0.1, 0.4),        # straight back
+    ((1.0, 1.0, 0.01), 0.05, -0.05, 0.5),        # on the spot, wrapping below 0
+    ((1.0, 1.0, 2 * np.pi - 0.01), -0.05, 0.05, 0.5),  # on the spot, wrapping past 2π
+    ((-2.0, 0.5, 1.0), 0.0, 0.12, 0.45),         # left wheel still
+    ((-2.0, 0.5, 4.0), 0.12, 0.0, 0.45),         # right wheel still
+    *(((0.5, -0.5, t), 0.08, 0.15, 0.5) for t in (0.4, 2.1, 3.6, 5.3)),  # each quadrant
+    *(((0.5, -0.5, t), -0.15, -0.02, 0.5) for t in (0.4, 2.1, 3.6, 5.3)),
+]
+NE = len(EDGE_CASES)
+
+
 def _case(rng: np.random.Generator, k: int):
+    """Case ``k``: the hand-built ones first (``k < NE``), then random ones."""
+    if k < NE:
+        x, s_l, s_r, b = EDGE_CASES[k]
+        return np.array(x, dtype=float), float(s_l), float(s_r), float(b)
+    k -= NE
     x = random_pose(rng)
     b = rng.uniform(0.3, 0.6)
     kind = k % 4
@@ -59,7 +81,7 @@ def _mean_variant(x, s_l, s_r, b, half=True, swap=False, ds_sum=False):
 # ---------------------------------------------------------------- mean
 @ex.check("odometry_mean", "pose after one increment, 40 cases (forward, reverse, on the spot)", 3)
 def _mean(fn, rng):
-    for k in range(40):
+    for k in range(NE + 40):
         x, s_l, s_r, b = _case(rng, k)
         got = as_array(call(fn, x, s_l, s_r, b), (3,), "odometry_mean(x, s_l, s_r, b)")
         assert_close(got, odometry_step(x, s_l, s_r, b), "odometry_mean(x, s_l, s_r, b)",
@@ -75,7 +97,7 @@ def _mean(fn, rng):
 
 @ex.check("odometry_mean", "orientation folded once into [0, 2π)", 1)
 def _mean_fold(fn, rng):
-    for k in range(30):
+    for k in range(NE + 30):
         x, _, _, b = _case(rng, k)
         x[2] = rng.choice([rng.uniform(2 * np.pi - 0.05, 2 * np.pi), rng.uniform(0.0, 0.05)])
         s = rng.uniform(0.05, 0.1) * rng.choice([-1, 1])
@@ -96,7 +118,7 @@ def _fu_naive(x, s_l, s_r, b):
 
 @ex.check("odometry_jacobians", "F_x = ∂pose'/∂pose vs finite differences, 30 cases", 2)
 def _fx(fn, rng):
-    for k in range(30):
+    for k in range(NE + 30):
         x, s_l, s_r, b = _case(rng, k)
         out = call(fn, x, s_l, s_r, b)
         if not isinstance(out, tuple | list) or len(out) != 2:
@@ -114,7 +136,7 @@ def _fx(fn, rng):
 
 @ex.check("odometry_jacobians", "F_u = ∂pose'/∂(s_l, s_r) vs finite differences, 30 cases", 2)
 def _fu(fn, rng):
-    for k in range(30):
+    for k in range(NE + 30):
         x, s_l, s_r, b = _case(rng, k)
         out = call(fn, x, s_l, s_r, b)
         if not isinstance(out, tuple | list) or len(out) != 2:
@@ -142,7 +164,7 @@ def _oracle_cov(x, C, s_l, s_r, b, kl, kr):
 @ex.check("odometry_covariance", "C' = F_x C F_xᵀ + F_u U F_uᵀ, U = diag(k_l|s_l|, k_r|s_r|), "
           "40 cases", 4)
 def _cov(fn, rng):
-    for k in range(40):
+    for k in range(NE + 40):
         x, s_l, s_r, b = _case(rng, k)
         C = random_cov(rng, 3, 0.05)
         kl, kr = rng.uniform(0.005, 0.05, 2)
@@ -171,7 +193,7 @@ def _cov(fn, rng):
 
 @ex.check("odometry_covariance", "C' is symmetric positive semi-definite", 1)
 def _cov_psd(fn, rng):
-    for k in range(30):
+    for k in range(NE + 30):
         x, s_l, s_r, b = _case(rng, k)
         C = random_cov(rng, 3, 0.05)
         kl, kr = rng.uniform(0.005, 0.05, 2)

@@ -27,8 +27,29 @@ ex = EXERCISE
 AR = ["α", "r"]
 
 
-def _points(rng: np.random.Generator, n: int | None = None):
-    """Noisy points of a random line, seen from the origin, with unequal σ."""
+# Hand-built lines every check fits before its random ones: α₀ in each quadrant, on the
+# axes, next to the ends of (−π/2, 3π/2] (so that the r < 0 flip matters), outside the
+# principal range, and bearings that cross ±π; noise-free but with unequal σ.
+EDGE_LINES = [(0.0, 2.0), (np.pi / 2, 1.0), (np.pi, 3.0), (-np.pi / 2 + 0.05, 1.5),
+              (3 * np.pi / 2 - 0.05, 2.5), (0.4, 4.0), (2.1, 0.8), (3.6, 1.2), (5.3, 2.2),
+              (-3.0, 1.7), (7.0, 0.6)]
+NE = len(EDGE_LINES)
+
+
+def _edge_points(k: int):
+    a0, r0 = EDGE_LINES[k]
+    n = 5 + k % 4
+    phi = a0 + np.linspace(-0.6, 0.6, n)
+    sigma = 0.01 + 0.01 * (np.arange(n) % 3)
+    rho = r0 / np.cos(phi - a0) + 0.3 * sigma * np.where(np.arange(n) % 2, 1.0, -1.0)
+    return phi, rho, sigma
+
+
+def _points(rng: np.random.Generator, n: int | None = None, k: int | None = None):
+    """Noisy points of a random line, seen from the origin, with unequal σ; case ``k`` <
+    ``NE`` is the hand-built ``EDGE_LINES[k]``."""
+    if k is not None and k < NE and n is None:
+        return _edge_points(k)
     n = int(rng.integers(4, 25)) if n is None else n
     a0 = rng.uniform(-np.pi, np.pi)
     r0 = rng.uniform(0.5, 5.0)
@@ -73,8 +94,8 @@ def _same_line(got, want):
 
 @ex.check("fit_line_polar", "(α, r) of 30 noisy point sets with unequal σ (α modulo 2π)", 3)
 def _values(fn, rng):
-    for k in range(30):
-        phi, rho, sigma = _points(rng)
+    for k in range(NE + 30):
+        phi, rho, sigma = _points(rng, k=k)
         got, _ = _unpack(call(fn, phi, rho, sigma))
         want, _ = fit_line_polar(phi, rho, sigma)
         assert_close(_same_line(got, want), want, "x = (α, r)", angular=[0], labels=AR,
@@ -88,8 +109,8 @@ def _values(fn, rng):
 
 @ex.check("fit_line_polar", "r ≥ 0 and α in (−π/2, 3π/2]", 1)
 def _range(fn, rng):
-    for k in range(30):
-        phi, rho, sigma = _points(rng)
+    for k in range(NE + 30):
+        phi, rho, sigma = _points(rng, k=k)
         got, _ = _unpack(call(fn, phi, rho, sigma))
         a, r = got
         if r < 0:
@@ -102,8 +123,8 @@ def _range(fn, rng):
 
 @ex.check("fit_line_polar", "invariance: rotating and reordering the points", 1)
 def _invariance(fn, rng):
-    for k in range(15):
-        phi, rho, sigma = _points(rng)
+    for k in range(NE + 15):
+        phi, rho, sigma = _points(rng, k=k)
         x0, C0 = _unpack(call(fn, phi, rho, sigma))
         d = rng.uniform(-np.pi, np.pi)
         x1, C1 = _unpack(call(fn, phi + d, rho, sigma))
@@ -122,8 +143,8 @@ def _invariance(fn, rng):
 
 @ex.check("fit_line_polar", "C = J diag(σ²) Jᵀ with J = ∂(α, r)/∂ρ by finite differences", 3)
 def _cov(fn, rng):
-    for k in range(20):
-        phi, rho, sigma = _points(rng)
+    for k in range(NE + 20):
+        phi, rho, sigma = _points(rng, k=k)
         _, C = _unpack(call(fn, phi, rho, sigma))
         J = num_jacobian(lambda rr, phi=phi, sigma=sigma: fit_line_polar(phi, rr, sigma)[0],
                          rho, eps=1e-7, angular_out=[0])
@@ -145,7 +166,7 @@ def _cov(fn, rng):
 
 @ex.check("fit_line_polar", "C is symmetric positive semi-definite", 1)
 def _psd(fn, rng):
-    for k in range(20):
-        phi, rho, sigma = _points(rng)
+    for k in range(NE + 20):
+        phi, rho, sigma = _points(rng, k=k)
         _, C = _unpack(call(fn, phi, rho, sigma))
         assert_covariance(C, "C", _ctx(k, phi, rho, sigma))

@@ -69,11 +69,21 @@ def _clusters_variant(P, thr, cyclic=True, off_by_one=False):
 
 
 # ---------------------------------------------------------------- sensor_to_robot
+# Hand-built sensor poses every sensor_to_robot check runs first: the identity, a pure
+# translation, pure rotations (a quadrant each, and outside [0, 2π)), one point only.
+EDGE_XS = [np.array(x, dtype=float) for x in (
+    (0.0, 0.0, 0.0), (0.3, -0.2, 0.0), (0.0, 0.0, 0.4), (0.0, 0.0, 2.1), (0.0, 0.0, 3.6),
+    (0.1, 0.1, 5.3), (0.2, 0.0, -0.7), (0.0, -0.1, 7.5))]
+
+
 @ex.check("sensor_to_robot", "p_R = xs ⊕ p_S for 20 random sensor poses", 2)
 def _s2r(fn, rng):
-    for k in range(20):
+    for k in range(len(EDGE_XS) + 20):
         P = rng.uniform(-5, 5, (int(rng.integers(1, 8)), 2))
         xs = np.array([*rng.uniform(-0.5, 0.5, 2), rng.uniform(0, 2 * np.pi)])
+        if k < len(EDGE_XS):
+            xs = EDGE_XS[k].copy()
+            P = P[:1] if k == len(EDGE_XS) - 1 else P
         got = as_array(call(fn, P, xs), P.shape, "sensor_to_robot(points, xs)")
         want = compound(xs, np.column_stack([P, np.zeros(len(P))]))[:, :2]
         c, s = np.cos(xs[2]), np.sin(xs[2])
@@ -124,36 +134,75 @@ def _clusters(fn, rng):
              + (f"\n  Hint: {hint}" if hint else ""))
 
 
-@ex.check("cluster_points", "a gap exactly equal to threshdist does not split", 1)
+# Hand-built scans: (points, threshdist, expected clusters). A gap exactly at threshdist
+# and just either side of it, single-point clusters, a single point, one cluster that
+# wraps around the scan's ends, and a cyclic merge decided by a gap at the threshold.
+_EPS = 1e-9
+EDGE_SCANS = [
+    ([[1.0, 0.0], [1.25, 0.0], [1.5, 0.0], [-3.0, 0.0], [-3.0, 0.25]], 0.25,
+     [[0, 1, 2], [3, 4]]),                                           # gaps exactly at thr
+    ([[1.0, 0.0], [1.25 + _EPS, 0.0], [4.0, 0.0]], 0.25, [[0], [1], [2]]),  # just above
+    ([[1.0, 0.0], [1.25 - _EPS, 0.0], [4.0, 0.0]], 0.25, [[0, 1], [2]]),    # just below
+    ([[2.0, 0.0], [0.0, 2.0], [-2.0, 0.0], [0.0, -2.0]], 0.5, [[0], [1], [2], [3]]),
+    ([[3.0, 1.0]], 0.3, [[0]]),                                      # a single point
+    ([[2.0, 0.1], [2.0, 0.3], [0.0, 3.0], [2.0, -0.3], [2.0, -0.1]], 0.25,
+     [[0, 1, 3, 4], [2]]),                                           # wraps around the ends
+    ([[2.0, 0.0], [0.0, 3.0], [2.0, -0.25]], 0.25, [[0, 2], [1]]),  # cyclic gap at thr
+    ([[2.0, 0.0], [0.0, 3.0], [2.0, -0.25 - 1e-6]], 0.25, [[0], [1], [2]]),
+]
+
+
+@ex.check("cluster_points", "hand-built scans: gaps at and either side of threshdist, "
+          "single points, wrap-around", 1)
 def _clusters_equal(fn, rng):
-    P = np.array([[1.0, 0.0], [1.25, 0.0], [1.5, 0.0], [-3.0, 0.0], [-3.0, 0.25]])
-    got = _as_clusters(call(fn, P, 0.25), len(P), "cluster_points(points, 0.25)")
-    want = [[0, 1, 2], [3, 4]]
-    if got != want:
-        fail(f"cluster_points(points, 0.25) gave {got}, expected {want} for points "
-             f"{P.tolist()}: a gap larger than threshdist closes a cluster, one equal to it "
-             "does not (use >, not >=).")
+    for k, (pts, thr, want) in enumerate(EDGE_SCANS):
+        P = np.array(pts, dtype=float)
+        got = _as_clusters(call(fn, P, thr), len(P), f"cluster_points(points, {thr:g})")
+        if got != want:
+            hint = ""
+            if k == 0:
+                hint = ("\n  Hint: a gap larger than threshdist closes a cluster, one equal "
+                        "to it does not (use >, not >=).")
+            fail(f"cluster_points(points, {thr:g}) gave {got}, expected {want} for points "
+                 f"{P.tolist()} (hand-built case {k}){hint}")
 
 
 # ---------------------------------------------------------------- extract_beacons
 def _unpack(out, what):
+    """``(X (k, 2), C (k, 2, 2))`` exactly: ndarrays of those shapes, even for k = 0."""
     if not isinstance(out, tuple | list) or len(out) != 2:
         fail(f"{what} must return a pair (X (k, 2), C (k, 2, 2))")
-    X = np.asarray(out[0], dtype=float)
-    C = np.asarray(out[1], dtype=float)
-    k = X.reshape(-1, 2).shape[0] if X.size else 0
-    return as_array(X.reshape(k, 2) if X.size else np.zeros((0, 2)), (k, 2), "X"), \
-        as_array(C.reshape(k, 2, 2) if C.size else np.zeros((0, 2, 2)), (k, 2, 2), "C")
+    X0 = out[0]
+    k = X0.shape[0] if isinstance(X0, np.ndarray) and X0.ndim == 2 else -1
+    if k < 0:
+        shape = X0.shape if isinstance(X0, np.ndarray) else type(X0).__name__
+        fail(f"{what}: X must be an ndarray of shape (k, 2) (k beacons; (0, 2) for none), "
+             f"got {shape}")
+    return as_array(X0, (k, 2), "X"), as_array(out[1], (k, 2, 2), "C")
+
+
+# Hand-built (points, minnpoints): single-point clusters kept (1) and dropped (2), a
+# cluster of exactly minnpoints points, and every cluster dropped (no beacon: X (0, 2)).
+EDGE_BEACONS = [
+    ([[2.0, 0.0], [0.0, 2.0], [-2.0, 0.0]], 1),
+    ([[2.0, 0.0], [0.0, 2.0], [0.1, 2.0], [-2.0, 0.0]], 2),
+    ([[2.0, 0.0], [2.1, 0.0], [2.2, 0.0], [0.0, 3.0], [0.1, 3.0]], 3),
+    ([[2.0, 0.0], [0.0, 2.0], [-2.0, 0.0]], 2),
+    ([[3.0, 1.0]], 1),
+]
 
 
 @ex.check("extract_beacons", "beacons of 40 scans: positions, C = Cb/n, minnpoints", 4)
 def _beacons(fn, rng):
-    for k in range(40):
+    for k in range(len(EDGE_BEACONS) + 40):
         P = _scan(rng)
         xs = np.array([*rng.uniform(-0.3, 0.3, 2), rng.uniform(0, 2 * np.pi)])
         Cb = random_cov(rng, 2, 0.05)
         nmin = int(rng.integers(1, 4))
         thr = 0.3
+        if k < len(EDGE_BEACONS):
+            P, nmin = np.array(EDGE_BEACONS[k][0], dtype=float), EDGE_BEACONS[k][1]
+            xs = np.array([0.0, 0.0, 0.0]) if k % 2 else np.array([0.1, -0.1, 5.0])
         X, C = _unpack(call(fn, P, xs, thr, nmin, Cb), "extract_beacons")
         res = extract_beacons_xy(P[:, 0], P[:, 1], beaconthreshdist=thr, minnpoints=nmin,
                                  Cb=Cb, xs=xs)

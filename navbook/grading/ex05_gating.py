@@ -27,10 +27,16 @@ ex = EXERCISE
 # ---------------------------------------------------------------- mahalanobis
 @ex.check("mahalanobis", "d = νᵀ S⁻¹ ν for 40 random ν, S of sizes 1..5", 2)
 def _maha(fn, rng):
-    for k in range(40):
+    edges = [(np.zeros(2), np.eye(2)), (np.array([2.0]), np.array([[4.0]])),
+             (np.array([1.0, -2.0]), np.diag([0.5, 2.0])),
+             (np.array([0.3, 0.1, -0.2]), np.array([[2.0, 0.5, 0.1], [0.5, 1.0, 0.2],
+                                                     [0.1, 0.2, 0.7]]))]
+    for k in range(len(edges) + 40):
         n = 1 + k % 5
         S = random_cov(rng, n, rng.uniform(0.05, 2.0))
         nu = rng.normal(0, 1, n) * np.sqrt(np.diag(S)) * rng.uniform(0.2, 3)
+        if k < len(edges):
+            nu, S = edges[k]
         got = as_float(call(fn, nu, S), "mahalanobis(nu, S)")
         want = nb_mahalanobis(nu, S)
         assert_close(got, want, "mahalanobis(nu, S)", rtol=1e-7, atol=1e-10,
@@ -46,10 +52,18 @@ def _maha(fn, rng):
 # ---------------------------------------------------------------- line innovation
 @ex.check("line_innovation", "observed − predicted (α, r), α difference in [−π, π], 60 cases", 2)
 def _innov(fn, rng):
-    for k in range(60):
+    # hand-built: differences in each quadrant, wrap-around from both sides, α outside the
+    # principal range ("any range"), equal lines
+    edges = [((0.3, 2.0), (0.1, 1.9)), ((2.0, 1.0), (0.3, 1.2)), ((0.1, 1.0), (2.9, 1.0)),
+             ((3.5, 1.0), (0.5, 1.1)), ((-0.1, 2.0), (2 * np.pi - 0.05, 2.1)),
+             ((2 * np.pi - 0.05, 2.0), (0.1, 2.1)), ((-3.0, 1.0), (8.0, 1.0)),
+             ((9.0, 0.5), (-4.0, 0.4)), ((1.0, 1.0), (1.0, 1.0)), ((4.5, 3.0), (-1.7, 3.0))]
+    for k in range(len(edges) + 60):
         zo = np.array([rng.uniform(-np.pi / 2, 3 * np.pi / 2), rng.uniform(0, 5)])
         zp = np.array([(zo[0] + rng.normal(0, 0.3)) % (2 * np.pi), zo[1] + rng.normal(0, 0.2)])
-        if k % 3 == 0:  # a line near α = 0 seen on the other side of the wrap
+        if k < len(edges):
+            zo, zp = np.array(edges[k][0]), np.array(edges[k][1])
+        elif k % 3 == 0:  # a line near α = 0 seen on the other side of the wrap
             zo[0] = rng.uniform(-0.2, 0.0)
             zp[0] = rng.uniform(2 * np.pi - 0.2, 2 * np.pi)
         got = as_array(call(fn, zo, zp), (2,), "line_innovation(z_obs, z_pred)")
@@ -87,6 +101,25 @@ def _problem(rng: np.random.Generator):
     for _ in range(len(zo)):
         Co.append(random_cov(rng, 2, 0.08))
     return zo, np.array(Co).reshape(-1, 2, 2), zp, Cp
+
+
+def _edge_scene(alpha: float):
+    """A hand-built scene (S_ij = I): an observation whose distance lies between the gates
+    of 1 and 2 degrees of freedom (a candidate), one between those of 2 and 3 (new), a
+    feature that is the candidate of two observations and an observation with two
+    candidates, all in the same scene."""
+    g1, g2, g3 = (chi2inv(alpha, d) for d in (1, 2, 3))
+    zp = np.array([[0.0, 0.0], [20.0, 0.0], [40.0, 0.0], [60.0, 0.0], [61.2, 0.0],
+                   [-20.0, 5.0]])
+    zo = np.array([[np.sqrt((g1 + g2) / 2), 0.0],          # between the 1- and 2-dof gates
+                   [20.0, np.sqrt((g2 + g3) / 2)],         # between the 2- and 3-dof gates
+                   [40.1, 0.0], [39.9, 0.1],               # two observations of feature 2
+                   [60.6, 0.0],                            # two candidates: features 3, 4
+                   [-20.0, 5.2],                           # a clear match
+                   [100.0, 100.0]])                        # new
+    Cp = np.repeat(0.5 * np.eye(2)[None], len(zp), axis=0)
+    Co = np.repeat(0.5 * np.eye(2)[None], len(zo), axis=0)
+    return zo, Co, zp, Cp
 
 
 def _oracle(zo, Co, zp, Cp, alpha):
@@ -131,9 +164,12 @@ def _variants(D, gate):
 
 @ex.check("match_nnsf", "pairs, new and ambiguous observations of 40 scenes", 4)
 def _nnsf(fn, rng):
-    for k in range(40):
+    for k in range(2 + 40):
         zo, Co, zp, Cp = _problem(rng)
         alpha = float(rng.choice([0.95, 0.99]))
+        if k < 2:
+            alpha = (0.95, 0.99)[k]
+            zo, Co, zp, Cp = _edge_scene(alpha)
         res = _oracle(zo, Co, zp, Cp, alpha)
         want = (sorted((p.observation, p.feature) for p in res.pairings), sorted(res.new),
                 sorted(res.ambiguous))

@@ -36,7 +36,21 @@ def _rot(t):
     return np.array([[np.cos(t), -np.sin(t)], [np.sin(t), np.cos(t)]])
 
 
-def _case(rng):
+# Hand-built robot poses and points run first: the identity, a pure translation, pure
+# rotations in each quadrant and outside [0, 2π), a point at the robot's origin.
+EDGE_AUG = [((0.0, 0.0, 0.0), (1.0, 2.0)), ((2.0, -1.0, 0.0), (1.0, 2.0)),
+            ((0.0, 0.0, 0.4), (3.0, 0.0)), ((0.0, 0.0, 2.1), (0.0, 3.0)),
+            ((1.0, 1.0, 3.6), (-2.0, 1.0)), ((1.0, 1.0, 5.3), (2.0, -2.0)),
+            ((-1.0, 0.5, -0.8), (1.5, 1.5)), ((0.5, 0.5, 7.0), (-1.0, -3.0)),
+            ((1.0, -2.0, 1.0), (0.0, 0.0))]
+NE = len(EDGE_AUG)
+
+
+def _case(rng, k: int | None = None):
+    if k is not None and k < NE:
+        xr, p = EDGE_AUG[k]
+        return (np.array(p, dtype=float), random_cov(rng, 2, 0.05), np.array(xr, dtype=float),
+                random_cov(rng, 3, 0.1))
     x_R = random_pose(rng)
     p = rng.uniform(-6, 6, 2)
     return p, random_cov(rng, 2, 0.05), x_R, random_cov(rng, 3, 0.1)
@@ -55,8 +69,8 @@ def _unpack3(out):
 
 @ex.check("integrate_point", "p_W = x_R ⊕ p_R, 30 cases", 2)
 def _pw(fn, rng):
-    for k in range(30):
-        p, Cp, xR, CR = _case(rng)
+    for k in range(NE + 30):
+        p, Cp, xR, CR = _case(rng, k)
         pw, _, _ = _unpack3(call(fn, p, Cp, xR, CR))
         want = PointFeature.integrate(p, Cp, xR, CR)[0]
         assert_close(pw, want, "p_W", atol=1e-9, labels=["x", "y"], context=_ctx(k, p, Cp, xR, CR),
@@ -68,8 +82,8 @@ def _pw(fn, rng):
 
 @ex.check("integrate_point", "G_r = ∂p_W/∂x_R vs finite differences, 30 cases", 2)
 def _gr(fn, rng):
-    for k in range(30):
-        p, Cp, xR, CR = _case(rng)
+    for k in range(NE + 30):
+        p, Cp, xR, CR = _case(rng, k)
         _, _, G = _unpack3(call(fn, p, Cp, xR, CR))
         fd = num_jacobian(lambda v, p=p, Cp=Cp, CR=CR: PointFeature.integrate(p, Cp, v, CR)[0],
                           xR)
@@ -82,8 +96,8 @@ def _gr(fn, rng):
 
 @ex.check("integrate_point", "C_W = G_r C_R G_rᵀ + R(θ) C_p R(θ)ᵀ, 30 cases", 2)
 def _cw(fn, rng):
-    for k in range(30):
-        p, Cp, xR, CR = _case(rng)
+    for k in range(NE + 30):
+        p, Cp, xR, CR = _case(rng, k)
         _, Cw, _ = _unpack3(call(fn, p, Cp, xR, CR))
         _, want, G = PointFeature.integrate(p, Cp, xR, CR)
         Rm = _rot(xR[2])

@@ -349,18 +349,20 @@ def exercise_budget(ex: Exercise) -> float:
 
 def grade_exercise(ex: Exercise, file: Path | None, *, root: Path | None = None,
                    seed: int = DEFAULT_SEED, allow_navbook: bool = False,
-                   isolation: str | None = None,
-                   notes: list[str] | None = None) -> list[TestResult]:
+                   isolation: str | None = None, notes: list[str] | None = None,
+                   functions: list[str] | None = None) -> list[TestResult]:
     """Grade one exercise file (``None``: missing, every check scores 0).
 
     ``file`` must lie in ``root``, the folder the worker sees (by default its parent);
     :func:`grade` passes the staged copy of the submission. Notes for the report (an import
-    error, once per exercise) are appended to ``notes``.
+    error, once per exercise) are appended to ``notes``. With ``functions``, only the checks
+    of those functions run.
     """
+    checks = [c for c in ex.checks if functions is None or c.function in functions]
     if file is None:
         return [TestResult(ex.key, c.function, c.name, 0.0, c.points,
                            f"{ex.key}.py was not found in the submission")
-                for c in ex.checks]
+                for c in checks]
     file = Path(file).resolve()
     root = Path(root).resolve() if root is not None else file.parent
     isolation = isolation or detect_isolation()
@@ -369,7 +371,7 @@ def grade_exercise(ex: Exercise, file: Path | None, *, root: Path | None = None,
     if not allow_navbook and ex.forbidden:
         source = file.read_text(encoding="utf-8", errors="replace")
         flagged = find_forbidden_uses(source, ex.functions, ex.forbidden)
-    budget = exercise_budget(ex)
+    budget = IMPORT_TIMEOUT + sum(c.timeout + GRACE for c in checks)
     limits = Limits(cpu_seconds=int(budget) + 5)
     hard_end = time.monotonic() + budget
     worker: Worker | None = None
@@ -381,7 +383,7 @@ def grade_exercise(ex: Exercise, file: Path | None, *, root: Path | None = None,
                                   c.points, msg))
 
     try:
-        for c in ex.checks:
+        for c in checks:
             if c.function in flagged:
                 result(c, False, f"flagged: {c.function}() uses {', '.join(flagged[c.function])}"
                        ", the navbook function this exercise asks you to write. Write it "
@@ -458,7 +460,8 @@ _UNSANDBOXED_SAID = False
 def grade(path: str | os.PathLike[str] = "exercises", *, exercises: list[str] | None = None,
           seed: int = DEFAULT_SEED, output: str | os.PathLike[str] | None = None,
           allow_navbook: bool = False, stream: TextIO | None = None,
-          verbose: bool = True, isolation: str | None = None) -> GradeReport:
+          verbose: bool = True, isolation: str | None = None,
+          functions: list[str] | None = None) -> GradeReport:
     """Grade a student's exercises folder or a single exercise file.
 
     Parameters
@@ -484,6 +487,8 @@ def grade(path: str | os.PathLike[str] = "exercises", *, exercises: list[str] | 
     isolation : {"bwrap", "uid", "none"}, optional
         How the submission is isolated (default: the best available, see
         :func:`navbook.grading.sandbox.detect_isolation`).
+    functions : list of str, optional
+        Run only the checks of these student functions.
 
     Returns
     -------
@@ -540,7 +545,7 @@ def grade(path: str | os.PathLike[str] = "exercises", *, exercises: list[str] | 
             target = staged / report.files[key] if key in report.files else None
             report.tests += grade_exercise(ex, target, root=staged, seed=seed,
                                            allow_navbook=allow_navbook, isolation=isolation,
-                                           notes=report.notes)
+                                           notes=report.notes, functions=functions)
     report.execution_time = time.perf_counter() - t0
     if output is not None:
         report.write_json(output)
