@@ -1,8 +1,9 @@
 """Exercise 5: Mahalanobis gating and the nearest-neighbour standard filter (NNSF).
 
 Write the three functions below with numpy only (do not call navbook's mahalanobis,
-diffangleunwrap, innovation or match_nnsf; the grader flags that). You may use
-``navbook.stats.chi2inv`` (or ``scipy.stats.chi2.ppf``) for the gate. The statement is in
+diffangleunwrap, innovation or match_nnsf; the grader flags that). Use
+``scipy.stats.chi2.ppf`` for the gate (navbook itself is hidden from your code while it is
+graded). The statement is in
 ``ex05_gating.ipynb``; check your work with ``navbook grade ex05_gating.py``.
 
 Manual: 2.1.17 mahalanobis, 2.1.3 diffangleunwrap, 2.8.3 calcinnovation, 2.5.4 matchnnsf.

@@ -299,3 +299,61 @@ def test_unsandboxed_grading_is_not_a_defence(tmp_path):
     rep = grade(f, isolation="none")
     assert rep.score > _base_score(meta, tmp_path, "none") == 0
     assert any("UNSANDBOXED" in n for n in rep.notes) or rep.isolation == "none"
+
+
+def _run_probe(tmp: Path, key: str, source: str, isolation: str):
+    """Import ``source`` as exercise ``key``'s module and call its ``probe()``."""
+    import tempfile
+
+    from navbook.grading.core import get_exercise
+    from navbook.grading.runner import RemoteFunction
+    from navbook.grading.sandbox import Worker, make_allowed_dir
+
+    ex = get_exercise(key)
+    with tempfile.TemporaryDirectory() as d:
+        os.chmod(d, 0o755)
+        sub = Path(d) / "sub"
+        sub.mkdir(mode=0o755)
+        f = sub / f"{key}.py"
+        f.write_text(source, encoding="utf-8")
+        os.chmod(sub, 0o755)
+        libs = make_allowed_dir(Path(d) / "libs", ex.allowed_modules)
+        w = Worker(file=f, root=sub, key=key, functions=("probe",), isolation=isolation,
+                   blocked=ex.blocked_packages, allowed_dir=libs, allowed=ex.allowed_modules)
+        try:
+            w.start(30)
+            return RemoteFunction(w, "probe", 30, time.monotonic() + 60)()
+        finally:
+            w.close()
+
+
+PROBE = """
+import importlib
+def probe():
+    out = []
+    for mod, name in (("navbook.geometry", "compound"), ("navbook.stats", "meanwm"),
+                      ("navbook.slam", "estimate"), ("filterpy.kalman", "KalmanFilter")):
+        try:
+            m = importlib.import_module(mod)
+            getattr(m, name)
+            ok = hasattr(m, "__file__") and m.__file__ is not None
+        except Exception:
+            ok = False
+        out.append(ok)
+    return out
+"""
+
+
+@pytest.mark.parametrize("isolation", ["bwrap", "uid"])
+def test_only_the_allowed_navbook_modules_are_importable(isolation):
+    """An exercise that allows navbook.geometry (ex06) or navbook.stats (ex04) gets a copy of
+    that module alone; ex01 gets no navbook at all; filterpy is hidden where it is forbidden."""
+    if isolation == "bwrap" and not bwrap_available():
+        pytest.skip("bubblewrap cannot create namespaces here")
+    if isolation == "uid" and not _is_root():
+        pytest.skip("the uid fallback needs a root grader")
+    tmp = Path(".")
+    assert _run_probe(tmp, "ex06_augment", PROBE, isolation)[:3] == [True, False, False]
+    assert _run_probe(tmp, "ex04_beacons", PROBE, isolation)[:3] == [False, True, False]
+    assert _run_probe(tmp, "ex01_geometry", PROBE, isolation)[:3] == [False, False, False]
+    assert _run_probe(tmp, "ex07_update", PROBE, isolation) == [True, False, False, False]

@@ -92,6 +92,10 @@ class Exercise:
         ``"navbook.features.PointFeature.integrate"``) that a submission must not use:
         they compute what the student is asked to compute.
     checks : list of Check
+    allowed_modules : tuple of str
+        Self-contained navbook modules (``"navbook.geometry"``) the submission may import:
+        copies of them are the only navbook the sandbox holds. None of their names may be
+        forbidden.
     """
 
     key: str
@@ -99,6 +103,14 @@ class Exercise:
     functions: tuple[str, ...]
     forbidden: tuple[str, ...] = ()
     checks: list[Check] = field(default_factory=list)
+    allowed_modules: tuple[str, ...] = ()
+
+    @property
+    def blocked_packages(self) -> tuple[str, ...]:
+        """Top-level packages hidden from the submission: navbook, and every package a
+        forbidden name belongs to (``filterpy`` for the EKF update)."""
+        tops = ["navbook"] + [q.split(".")[0] for q in self.forbidden]
+        return tuple(dict.fromkeys(tops))
 
     @property
     def prefix(self) -> str:

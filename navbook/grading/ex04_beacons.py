@@ -15,6 +15,7 @@ EXERCISE = Exercise(
     functions=("sensor_to_robot", "cluster_points", "extract_beacons"),
     forbidden=("navbook.extraction.extract_beacons_xy", "navbook.extraction.extract_beacons",
                "navbook.extraction._to_robot"),
+    allowed_modules=("navbook.stats",),
 )
 ex = EXERCISE
 

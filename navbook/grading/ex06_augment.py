@@ -28,6 +28,7 @@ EXERCISE = Exercise(
     forbidden=("navbook.features.PointFeature.integrate", "navbook.features.Feature.integrate",
                "navbook.slam.integrate_new", "navbook.map.StochasticMap.add",
                "navbook.map.StochasticMap.add_many"),
+    allowed_modules=("navbook.geometry",),
 )
 ex = EXERCISE
 

@@ -35,6 +35,7 @@ EXERCISE = Exercise(
                "filterpy.kalman.ExtendedKalmanFilter.update",
                "filterpy.kalman.KalmanFilter.update", "filterpy.kalman.update",
                "filterpy.kalman.kalman_filter.update"),
+    allowed_modules=("navbook.geometry",),
 )
 ex = EXERCISE
 

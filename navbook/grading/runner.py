@@ -48,6 +48,7 @@ from navbook.grading.sandbox import (
     WorkerTimeout,
     detect_isolation,
     isolation_description,
+    make_allowed_dir,
 )
 
 __all__ = ["TestResult", "GradeReport", "SubmissionRefused", "SandboxUnavailable",
@@ -377,6 +378,12 @@ def grade_exercise(ex: Exercise, file: Path | None, *, root: Path | None = None,
     worker: Worker | None = None
     import_error: str | None = None
     results: list[TestResult] = []
+    clash = [q for q in ex.forbidden for m in ex.allowed_modules if q.startswith(m + ".")]
+    if clash:
+        raise ValueError(f"{ex.key}: allowed modules hold forbidden names {clash}")
+    libs = tempfile.TemporaryDirectory(prefix="navbook-allowed-")
+    os.chmod(libs.name, 0o755)
+    allowed_dir = make_allowed_dir(Path(libs.name), ex.allowed_modules)
 
     def result(c: Any, passed: bool, msg: str) -> None:
         results.append(TestResult(ex.key, c.function, c.name, c.points if passed else 0.0,
@@ -399,7 +406,9 @@ def grade_exercise(ex: Exercise, file: Path | None, *, root: Path | None = None,
                 continue
             if worker is None or not worker.alive():
                 worker = Worker(file=file, root=root, key=ex.key, functions=ex.functions,
-                                isolation=isolation, allow_navbook=allow_navbook, limits=limits)
+                                isolation=isolation, allow_navbook=allow_navbook, limits=limits,
+                                blocked=ex.blocked_packages, allowed_dir=allowed_dir,
+                                allowed=ex.allowed_modules)
                 try:
                     worker.start(min(IMPORT_TIMEOUT, hard_end - time.monotonic()))
                 except ImportFailed as exc:
@@ -441,6 +450,7 @@ def grade_exercise(ex: Exercise, file: Path | None, *, root: Path | None = None,
     finally:
         if worker is not None:
             worker.close()
+        libs.cleanup()
     return results
 
 

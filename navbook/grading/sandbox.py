@@ -270,12 +270,16 @@ class Worker:
     _buf: bytearray = field(default_factory=bytearray)
     missing: list[str] = field(default_factory=list)
     exit_code: int | None = None
+    blocked: tuple[str, ...] = ("navbook",)
+    allowed_dir: Path | None = None  # holds navbook/ with copies of the allowed modules
+    allowed: tuple[str, ...] = ()
 
     # -- building the command
     def _config(self, inner_file: str, front: list[str]) -> dict[str, Any]:
         return {"file": inner_file, "key": self.key, "functions": list(self.functions),
                 "path": _site_dirs(), "front_path": front,
-                "allow_navbook": self.allow_navbook,
+                "allow_navbook": self.allow_navbook, "blocked": list(self.blocked),
+                "allowed": ["navbook", *self.allowed] if self.allowed_dir else [],
                 "rlimits": self.limits.rlimits(self.uid is not None)}
 
     def _command(self) -> list[str]:
@@ -283,12 +287,14 @@ class Worker:
         nb_parent = str(NAVBOOK_DIR.parent)
         if self.isolation != "bwrap":
             python = _worker_python(self.uid)
-            front = [str(self.root)] + ([nb_parent] if self.allow_navbook else [])
+            front = [str(self.root)] + ([nb_parent] if self.allow_navbook else []) + \
+                ([str(self.allowed_dir)] if self.allowed_dir and not self.allow_navbook else [])
             cfg = self._config(str(self.file), front)
             return [python, "-I", "-S", "-B", str(WORKER_FILE), json.dumps(cfg)]
         python = _worker_python(self.uid)
         inner_sub = "/submission"
-        front = [inner_sub] + (["/opt/navbook-lib"] if self.allow_navbook else [])
+        front = [inner_sub] + (["/opt/navbook-lib"] if self.allow_navbook else []) + \
+            (["/opt/navbook-allowed"] if self.allowed_dir and not self.allow_navbook else [])
         cfg = self._config(f"{inner_sub}/{rel.as_posix()}", front)
         cmd = [shutil.which("bwrap") or "bwrap", "--unshare-all", "--die-with-parent",
                "--new-session", "--uid", str(INNER_UID), "--gid", str(INNER_UID),
@@ -314,7 +320,8 @@ class Worker:
                 cmd += ["--ro-bind", d, d]
                 binds.append(d)
         # navbook's own directory (a regular install in site-packages) and the tests: hidden
-        hidden = [str(NAVBOOK_DIR), str(NAVBOOK_DIR.parent / "tests")]
+        hidden = [str(NAVBOOK_DIR), str(NAVBOOK_DIR.parent / "tests"),
+                  *_package_dirs([b for b in self.blocked if b != "navbook"])]
         for h in hidden:
             if any(h.startswith(b + "/") for b in binds) and os.path.isdir(h):
                 cmd += ["--tmpfs", h]
@@ -324,6 +331,8 @@ class Worker:
                 "--ro-bind", str(WORKER_FILE), "/opt/navbook-grader/worker.py"]
         if self.allow_navbook:
             cmd += ["--ro-bind", str(NAVBOOK_DIR), "/opt/navbook-lib/navbook"]
+        elif self.allowed_dir is not None:
+            cmd += ["--ro-bind", str(self.allowed_dir), "/opt/navbook-allowed"]
         cmd += ["--remount-ro", "/", "--chdir", inner_sub,
                 python, "-I", "-S", "-B", "/opt/navbook-grader/worker.py", json.dumps(cfg)]
         return cmd
@@ -470,6 +479,35 @@ class Worker:
             if self.isolation == "uid":  # no private /tmp: remove what the uid left there
                 remove_uid_files(self.uid)
         self.proc = None
+
+
+def _package_dirs(names: list[str]) -> list[str]:
+    """The directories of the installed packages ``names`` (to hide them)."""
+    import importlib.util
+
+    out = []
+    for n in names:
+        with contextlib.suppress(Exception):
+            spec = importlib.util.find_spec(n)
+            for d in (spec.submodule_search_locations or []) if spec else []:
+                out.append(os.path.realpath(d))
+    return out
+
+
+def make_allowed_dir(dest: Path, modules: tuple[str, ...]) -> Path | None:
+    """``dest/navbook/`` holding copies of the allowed self-contained navbook modules."""
+    if not modules:
+        return None
+    pkg = dest / "navbook"
+    pkg.mkdir(parents=True, exist_ok=True)
+    (pkg / "__init__.py").write_text('"""navbook, as far as a graded submission may use it."""\n',
+                                     encoding="utf-8")
+    for m in modules:
+        name = m.split(".", 1)[1]
+        shutil.copyfile(NAVBOOK_DIR / f"{name.replace('.', '/')}.py", pkg / f"{name}.py")
+    for p in [dest, pkg, *pkg.iterdir()]:
+        os.chmod(p, 0o755 if p.is_dir() else 0o644)
+    return dest
 
 
 def _exit_code(rc: int | None) -> int | None:

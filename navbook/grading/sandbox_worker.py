@@ -133,16 +133,23 @@ class _Missing:
     def __call__(self, *a: Any, **k: Any) -> Any:
         raise NavbookUnavailable(
             f"called {self._name}, which is not available while your exercise is graded "
-            "(navbook is hidden from submissions: write it yourself with numpy)")
+            f"({self._name.split('.')[0]} is hidden from submissions: write it yourself "
+            "with numpy)")
 
 
 class _NavbookFinder:
-    """A meta-path finder that makes ``import navbook...`` yield placeholders, so that a
-    submission importing navbook at module level still imports and only the functions
-    that use it fail."""
+    """A meta-path finder that makes ``import navbook...`` (and the other blocked packages)
+    yield placeholders, so that a submission importing them at module level still imports
+    and only the functions that use them fail. The allowed modules (copies of
+    self-contained navbook modules) are left to the ordinary import."""
+
+    def __init__(self, blocked: list[str], allowed: list[str]) -> None:
+        self.blocked = blocked
+        self.allowed = set(allowed)
 
     def find_spec(self, name: str, path: Any = None, target: Any = None) -> Any:
-        if name != "navbook" and not name.startswith("navbook."):
+        if name in self.allowed or not any(name == b or name.startswith(b + ".")
+                                            for b in self.blocked):
             return None
         import importlib.machinery
 
@@ -222,7 +229,8 @@ def main(argv: list[str]) -> int:
     sys.path[:0] = [p for p in cfg.get("front_path", [])]
     sys.path += [p for p in cfg.get("path", [])]
     if not cfg.get("allow_navbook"):
-        sys.meta_path.insert(0, _NavbookFinder())
+        sys.meta_path.insert(0, _NavbookFinder(cfg.get("blocked", ["navbook"]),
+                                               cfg.get("allowed", [])))
     sys.dont_write_bytecode = True
     path = cfg["file"]
     with contextlib.suppress(OSError):
