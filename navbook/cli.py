@@ -14,7 +14,9 @@ Subcommands
 ``navbook rawdata SETUP|EXPERIMENT [--start N] [--steps M] --plot RAW.png``
     The raw data as the toolbox's ``drawrawdata`` draws them; needs only the encoders.
 ``navbook grade [PATH] [-o results.json] [-e KEY]... [--batch] [--seed N] [--list]``
-    The exercise autograder (:mod:`navbook.grading`).
+    The exercise autograder (:mod:`navbook.grading`); the submission runs sandboxed.
+    ``--gradescope OUT.zip`` writes a Gradescope autograder bundle; ``--unsandboxed``
+    lets ``--batch`` and the bundle grade where no sandbox is available.
 
 Adding a subcommand
 -------------------
@@ -438,7 +440,9 @@ def _add_grade(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "grade", help="grade exercises (a student's folder, one file, or --batch)",
         description="Grade the exercises in PATH against navbook: a score table with a "
-        "message per failed check, and a Gradescope-style results.json.",
+        "message per failed check, and a Gradescope-style results.json. The submission "
+        "runs in a sandboxed worker (bubblewrap, else an unprivileged uid, else a plain "
+        "process) that only receives inputs and returns plain data.",
     )
     add_arguments(p)
     p.set_defaults(handler=run)
