@@ -403,7 +403,7 @@ class Worker:
         self._buf = bytearray(rest)
         try:
             msg = json.loads(line.decode("utf-8"))
-        except (UnicodeDecodeError, json.JSONDecodeError, RecursionError):
+        except (ValueError, RecursionError):  # bad UTF-8, bad JSON, a huge int
             msg = None
         if not isinstance(msg, dict):
             self.close()
