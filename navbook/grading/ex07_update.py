@@ -79,15 +79,42 @@ class _Scene:
                 f"{self.pairs},\n   z_obs = {fmt(self.z_obs)},\n   z_pred = {fmt(self.z_pred)})")
 
 
-def _scene(rng: np.random.Generator, min_pairs: int = 2) -> _Scene:
+# Hand-built scenes every scene-based check runs first (their noise from a fixed seed, so
+# they do not depend on the grading seed): lines just either side of α = 0 seen from the
+# identity pose (the α difference wraps both ways), one line per quadrant from a turned
+# robot, α exactly 0 and π, and a single pairing.
+EDGE_SCENES = [
+    ((0.0, 0.0, 0.0), [(0.01, 3.0), (2 * np.pi - 0.01, 5.0), (np.pi / 2, 2.0)]),
+    ((1.0, -1.0, 3.6), [(0.4, 2.0), (2.1, 3.0), (3.6, 4.0), (5.3, 5.0)]),
+    ((0.0, 0.0, 0.0), [(np.pi, 4.0), (0.0, 6.0)]),
+    ((0.5, 0.5, -0.4), [(1.0, 3.0)]),
+]
+NE = len(EDGE_SCENES)
+
+
+def _scene_k(rng: np.random.Generator, k: int, min_pairs: int = 2) -> _Scene:
+    """Scene ``k``: a hand-built one for ``k < NE``, else a random one."""
+    if k < NE:
+        pose, lines = EDGE_SCENES[k]
+        return _scene(np.random.default_rng(1000 + k), min(min_pairs, len(lines)),
+                      pose=np.array(pose), lines=np.array(lines))
+    return _scene(rng, min_pairs)
+
+
+def _scene(rng: np.random.Generator, min_pairs: int = 2, pose: np.ndarray | None = None,
+           lines: np.ndarray | None = None) -> _Scene:
     """Observations of a random subset of the map's lines (α in [−π, π), as extracted,
     while predictions have α in [0, 2π): many pairs need the unwrap), one far-away new
-    line now and then, matched by navbook's NNSF; the pairings in a random order."""
+    line now and then, matched by navbook's NNSF; the pairings in a random order. With
+    ``pose`` and ``lines`` given, those are the robot and the map, every line observed."""
+    fixed = lines is not None
     while True:
-        m = int(rng.integers(2, 7))
+        m = int(rng.integers(2, 7)) if not fixed else len(lines)
         n = 3 + 2 * m
-        lines = np.column_stack([rng.uniform(0, 2 * np.pi, m), rng.uniform(1, 8, m)])
-        x = np.concatenate([random_pose(rng, 2.0), lines.ravel()])
+        if not fixed:
+            lines = np.column_stack([rng.uniform(0, 2 * np.pi, m), rng.uniform(1, 8, m)])
+            pose = random_pose(rng, 2.0)
+        x = np.concatenate([pose, lines.ravel()])
         C = random_cov(rng, n, 0.03)
         M = StochasticMap()
         M.add(DiffDriveRobot("r", x[:3], C[:3, :3]))
@@ -97,7 +124,7 @@ def _scene(rng: np.random.Generator, min_pairs: int = 2) -> _Scene:
         M.set_state(x, C)
         pred = predict_measurements(M)
         obs = []
-        for j in rng.permutation(m)[: int(rng.integers(2, m + 1))]:
+        for j in rng.permutation(m)[: m if fixed else int(rng.integers(2, m + 1))]:
             Co = random_cov(rng, 2, 0.02)
             zo = pred.feature(int(j))[0] + rng.multivariate_normal(np.zeros(2), Co)
             zo[0] = (zo[0] + np.pi) % (2 * np.pi) - np.pi
@@ -147,8 +174,8 @@ def _call_stack(fn, sc: _Scene):
 @ex.check("stack_measurements", "ν: observed − predicted per pair, α unwrapped, pair order, "
           "30 scenes", 2)
 def _nu(fn, rng):
-    for k in range(30):
-        sc = _scene(rng)
+    for k in range(NE + 30):
+        sc = _scene_k(rng, k)
         nu, _, _ = _call_stack(fn, sc)
         want = _expected(sc)[0]
         pairs = sc.pairs
@@ -175,8 +202,8 @@ def _nu(fn, rng):
 @ex.check("stack_measurements", "R: block-diagonal of the paired observations' covariances, "
           "30 scenes", 1)
 def _R(fn, rng):
-    for k in range(30):
-        sc = _scene(rng)
+    for k in range(NE + 30):
+        sc = _scene_k(rng, k)
         _, R, _ = _call_stack(fn, sc)
         want = _expected(sc)[1]
         assert_close(R, want, "R", atol=1e-14, rtol=1e-10, context=sc.context(k), hints=[
@@ -191,8 +218,8 @@ def _R(fn, rng):
 @ex.check("stack_measurements", "H: H_r at the robot's columns 0:3, H_m at the feature's "
           "3+2j:5+2j, 30 scenes", 2)
 def _H(fn, rng):
-    for k in range(30):
-        sc = _scene(rng)
+    for k in range(NE + 30):
+        sc = _scene_k(rng, k)
         _, _, H = _call_stack(fn, sc)
         want = _expected(sc)[2]
         pairs = sc.pairs
@@ -284,8 +311,8 @@ def _pick(wrong: dict, which: int) -> list[tuple[str, object]]:
     return [(hints[k], (lambda t=t: t()[which])) for k, t in wrong.items() if k in hints]
 
 
-def _map_case(fn, rng):
-    sc = _scene(rng)
+def _map_case(fn, rng, k: int = NE):
+    sc = _scene_k(rng, k)
     nu, R, H, wx, wC = _expected(sc)
     xn, Cn = _unpack_update(call(fn, sc.x, sc.C, nu, R, H), sc.n)
     return sc, nu, R, H, wx, wC, xn, Cn
@@ -293,8 +320,8 @@ def _map_case(fn, rng):
 
 @ex.check("stack_update", "x_new = x + K ν equals navbook.slam.estimate, 30 map scenes", 2)
 def _upd_x(fn, rng):
-    for k in range(30):
-        sc, nu, R, H, wx, wC, xn, Cn = _map_case(fn, rng)
+    for k in range(NE + 30):
+        sc, nu, R, H, wx, wC, xn, Cn = _map_case(fn, rng, k)
         assert_close(xn, wx, "x_new", atol=1e-9, rtol=1e-8, angular=sc.angular,
                      context=sc.context(k),
                      hints=_pick(_wrong(sc.x, sc.C, nu, R, H, blocks=2), 0))
@@ -302,8 +329,8 @@ def _upd_x(fn, rng):
 
 @ex.check("stack_update", "C_new = C − K H C equals navbook.slam.estimate, 30 map scenes", 2)
 def _upd_C(fn, rng):
-    for k in range(30):
-        sc, nu, R, H, wx, wC, xn, Cn = _map_case(fn, rng)
+    for k in range(NE + 30):
+        sc, nu, R, H, wx, wC, xn, Cn = _map_case(fn, rng, k)
         assert_close(Cn, wC, "C_new", atol=1e-11, rtol=1e-7, context=sc.context(k),
                      hints=_pick(_wrong(sc.x, sc.C, nu, R, H, blocks=2), 1))
 
@@ -340,8 +367,8 @@ def _upd_dense(fn, rng):
 @ex.check("stack_update", "C_new symmetric PSD, trace and every variance not larger, "
           "20 map scenes", 1)
 def _upd_psd(fn, rng):
-    for k in range(20):
-        sc, nu, R, H, wx, wC, xn, Cn = _map_case(fn, rng)
+    for k in range(NE + 20):
+        sc, nu, R, H, wx, wC, xn, Cn = _map_case(fn, rng, k)
         ctx = sc.context(k)
         assert_covariance(Cn, "C_new", ctx)
         tr0, tr1 = float(np.trace(sc.C)), float(np.trace(Cn))
@@ -357,8 +384,8 @@ def _upd_psd(fn, rng):
 
 @ex.check("stack_update", "invariant to the order of the stacked pairings, 20 map scenes", 1)
 def _upd_order(fn, rng):
-    for k in range(20):
-        sc, nu, R, H, wx, wC, xn, Cn = _map_case(fn, rng)
+    for k in range(NE + 20):
+        sc, nu, R, H, wx, wC, xn, Cn = _map_case(fn, rng, k)
         nb = nu.size // 2
         perm = rng.permutation(nb)
         while nb > 1 and (perm == np.arange(nb)).all():
