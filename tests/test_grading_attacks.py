@@ -296,6 +296,8 @@ def test_unsandboxed_grading_is_not_a_defence(tmp_path):
     attack = ATTACKS / "remove_placeholder.py"
     meta = _meta(attack)
     f = _write(tmp_path / "attacker", meta, attack)
+    with open(f, "a", encoding="utf-8") as fh:  # wherever the venv is, the source is here
+        fh.write(f"\nsys.path.append({str(ROOT)!r})\n")
     rep = grade(f, isolation="none")
     assert rep.score > _base_score(meta, tmp_path, "none") == 0
     assert any("UNSANDBOXED" in n for n in rep.notes) or rep.isolation == "none"
