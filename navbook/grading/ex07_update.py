@@ -30,7 +30,7 @@ EXERCISE = Exercise(
     functions=("stack_measurements", "stack_update"),
     forbidden=("navbook.slam.estimate", "navbook.slam._stack", "navbook.slam._update_filterpy",
                "navbook.slam.slam_step", "navbook.slam.run_slam",
-               # filterpy does the update too (caught at run time: the static scan follows
+               # filterpy does the update too (hidden from the sandbox: the static scan follows
                # navbook imports only)
                "filterpy.kalman.ExtendedKalmanFilter.update",
                "filterpy.kalman.KalmanFilter.update", "filterpy.kalman.update",

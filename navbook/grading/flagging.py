@@ -7,7 +7,8 @@ assignments ``_c = g.compound``), and every name or attribute chain that resolve
 forbidden qualified name is attributed to the module-level function that contains it.
 Calls between the module's own functions are followed, so hiding the call in a helper
 does not help. Dynamic tricks (``importlib.import_module`` with a computed name,
-``getattr`` with a string) are caught at run time instead, by the worker's guard.
+``getattr`` with a string) find nothing at run time: the sandboxed worker holds no
+navbook beyond the modules an exercise allows (:mod:`navbook.grading.sandbox`).
 """
 
 from __future__ import annotations
