@@ -616,6 +616,9 @@ def grade_batch(folder: str | os.PathLike[str], *, seed: int = DEFAULT_SEED,
             rep = grade(d, exercises=exercises, seed=seed, isolation=isolation)
         except SubmissionRefused as exc:
             rep = _refused(d, str(exc), all_keys)
+        except Exception as exc:  # an internal error costs this student only
+            rep = _refused(d, f"the grader failed on this submission ({type(exc).__name__}: "
+                              f"{str(exc)[:200]})", all_keys)
         reports[d.name] = rep
         out = (Path(results_dir) / f"{d.name}.json" if results_dir is not None
                else d / "results.json")
