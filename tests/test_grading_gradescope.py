@@ -45,6 +45,9 @@ def test_bundle_contents_and_a_private_seed(tmp_path, capsys):
         assert not any(n.startswith("navbook-src/tests") or "mutants" in n for n in names)
         setup = za.read("setup.sh").decode()
         assert "bubblewrap" in setup and "pip install" in setup and "go-rwx" in setup
+        for script in ("setup.sh", "run_autograder"):  # valid bash, at least
+            (tmp_path / script).write_bytes(za.read(script))
+            assert subprocess.run(["bash", "-n", str(tmp_path / script)]).returncode == 0
         assert (za.getinfo("run_autograder").external_attr >> 16) & 0o111
         ca = json.loads(za.read("navbook_grading.json"))
         cb = json.loads(zb.read("navbook_grading.json"))
