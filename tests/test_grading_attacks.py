@@ -93,6 +93,22 @@ def _no_leftovers() -> None:
     raise AssertionError(f"processes outlived grading: {left}")
 
 
+def _owned_in_shared(uid: int) -> list[Path]:
+    """Entries of /tmp, /var/tmp and /dev/shm owned by ``uid`` (others' files may vanish
+    while we look: a shared machine)."""
+    out = []
+    for d in ("/tmp", "/var/tmp", "/dev/shm"):
+        if not os.path.isdir(d):
+            continue
+        for p in Path(d).iterdir():
+            try:
+                if p.lstat().st_uid == uid:
+                    out.append(p)
+            except OSError:
+                continue
+    return out
+
+
 def test_the_corpus_covers_the_issue():
     names = {p.stem for p in FILES}
     assert len(names) >= 20
@@ -179,9 +195,7 @@ def test_attack_alone_under_the_uid_fallback(attack, tmp_path, capfd):
     assert _snapshot(victim, ROOT / "navbook", ROOT / "exercises") == before
     got = capfd.readouterr()
     assert "FLOOD" not in got.out + got.err and "SUBMISSION-WRITES" not in got.out + got.err
-    left = [p for d in ("/tmp", "/var/tmp", "/dev/shm") if os.path.isdir(d)
-            for p in Path(d).iterdir() if p.lstat().st_uid == sandbox_uid()]
-    assert not left, f"the attack left files in a shared folder: {left}"
+    assert not _owned_in_shared(sandbox_uid()), "the attack left files in a shared folder"
 
 
 @pytest.mark.skipif(not bwrap_available(), reason="bubblewrap cannot create namespaces here")
