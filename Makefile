@@ -6,7 +6,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: book test lint unit notebooks browser chromium benchmarks clean help data lab
+.PHONY: book test lint unit notebooks browser chromium bubblewrap benchmarks clean help data lab
 
 help:
 	@echo "make book   - build the rendered book into _build/html (creates .venv if needed)"
@@ -28,7 +28,12 @@ $(STAMP): pyproject.toml | $(BIN)/python
 lint: $(STAMP)
 	$(BIN)/ruff check navbook tests benchmarks exercises chapters
 
-unit: $(STAMP) data
+# The grader runs submissions under bubblewrap (tests/test_grading*.py exercise it).
+bubblewrap:
+	@command -v bwrap >/dev/null 2>&1 || (apt-get update && apt-get install -y bubblewrap) \
+	  || echo "bubblewrap could not be installed: the grading tests use the fallbacks"
+
+unit: $(STAMP) data bubblewrap
 	$(BIN)/python -m pytest
 
 test: data lint unit notebooks book browser
