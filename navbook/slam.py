@@ -25,10 +25,13 @@ the update ``O(n² p)`` — the covariance is one dense array, and nothing is ``
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import functools
 import os
+import re
 import time as _time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
@@ -38,6 +41,7 @@ import scipy.linalg
 from numpy.typing import NDArray
 
 from navbook.features import ArLineFeature, Feature, PointFeature
+from navbook.io.errors import NavbookInputError
 from navbook.map import StochasticMap
 from navbook.robots import Compat, Robot, get_robot_class
 from navbook.stats import chi2inv
@@ -52,6 +56,7 @@ __all__ = [
     "StepResult",
     "SlamResult",
     "CovarianceError",
+    "SlamNumericalError",
     "robot_displacement",
     "observe",
     "predict_measurements",
@@ -73,8 +78,39 @@ HISTORY_HEADER = ("step", "n_obs", "n_matched", "n_new", "x", "y", "theta",
                   "Cxx", "Cxy", "Cxtheta", "Cyy", "Cytheta", "Cthetatheta")
 
 
-class CovarianceError(ArithmeticError):
-    """The map covariance stopped being symmetric positive semi-definite (debug mode)."""
+class SlamNumericalError(NavbookInputError, ArithmeticError):
+    """A SLAM run failed numerically: a ``LinAlgError``, a NaN or inf in the state or the
+    covariance, a covariance that is no longer symmetric positive semi-definite.
+
+    Raised by :func:`slam_step` (and so :func:`run_slam`) with a one-line message that
+    names the setup file, the step, the phase of the step and the settings that most
+    likely caused it, e.g. ``setup file x.m: step 33 (update): the innovation covariance
+    ... is not positive definite; likely settings: robot.C, ...``. It is a
+    :class:`navbook.io.NavbookInputError` (the cause is a setting), so the command line
+    reports it in one line and exits with status 2.
+
+    Attributes
+    ----------
+    step : int or None
+        The 1-based step number.
+    phase : str or None
+        ``"prediction"``, ``"observation"``, ``"measurement prediction"``, ``"matching"``,
+        ``"update"``, ``"integration"`` or ``"covariance check"``.
+    settings : tuple of str
+        The likely settings, in the names of :meth:`navbook.io.Experiment.with_overrides`.
+    """
+
+    def __init__(self, message: str, *, file: Any = None, line: int | None = None,
+                 field: str | None = None, kind: str | None = None,
+                 step: int | None = None, phase: str | None = None,
+                 settings: Sequence[str] = ()) -> None:
+        self.step, self.phase, self.settings = step, phase, tuple(settings)
+        super().__init__(message, file=file, line=line, field=field, kind=kind)
+
+
+class CovarianceError(SlamNumericalError):
+    """The map covariance stopped being symmetric positive semi-definite, or an update's
+    innovation covariance is not positive definite."""
 
 
 # ---------------------------------------------------------------------------- step 1
@@ -269,6 +305,7 @@ class Matching:
     gates: dict[type, float] = field(default_factory=dict)
 
 
+
 def match_nnsf(prediction: MeasurementPrediction, observations: Sequence[Feature],
                alpha: float) -> Matching:
     """Conservative nearest-neighbour standard filter (toolbox ``matchnnsf``).
@@ -365,7 +402,8 @@ def _stack(m: StochasticMap, prediction: MeasurementPrediction,
 
 def estimate(m: StochasticMap, prediction: MeasurementPrediction,
              observations: Sequence[Feature], matching: Matching | Sequence[Pairing],
-             *, method: Literal["navbook", "filterpy"] = "navbook") -> NDArray[np.float64]:
+             *, method: Literal["navbook", "original", "filterpy"] = "navbook"
+             ) -> NDArray[np.float64]:
     """Stacked EKF update over all accepted pairings (toolbox ``estimatemap``).
 
     ``S = H C Hᵀ + R``, ``K = C Hᵀ S⁻¹``, ``x ← x + K ν``, ``C ← C − K H C``, with the
@@ -373,6 +411,12 @@ def estimate(m: StochasticMap, prediction: MeasurementPrediction,
     covariances and ``H`` holding ``H_r`` at the robot and ``H_m`` at the feature. Only
     the non-zero columns of ``H`` are formed, so the cost is ``O(n² p)``. Like the
     original, no angle is re-wrapped afterwards (a map may hold α < 0 or ≥ 2π).
+
+    The default computes the same update in a form that keeps ``C`` symmetric: with the
+    Cholesky factor ``S = L Lᵀ`` and ``W = L⁻¹ H C`` ``(p, n)``, ``x ← x + Wᵀ L⁻¹ ν``
+    and ``C ← C − Wᵀ W`` (``Wᵀ W`` is exactly symmetric, so no asymmetry can build up
+    from step to step and be amplified, which is what broke ``C − K H C`` for a large
+    initial robot covariance).
 
     Parameters
     ----------
@@ -383,33 +427,70 @@ def estimate(m: StochasticMap, prediction: MeasurementPrediction,
     observations : sequence of Feature
         The local map.
     matching : Matching or sequence of Pairing
-    method : {"navbook", "filterpy"}
-        ``"filterpy"`` performs the same update through
-        :meth:`filterpy.kalman.ExtendedKalmanFilter.update` (Joseph form, full ``H``,
-        an angle-aware residual) — a cross-check, ``O(n³)``.
+    method : {"navbook", "original", "filterpy"}
+        ``"navbook"``: the symmetric Cholesky form above. ``"original"``: the original's
+        arithmetic ``K = solve(S, H C)ᵀ``, ``C −= K H C`` bit for bit (what
+        :func:`slam_step` uses in compatibility mode). ``"filterpy"`` performs the same
+        update through :meth:`filterpy.kalman.ExtendedKalmanFilter.update` (Joseph form,
+        full ``H``, an angle-aware residual) — a cross-check, ``O(n³)``; its covariance
+        is symmetrised afterwards.
 
     Returns
     -------
     ndarray, shape (p,)
         The stacked innovation ``ν`` (empty when nothing was matched).
+
+    Raises
+    ------
+    CovarianceError
+        When ``S`` is not positive definite (checked in every method; the message
+        says so, :func:`slam_step` adds the step).
     """
     pairings = matching.pairings if isinstance(matching, Matching) else list(matching)
     if not pairings:
         return np.zeros(0)
+    if method not in ("navbook", "original", "filterpy"):
+        raise ValueError(f"method must be 'navbook', 'original' or 'filterpy', got {method!r}")
     nu, R, Hc, cols, zp = _stack(m, prediction, observations, pairings)
     x, C = m.x, m.C
     if method == "filterpy":
+        _cholesky_innovation(Hc @ C[np.ix_(cols, cols)] @ Hc.T + R)
         _update_filterpy(m, observations, pairings, zp, R, Hc, cols)
         return nu
-    if method != "navbook":
-        raise ValueError(f"method must be 'navbook' or 'filterpy', got {method!r}")
-    PHt = C[:, cols] @ Hc.T                     # C Hᵀ, (n, p)
-    S = Hc @ PHt[cols, :] + R                   # (p, p)
-    K = scipy.linalg.solve(S, PHt.T, assume_a="sym").T  # C Hᵀ S⁻¹, (n, p)
-    HC = Hc @ C[cols, :]                        # H C, (p, n)
-    x += K @ nu
-    C -= K @ HC
+    if method == "original":
+        PHt = C[:, cols] @ Hc.T                     # C Hᵀ, (n, p)
+        S = Hc @ PHt[cols, :] + R                   # (p, p)
+        _cholesky_innovation(S)                     # only checks: the arithmetic is the original's
+        K = scipy.linalg.solve(S, PHt.T, assume_a="sym").T  # C Hᵀ S⁻¹, (n, p)
+        HC = Hc @ C[cols, :]                        # H C, (p, n)
+        x += K @ nu
+        C -= K @ HC
+        return nu
+    HC = Hc @ C[cols, :]                            # H C, (p, n)
+    S = HC[:, cols] @ Hc.T + R                      # (p, p)
+    L = _cholesky_innovation(S)
+    W = scipy.linalg.solve_triangular(L, HC, lower=True, check_finite=False)  # (p, n)
+    x += W.T @ scipy.linalg.solve_triangular(L, nu, lower=True, check_finite=False)
+    C -= W.T @ W                                    # exactly symmetric (one BLAS syrk)
     return nu
+
+
+def _cholesky_innovation(S: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Lower Cholesky factor of the (symmetrised) innovation covariance ``S (p, p)``.
+
+    Raises :class:`CovarianceError` when ``S`` is not finite or not positive definite.
+    """
+    S = (S + S.T) / 2
+    if not np.isfinite(S).all():
+        raise CovarianceError("the innovation covariance S = H C H^T + R of the update "
+                              "is not finite")
+    try:
+        return scipy.linalg.cholesky(S, lower=True, check_finite=False)
+    except np.linalg.LinAlgError:
+        lam = float(np.linalg.eigvalsh(S).min())
+        raise CovarianceError("the innovation covariance S = H C H^T + R of the update is "
+                              f"not positive definite (smallest eigenvalue {lam:.3g})"
+                              ) from None
 
 
 def _update_filterpy(m: StochasticMap, observations: Sequence[Feature],
@@ -439,7 +520,10 @@ def _update_filterpy(m: StochasticMap, observations: Sequence[Feature],
     ekf.x = m.x.copy()
     ekf.P = m.C.copy()
     ekf.update(z, HJacobian=lambda _x: H, Hx=lambda _x: zp, R=R, residual=residual)
-    m.set_state(ekf.x, ekf.P)
+    P = np.asarray(ekf.P, dtype=float)
+    # filterpy's Joseph form (I-KH) P (I-KH)^T + K R K^T is symmetric only to rounding;
+    # left alone, that asymmetry grows from step to step (issue 13)
+    m.set_state(ekf.x, (P + P.T) / 2)
 
 
 # ---------------------------------------------------------------------------- step 6
@@ -563,9 +647,22 @@ class StepResult:
                 C[0, 0], C[0, 1], C[0, 2], C[1, 1], C[1, 2], C[2, 2])
 
 
+def _quiet_numerics(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """Run ``fn`` without numpy's RuntimeWarnings: its NaN, inf and overflow are checked
+    and reported as :class:`SlamNumericalError` instead."""
+
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        with np.errstate(all="ignore"):
+            return fn(*args, **kwargs)
+
+    return wrapper
+
+
+@_quiet_numerics
 def slam_step(m: StochasticMap, experiment: Experiment, step: Step, *,
               compat: bool | Compat = False,
-              update: Literal["navbook", "filterpy"] = "navbook",
+              update: Literal["navbook", "original", "filterpy"] = "navbook",
               check: bool = False) -> StepResult:
     """Run one SLAM step (spec §8) on map ``m`` in place.
 
@@ -576,36 +673,150 @@ def slam_step(m: StochasticMap, experiment: Experiment, step: Step, *,
     experiment : navbook.io.Experiment
     step : navbook.io.Step
     compat : bool or navbook.robots.Compat
-        Reproduce the original's odometry quirks (the only difference between modes).
-    update : {"navbook", "filterpy"}
+        Reproduce the original's odometry quirks and, when any quirk is on, the
+        original's update arithmetic (``update="navbook"`` then means
+        ``method="original"`` of :func:`estimate`).
+    update : {"navbook", "original", "filterpy"}
         Which EKF update to use (see :func:`estimate`).
     check : bool
         Debug mode: raise :class:`CovarianceError` naming the step when the covariance
-        is no longer symmetric positive semi-definite.
+        is no longer symmetric positive semi-definite (an ``O(n³)`` eigenvalue check).
 
     Returns
     -------
     StepResult
+
+    Raises
+    ------
+    SlamNumericalError
+        Any numerical failure (``LinAlgError``, NaN or inf in the robot, the
+        observations, the state or the covariance, a negative variance; in
+        compatibility mode also a covariance that lost its symmetry), naming the step,
+        its phase and the likely settings. Every step checks the state and the
+        covariance for NaN/inf and negative variances (``O(n²)``).
     """
+    q = Compat.resolve(compat)
+    method = "original" if (update == "navbook" and q.any) else update
     readings = _encoder_readings(step)
     robot = m.robot
     if robot is None:
         raise ValueError("slam_step needs a map that holds the robot (see initial_map)")
-    pred, F, _ = robot.predict_step(readings, experiment.sensors[1], compat=compat)
-    t = _step_time(step, experiment)
-    pred.time = m.time = t  # the map and its robot carry the master sensor's timestamp
-    robot_displacement(m, pred, F)
+    with _phase(experiment, step.k, "prediction"):
+        pred, F, _ = robot.predict_step(readings, experiment.sensors[1], compat=q)
+        t = _step_time(step, experiment)
+        pred.time = m.time = t  # the map and its robot carry the master sensor's timestamp
+        robot_displacement(m, pred, F)
+        _finite("the predicted robot pose", m.x[0:3])
+        _finite("the predicted robot covariance", m.C[0:3, :])
     predicted = (m.x[0:3].copy(), m.C[0:3, 0:3].copy())
-    local = observe(experiment, step)
-    prediction = predict_measurements(m)
-    matching = match_nnsf(prediction, local, experiment.params.alpha)
-    estimate(m, prediction, local, matching, method=update)
+    with _phase(experiment, step.k, "observation"):
+        local = observe(experiment, step)
+        for i, f in enumerate(local):
+            _finite(f"observation {i} (robot frame)", f.x, f.C)
+    with _phase(experiment, step.k, "measurement prediction"):
+        prediction = predict_measurements(m)
+        for g in prediction.groups.values():
+            _finite("the predicted measurements", g.z, g.C)
+    with _phase(experiment, step.k, "matching"):
+        matching = match_nnsf(prediction, local, experiment.params.alpha)
+    with _phase(experiment, step.k, "update"):
+        estimate(m, prediction, local, matching, method=method)
+        if matching.pairings:
+            _finite("the updated state", m.x)
+            _finite("the updated covariance", m.C)
+            _sane_covariance(m.C, symmetric=method == "original")
     _track_segments(m, local, matching.pairings)
-    new_ids = integrate_new(m, local, matching.new)
+    with _phase(experiment, step.k, "integration"):
+        n0 = m.size
+        new_ids = integrate_new(m, local, matching.new)
+        if m.size > n0:
+            _finite("the new features", m.x[n0:], m.C[n0:, :])
+            _sane_covariance(m.C, symmetric=False)
     if check:
-        check_map_covariance(m, step.k)
+        with _phase(experiment, step.k, "covariance check"):
+            check_map_covariance(m)
     return StepResult(step.k, t, len(readings), predicted,
                       (m.x[0:3].copy(), m.C[0:3, 0:3].copy()), local, matching, new_ids)
+
+
+def _finite(what: str, *arrays: NDArray[np.float64]) -> None:
+    for a in arrays:
+        if not np.isfinite(a).all():
+            raise SlamNumericalError(f"NaN or inf in {what}")
+
+
+def _sane_covariance(C: NDArray[np.float64], *, symmetric: bool, tol: float = 1e-9) -> None:
+    """The cheap checks of every step: no negative variance (``O(n)``) and, for the
+    original's update (which does not keep ``C`` symmetric), symmetry (``O(n²)``)."""
+    d = np.diagonal(C)
+    scale = max(float(np.abs(d).max(initial=0.0)), 1e-300)
+    if d.size and float(d.min()) < -tol * scale:
+        i = int(np.argmin(d))
+        raise CovarianceError(f"the map covariance has a negative variance "
+                              f"C[{i},{i}] = {float(d[i]):.3g}")
+    if symmetric:
+        asym = float(np.abs(C - C.T).max(initial=0.0))
+        if asym > tol * max(float(np.abs(C).max(initial=0.0)), 1e-300):
+            raise CovarianceError(f"the map covariance is no longer symmetric: "
+                                  f"max |C - C^T| = {asym:.3g}")
+
+
+#: The settings that most likely cause a numerical failure in each phase of a step.
+_LIKELY = {
+    "prediction": ("robot.x", "robot.C", "robot.b", "robot.rl", "robot.rr",
+                   "sensor1.kl", "sensor1.kr", "the encoder data"),
+    "observation": ("sensorN.stdrho", "sensorN.anglereso", "sensorN.xs", "the scan data"),
+    "measurement prediction": ("robot.C", "robot.x"),
+    "matching": ("alpha", "sensorN.stdrho", "robot.C"),
+    "update": ("robot.C", "sensor1.kl", "sensor1.kr", "sensorN.stdrho"),
+    "integration": ("robot.x", "robot.C", "sensorN.stdrho", "sensorN.xs"),
+    "covariance check": ("robot.C", "sensor1.kl", "sensor1.kr", "sensorN.stdrho"),
+}
+
+#: Exceptions of numpy/scipy that mean a numerical failure (a ``ValueError`` only when
+#: it speaks of NaN, inf or finiteness: scipy's "array must not contain infs or NaNs", a
+#: feature's "C contains NaN", a robot's "pose x must be finite").
+_NUMERICAL = (np.linalg.LinAlgError, FloatingPointError, OverflowError, ZeroDivisionError)
+_NAN_WORDS = re.compile(r"(?i)\b(nan|nans|inf|infs|finite)\b")
+
+
+@contextlib.contextmanager
+def _phase(experiment: Experiment, k: int, phase: str) -> Iterator[None]:
+    """Turn a numerical failure inside one phase of step ``k`` into a
+    :class:`SlamNumericalError` naming the setup file, the step, the phase and the
+    likely settings."""
+    try:
+        yield
+    except SlamNumericalError as e:
+        if e.step is not None:
+            raise
+        raise _located(type(e), e.reason, experiment, k, phase) from e
+    except _NUMERICAL as e:
+        raise _located(SlamNumericalError, f"{type(e).__name__}: {e}", experiment, k,
+                       phase) from e
+    except ValueError as e:  # numpy/scipy's "infs or NaNs", a feature's "contains NaN"
+        if isinstance(e, NavbookInputError) or not _NAN_WORDS.search(str(e)):
+            raise
+        raise _located(SlamNumericalError, f"NaN or inf ({e})", experiment, k, phase) from e
+
+
+def _located(cls: type[SlamNumericalError], reason: str, experiment: Experiment, k: int,
+             phase: str) -> SlamNumericalError:
+    sids = [str(s) for s in sorted(getattr(experiment, "sensors", {}) or {})
+            if getattr(experiment.sensors[s], "extractionfnc", None)]
+    likely: list[str] = []
+    for name in _LIKELY.get(phase, ()):
+        if name.startswith("sensorN."):
+            likely.extend(f"sensor{s}.{name[8:]}" for s in sids or ["N"])
+        else:
+            likely.append(name)
+    reason = " ".join(str(reason).split())
+    if len(reason) > 160:
+        reason = reason[:157] + "..."
+    path = getattr(experiment, "path", None)
+    msg = f"step {k} ({phase}): {reason}; likely settings: {', '.join(likely)}"
+    return cls(msg, file=path,
+               kind="setup file" if path else None, step=k, phase=phase, settings=likely)
 
 
 def _encoder_readings(step: Step) -> Any:
@@ -622,20 +833,36 @@ def _step_time(step: Step, experiment: Experiment) -> float:
     return float(rs[-1].time) if rs else float("nan")
 
 
-def check_map_covariance(m: StochasticMap, k: int | None = None, *, tol: float = 1e-9) -> None:
+def check_map_covariance(m: StochasticMap, k: int | None = None, *, tol: float = 1e-9,
+                         fast: bool = False) -> None:
     """Raise :class:`CovarianceError` if the map covariance is not symmetric PSD.
 
     Symmetry is checked relative to the largest entry; definiteness through the smallest
-    eigenvalue (``O(n³)``, so only in debug mode).
+    eigenvalue, ``λ_min ≥ −tol · max|C|`` (``O(n³)``, so only in debug mode and once at
+    the end of :func:`run_slam`). ``fast=True`` tests the same bound with one Cholesky
+    factorisation of ``C + tol · max|C| · I`` (a few times faster than the eigenvalues,
+    which are then computed only for the message).
     """
     C = m.C
     where = f" after step {k}" if k is not None else ""
+    if not np.isfinite(C).all():
+        raise CovarianceError(f"map covariance holds NaN or inf{where}")
     scale = max(float(np.abs(C).max(initial=0.0)), 1e-300)
     asym = float(np.abs(C - C.T).max(initial=0.0))
     if asym > tol * scale:
         raise CovarianceError(f"map covariance is not symmetric{where}: "
                               f"max |C - C^T| = {asym:.3g}")
-    lam = float(np.linalg.eigvalsh((C + C.T) / 2).min()) if C.size else 0.0
+    if not C.size:
+        return
+    Cs = (C + C.T) / 2
+    if fast:
+        Cs[np.diag_indices_from(Cs)] += tol * scale
+        try:
+            scipy.linalg.cholesky(Cs, lower=True, check_finite=False, overwrite_a=True)
+            return
+        except np.linalg.LinAlgError:
+            Cs = (C + C.T) / 2
+    lam = float(np.linalg.eigvalsh(Cs).min())
     if lam < -tol * scale:
         raise CovarianceError(f"map covariance is not positive semi-definite{where}: "
                               f"smallest eigenvalue {lam:.3g}")
@@ -746,7 +973,7 @@ def run_slam(experiment: Experiment | str | os.PathLike[str], start: int = 1,
              steps: int | None = None,
              compat: bool | Compat = False, overrides: dict[str, Any] | None = None,
              on_step: Callable[[StepResult, StochasticMap], Any] | None = None, *,
-             update: Literal["navbook", "filterpy"] = "navbook",
+             update: Literal["navbook", "original", "filterpy"] = "navbook",
              check: bool = False) -> SlamResult:
     """Build a stochastic map from an experiment's data (toolbox ``slam``).
 
@@ -769,8 +996,9 @@ def run_slam(experiment: Experiment | str | os.PathLike[str], start: int = 1,
     on_step : callable, optional
         Called as ``on_step(step_result, map)`` after every step (progress bars,
         animations). The map is the live map: copy it to keep a snapshot.
-    update : {"navbook", "filterpy"}
-        ``"filterpy"`` runs every EKF update through filterpy (a cross-check).
+    update : {"navbook", "original", "filterpy"}
+        ``"filterpy"`` runs every EKF update through filterpy (a cross-check);
+        ``"original"`` the original's arithmetic (what compatibility mode uses).
     check : bool
         Debug mode: check the covariance after every step (see :func:`slam_step`).
 
@@ -783,6 +1011,9 @@ def run_slam(experiment: Experiment | str | os.PathLike[str], start: int = 1,
     navbook.io.SetupFileError
         When the settings lack something SLAM needs
         (:meth:`navbook.io.Experiment.check_slam`).
+    SlamNumericalError
+        When a step fails numerically (see :func:`slam_step`), or the final covariance
+        is not symmetric positive semi-definite (checked once at the end, ``O(n³)``).
     """
     from navbook import io
 
@@ -792,11 +1023,16 @@ def run_slam(experiment: Experiment | str | os.PathLike[str], start: int = 1,
     q = Compat.resolve(compat)
     m = initial_map(exp)
     history: list[StepResult] = []
+    k = None
     for step in io.iter_steps(exp, start=start, steps=steps):
         res = slam_step(m, exp, step, compat=q, update=update, check=check)
+        k = step.k
         history.append(res)
         if on_step is not None:
             on_step(res, m)
+    if k is not None and not check:  # check=True has checked every step already
+        with _phase(exp, k, "covariance check"):
+            check_map_covariance(m, fast=True)
     return SlamResult(m, history, exp, q, _time.perf_counter() - t0)
 
 
