@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import dataclasses
 import functools
 import os
 import re
@@ -63,6 +64,7 @@ __all__ = [
     "match_nnsf",
     "estimate",
     "integrate_new",
+    "merge_segments",
     "slam_step",
     "run_slam",
     "resolve_experiment",
@@ -289,10 +291,12 @@ class Matching:
         Observations with no candidate: new features.
     ambiguous : list of int
         Observations with candidates but no unambiguous pairing: dropped.
-    distances : ndarray, shape (n_obs, n_features)
+    distances : ndarray, shape (n_obs, n_features), or None
         ``d_ij``; ``inf`` where observation and feature are of different types.
-    candidates : ndarray of bool, shape (n_obs, n_features)
+        ``None`` in a summary (:meth:`summary`).
+    candidates : ndarray of bool, shape (n_obs, n_features), or None
         ``d_ij`` below the gate ``chi2inv(alpha, dim)`` of its feature class.
+        ``None`` in a summary.
     gates : dict
         ``{cls: chi2inv(alpha, cls.dim)}`` per observed feature class.
     """
@@ -300,10 +304,14 @@ class Matching:
     pairings: list[Pairing]
     new: list[int]
     ambiguous: list[int]
-    distances: NDArray[np.float64]
-    candidates: NDArray[np.bool_]
+    distances: NDArray[np.float64] | None
+    candidates: NDArray[np.bool_] | None
     gates: dict[type, float] = field(default_factory=dict)
 
+    def summary(self) -> Matching:
+        """A copy without the ``(n_obs, n_features)`` matrices (pairings, new, ambiguous
+        and gates are kept): what :func:`run_slam` keeps per step by default."""
+        return dataclasses.replace(self, distances=None, candidates=None)
 
 
 def match_nnsf(prediction: MeasurementPrediction, observations: Sequence[Feature],
@@ -580,7 +588,9 @@ def _world_extras(obs: Feature, x_r: NDArray[np.float64]) -> dict[str, Any]:
 
 def _track_segments(m: StochasticMap, observations: Sequence[Feature],
                     pairings: Sequence[Pairing]) -> None:
-    """Append the observed segments of matched lines (world frame) to their map entry."""
+    """Add the observed segments of matched lines (world frame) to their map entry,
+    merged with the segments it holds (:func:`merge_segments` along the updated line),
+    so that a line seen in thousands of steps keeps a handful of segments."""
     x_r = m.x[0:3].copy()
     for pr in pairings:
         obs = observations[pr.observation]
@@ -588,7 +598,52 @@ def _track_segments(m: StochasticMap, observations: Sequence[Feature],
             e = m.entity(pr.feature_id)
             seg = _to_world(obs.endpoints, x_r)
             old = e.extras.get("endpoints")
-            e.extras["endpoints"] = seg if old is None else np.concatenate([old, seg])
+            if old is not None:
+                seg = merge_segments(np.concatenate([old, seg]), float(m.x[e.slice][0]))
+            e.extras["endpoints"] = seg
+
+
+def merge_segments(segments: NDArray[np.float64], alpha: float) -> NDArray[np.float64]:
+    """Merge the segments of one line that overlap along it.
+
+    Every segment is projected on the direction ``(−sin α, cos α)`` of the line; segments
+    whose projections overlap or touch become one, from the endpoint with the smallest
+    projection to the one with the largest (both kept as observed, so a single segment
+    is unchanged). Disjoint segments stay apart (a door in a wall stays a gap).
+
+    Parameters
+    ----------
+    segments : ndarray, shape (k, 2, 2)
+        First and last point of each segment, world frame [m].
+    alpha : float
+        The line's angle [rad] (its normal direction).
+
+    Returns
+    -------
+    ndarray, shape (k', 2, 2)
+        ``k' ≤ k`` segments ordered along the line, each oriented along it.
+    """
+    seg = np.asarray(segments, dtype=float).reshape(-1, 2, 2)
+    if len(seg) < 2:
+        return seg
+    u = np.array([-np.sin(alpha), np.cos(alpha)])
+    t = seg @ u                                             # (k, 2) positions along the line
+    flip = t[:, 0] > t[:, 1]
+    seg = np.where(flip[:, None, None], seg[:, ::-1], seg)
+    t = np.where(flip[:, None], t[:, ::-1], t)
+    order = np.argsort(t[:, 0], kind="stable")
+    seg, t = seg[order], t[order]
+    out = [seg[0].copy()]
+    hi = t[0, 1]
+    for s, (a, b) in zip(seg[1:], t[1:], strict=True):
+        if a <= hi:                                         # overlaps the current run
+            if b > hi:
+                out[-1][1] = s[1]
+                hi = b
+        else:
+            out.append(s.copy())
+            hi = b
+    return np.array(out)
 
 
 # ---------------------------------------------------------------------------- one step
@@ -608,9 +663,11 @@ class StepResult:
         Robot pose ``(3,)`` and covariance ``(3, 3)`` after the prediction.
     updated : tuple of ndarray
         Robot pose and covariance after the update and the augmentation.
-    observations : list of Feature
-        The local map (robot frame).
+    observations : list of Feature or None
+        The local map (robot frame); ``None`` in a summary (:meth:`summary`).
     matching : Matching
+        In a summary without its distance and candidate matrices
+        (:meth:`Matching.summary`).
     new_ids : list of int
         Ids of the features added in this step.
     """
@@ -620,13 +677,29 @@ class StepResult:
     n_readings: int
     predicted: tuple[NDArray[np.float64], NDArray[np.float64]]
     updated: tuple[NDArray[np.float64], NDArray[np.float64]]
-    observations: list[Feature]
+    observations: list[Feature] | None
     matching: Matching
     new_ids: list[int]
+    _n_obs: int | None = field(default=None, repr=False)
 
     @property
     def n_obs(self) -> int:
-        return len(self.observations)
+        return len(self.observations) if self.observations is not None else int(self._n_obs or 0)
+
+    @property
+    def is_summary(self) -> bool:
+        """Whether the step's local map and matrices were dropped (:meth:`summary`)."""
+        return self.observations is None
+
+    def summary(self) -> StepResult:
+        """A copy that keeps what the history of a long run needs: step, time, robot
+        before and after the update, the counts, the pairings, the new and ambiguous
+        observations and the new ids; the local map and the ``(n_obs, n_features)``
+        distance and candidate matrices are dropped. Any further field is kept."""
+        if self.observations is None:
+            return self
+        return dataclasses.replace(self, observations=None, matching=self.matching.summary(),
+                                   _n_obs=len(self.observations))
 
     @property
     def n_matched(self) -> int:
@@ -878,7 +951,8 @@ class SlamResult:
     map : StochasticMap
         The final map.
     history : list of StepResult
-        One entry per step run.
+        One entry per step run: summaries (:meth:`StepResult.summary`) unless the run
+        was asked to ``keep="full"``.
     experiment : navbook.io.Experiment
         The experiment as run (overrides applied).
     compat : Compat
@@ -974,7 +1048,8 @@ def run_slam(experiment: Experiment | str | os.PathLike[str], start: int = 1,
              compat: bool | Compat = False, overrides: dict[str, Any] | None = None,
              on_step: Callable[[StepResult, StochasticMap], Any] | None = None, *,
              update: Literal["navbook", "original", "filterpy"] = "navbook",
-             check: bool = False) -> SlamResult:
+             check: bool = False,
+             keep: Literal["summary", "full"] = "summary") -> SlamResult:
     """Build a stochastic map from an experiment's data (toolbox ``slam``).
 
     Parameters
@@ -995,12 +1070,18 @@ def run_slam(experiment: Experiment | str | os.PathLike[str], start: int = 1,
         Setup parameters to replace, e.g. ``{"alpha": 0.99, "windowsize": 9}``.
     on_step : callable, optional
         Called as ``on_step(step_result, map)`` after every step (progress bars,
-        animations). The map is the live map: copy it to keep a snapshot.
+        animations) with the step's *full* result, whatever ``keep`` says. The map is
+        the live map: copy it to keep a snapshot.
     update : {"navbook", "original", "filterpy"}
         ``"filterpy"`` runs every EKF update through filterpy (a cross-check);
         ``"original"`` the original's arithmetic (what compatibility mode uses).
     check : bool
         Debug mode: check the covariance after every step (see :func:`slam_step`).
+    keep : {"summary", "full"}
+        What the history keeps of each step. ``"summary"`` (default): the counts,
+        pairings, ambiguous and new observations, the robot before and after the update
+        (:meth:`StepResult.summary`), a few hundred bytes a step. ``"full"``: also the
+        local map and the distance and candidate matrices (which grow with the map).
 
     Returns
     -------
@@ -1021,13 +1102,15 @@ def run_slam(experiment: Experiment | str | os.PathLike[str], start: int = 1,
     exp = resolve_experiment(experiment, overrides)
     exp.check_slam()  # a missing alpha, kl, extraction parameter, ... named before step 1
     q = Compat.resolve(compat)
+    if keep not in ("summary", "full"):
+        raise ValueError(f"keep must be 'summary' or 'full', got {keep!r}")
     m = initial_map(exp)
     history: list[StepResult] = []
     k = None
     for step in io.iter_steps(exp, start=start, steps=steps):
         res = slam_step(m, exp, step, compat=q, update=update, check=check)
         k = step.k
-        history.append(res)
+        history.append(res if keep == "full" else res.summary())
         if on_step is not None:
             on_step(res, m)
     if k is not None and not check:  # check=True has checked every step already
