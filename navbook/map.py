@@ -579,13 +579,41 @@ class StochasticMap:
         """Write the map as JSON to ``path``.
 
         Numbers are written with ``repr`` precision, so :meth:`load` restores them exactly.
+
+        Raises
+        ------
+        MapFileError
+            When the state, the covariance or an extra holds inf (JSON has no such
+            number), naming the file and the field; nothing is written then.
         """
+        try:
+            text = self.to_json()
+        except MapFileError as e:
+            raise MapFileError(e.reason, file=os.fspath(path), field=e.field) from None
         with open(path, "w", encoding="utf-8") as fh:
-            fh.write(self.to_json())
+            fh.write(text)
 
     def to_json(self) -> str:
-        """The map as JSON text: one line per covariance row and per entity."""
+        """The map as JSON text: one line per covariance row and per entity.
+
+        Raises
+        ------
+        MapFileError
+            When a number is not finite (named by its JSON path, e.g. ``state[4]``).
+        """
+        for key, a in (("state", self.x), ("covariance", self.C)):
+            bad = np.argwhere(~np.isfinite(a))
+            if bad.size:
+                where = "".join(f"[{int(i)}]" for i in bad[0])
+                raise MapFileError(f"cannot be written as JSON: {a[tuple(bad[0])]!r} is not "
+                                   "a finite number", field=f"{key}{where}")
         d = self.to_dict()
+        for i, e in enumerate(d["entities"]):
+            try:
+                json.dumps(e, allow_nan=False)
+            except ValueError:
+                raise MapFileError("cannot be written as JSON: holds a number that is not "
+                                   "finite", field=f"entities[{i}].extras") from None
 
         def dumps(v: Any) -> str:
             return json.dumps(v, allow_nan=False)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -398,3 +399,25 @@ def test_draw_delegates_to_plotting(monkeypatch):
     fake.draw_map = lambda m, ax=None, **kw: [("map", m.name, ax, kw)]
     monkeypatch.setitem(sys.modules, "navbook.plotting", fake)
     assert manual_map().draw(ax="AX", ids=True) == [("map", "global map", "AX", {"ids": True})]
+
+
+@pytest.mark.parametrize("where, field", [("state", "state[3]"), ("cov", "covariance[3][4]"),
+                                          ("extras", "entities[1].extras")])
+def test_saving_a_non_finite_map_is_an_error_and_writes_nothing(tmp_path, where, field):
+    # issue 13: `--set robot.x=[1e300;1e300;0] --save-map` died with "Out of range float
+    # values are not JSON compliant" and left an empty file
+    G = StochasticMap()
+    G.add(DiffDriveRobot("r", [0, 0, 0], 0.01 * np.eye(3)))
+    G.add(PointFeature(101, [1, 2], 0.01 * np.eye(2)))
+    x, C = G.state()
+    if where == "state":
+        x[3] = np.inf
+    elif where == "cov":
+        C[3, 4] = C[4, 3] = -np.inf
+    else:
+        G.entity(101).extras["seen"] = [1.0, float("inf")]
+    G.set_state(x, C)
+    path = tmp_path / "m.json"
+    with pytest.raises(MapFileError, match=r"m\.json.*" + re.escape(field) + ".*finite"):
+        G.save(path)
+    assert not path.exists()
