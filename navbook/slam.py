@@ -1167,9 +1167,11 @@ def compare_modes(experiment: Experiment | str | os.PathLike[str], steps: int | 
                   overrides: dict[str, Any] | None = None) -> ModeComparison:
     """Run an experiment in compatibility and in default mode and compare the results.
 
-    The two modes differ only in the odometry model (the original's three quirks,
-    :class:`navbook.robots.Compat`). Feature differences are reported when both final
-    maps hold the same feature types in the same order.
+    The two modes differ in the odometry model (the original's three quirks,
+    :class:`navbook.robots.Compat`) and, at the level of rounding, in the arithmetic of
+    the update (:func:`estimate`: the original's ``C − K H C`` in compatibility mode, the
+    symmetric Cholesky form by default). Feature differences are reported when both
+    final maps hold the same feature types in the same order.
 
     Parameters
     ----------
