@@ -477,8 +477,11 @@ def estimate(m: StochasticMap, prediction: MeasurementPrediction,
     HC = Hc @ C[cols, :]                            # H C, (p, n)
     S = HC[:, cols] @ Hc.T + R                      # (p, p)
     L = _cholesky_innovation(S)
-    W = scipy.linalg.solve_triangular(L, HC, lower=True, check_finite=False)  # (p, n)
-    x += W.T @ scipy.linalg.solve_triangular(L, nu, lower=True, check_finite=False)
+    n = C.shape[0]
+    Wv = scipy.linalg.solve_triangular(L, np.column_stack([HC, nu]), lower=True,
+                                       check_finite=False)   # L⁻¹ [H C | ν], (p, n + 1)
+    W = Wv[:, :n]                                   # (p, n)
+    x += W.T @ Wv[:, n]
     C -= W.T @ W                                    # exactly symmetric (one BLAS syrk)
     return nu
 
@@ -493,7 +496,7 @@ def _cholesky_innovation(S: NDArray[np.float64]) -> NDArray[np.float64]:
         raise CovarianceError("the innovation covariance S = H C H^T + R of the update "
                               "is not finite")
     try:
-        return scipy.linalg.cholesky(S, lower=True, check_finite=False)
+        return np.linalg.cholesky(S)
     except np.linalg.LinAlgError:
         lam = float(np.linalg.eigvalsh(S).min())
         raise CovarianceError("the innovation covariance S = H C H^T + R of the update is "
@@ -630,20 +633,19 @@ def merge_segments(segments: NDArray[np.float64], alpha: float) -> NDArray[np.fl
     t = seg @ u                                             # (k, 2) positions along the line
     flip = t[:, 0] > t[:, 1]
     seg = np.where(flip[:, None, None], seg[:, ::-1], seg)
-    t = np.where(flip[:, None], t[:, ::-1], t)
+    t = np.sort(t, axis=1)
     order = np.argsort(t[:, 0], kind="stable")
     seg, t = seg[order], t[order]
-    out = [seg[0].copy()]
-    hi = t[0, 1]
-    for s, (a, b) in zip(seg[1:], t[1:], strict=True):
-        if a <= hi:                                         # overlaps the current run
-            if b > hi:
-                out[-1][1] = s[1]
-                hi = b
-        else:
-            out.append(s.copy())
-            hi = b
-    return np.array(out)
+    reach = np.maximum.accumulate(t[:, 1])                  # furthest end so far
+    first = np.flatnonzero(np.concatenate([[True], t[1:, 0] > reach[:-1]]))
+    if len(first) == len(seg):
+        return seg
+    last = np.concatenate([first[1:], [len(seg)]]) - 1
+    out = seg[first].copy()                                 # each run starts at its first start
+    for r, (a, b) in enumerate(zip(first, last, strict=True)):
+        if b > a:
+            out[r, 1] = seg[a + int(np.argmax(t[a:b + 1, 1])), 1]
+    return out
 
 
 # ---------------------------------------------------------------------------- one step
@@ -784,8 +786,7 @@ def slam_step(m: StochasticMap, experiment: Experiment, step: Step, *,
     predicted = (m.x[0:3].copy(), m.C[0:3, 0:3].copy())
     with _phase(experiment, step.k, "observation"):
         local = observe(experiment, step)
-        for i, f in enumerate(local):
-            _finite(f"observation {i} (robot frame)", f.x, f.C)
+        _finite_features("observation", local)
     with _phase(experiment, step.k, "measurement prediction"):
         prediction = predict_measurements(m)
         for g in prediction.groups.values():
@@ -816,6 +817,14 @@ def _finite(what: str, *arrays: NDArray[np.float64]) -> None:
     for a in arrays:
         if not np.isfinite(a).all():
             raise SlamNumericalError(f"NaN or inf in {what}")
+
+
+def _finite_features(what: str, features: Sequence[Feature]) -> None:
+    """:func:`_finite` over the states and covariances of many features, in one call."""
+    if features and not np.isfinite(np.concatenate(
+            [a for f in features for a in (f.x.ravel(), f.C.ravel())])).all():
+        for i, f in enumerate(features):
+            _finite(f"{what} {i}", f.x, f.C)
 
 
 def _sane_covariance(C: NDArray[np.float64], *, symmetric: bool, tol: float = 1e-9) -> None:
