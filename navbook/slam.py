@@ -25,14 +25,12 @@ the update ``O(n² p)`` — the covariance is one dense array, and nothing is ``
 
 from __future__ import annotations
 
-import contextlib
 import csv
-import dataclasses
 import functools
 import os
 import re
 import time as _time
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
@@ -311,7 +309,9 @@ class Matching:
     def summary(self) -> Matching:
         """A copy without the ``(n_obs, n_features)`` matrices (pairings, new, ambiguous
         and gates are kept): what :func:`run_slam` keeps per step by default."""
-        return dataclasses.replace(self, distances=None, candidates=None)
+        out = object.__new__(type(self))          # a shallow copy (any further field kept)
+        out.__dict__.update(self.__dict__, distances=None, candidates=None)
+        return out
 
 
 def match_nnsf(prediction: MeasurementPrediction, observations: Sequence[Feature],
@@ -398,14 +398,15 @@ def _stack(m: StochasticMap, prediction: MeasurementPrediction,
         cols.extend(int(i) for i in idx)
     p = sum(len(v) for v in nus)
     Hc = np.zeros((p, len(cols)))
-    row = 0
-    for Hr, Hm, c0 in blocks:
+    R = np.zeros((p, p))                        # block-diagonal (filled here: cheaper
+    row = 0                                     # than scipy.linalg.block_diag)
+    for (Hr, Hm, c0), Ri in zip(blocks, Rs, strict=True):
         d = Hr.shape[0]
         Hc[row:row + d, 0:3] = Hr
         Hc[row:row + d, c0:c0 + Hm.shape[1]] = Hm
+        R[row:row + d, row:row + d] = Ri
         row += d
-    return (np.concatenate(nus), scipy.linalg.block_diag(*Rs), Hc,
-            np.array(cols, dtype=np.intp), np.concatenate(zp))
+    return (np.concatenate(nus), R, Hc, np.array(cols, dtype=np.intp), np.concatenate(zp))
 
 
 def estimate(m: StochasticMap, prediction: MeasurementPrediction,
@@ -700,8 +701,10 @@ class StepResult:
         distance and candidate matrices are dropped. Any further field is kept."""
         if self.observations is None:
             return self
-        return dataclasses.replace(self, observations=None, matching=self.matching.summary(),
-                                   _n_obs=len(self.observations))
+        out = object.__new__(type(self))          # a shallow copy (any further field kept)
+        out.__dict__.update(self.__dict__, observations=None,
+                            matching=self.matching.summary(), _n_obs=len(self.observations))
+        return out
 
     @property
     def n_matched(self) -> int:
@@ -862,24 +865,37 @@ _NUMERICAL = (np.linalg.LinAlgError, FloatingPointError, OverflowError, ZeroDivi
 _NAN_WORDS = re.compile(r"(?i)\b(nan|nans|inf|infs|finite)\b")
 
 
-@contextlib.contextmanager
-def _phase(experiment: Experiment, k: int, phase: str) -> Iterator[None]:
-    """Turn a numerical failure inside one phase of step ``k`` into a
-    :class:`SlamNumericalError` naming the setup file, the step, the phase and the
-    likely settings."""
-    try:
-        yield
-    except SlamNumericalError as e:
-        if e.step is not None:
-            raise
-        raise _located(type(e), e.reason, experiment, k, phase) from e
-    except _NUMERICAL as e:
-        raise _located(SlamNumericalError, f"{type(e).__name__}: {e}", experiment, k,
-                       phase) from e
-    except ValueError as e:  # numpy/scipy's "infs or NaNs", a feature's "contains NaN"
-        if isinstance(e, NavbookInputError) or not _NAN_WORDS.search(str(e)):
-            raise
-        raise _located(SlamNumericalError, f"NaN or inf ({e})", experiment, k, phase) from e
+class _phase:
+    """``with _phase(experiment, k, "update"): ...`` turns a numerical failure inside one
+    phase of step ``k`` into a :class:`SlamNumericalError` naming the setup file, the
+    step, the phase and the likely settings. (A class, not a generator: it is entered
+    six times a step.)"""
+
+    __slots__ = ("experiment", "k", "phase")
+
+    def __init__(self, experiment: Experiment, k: int, phase: str) -> None:
+        self.experiment, self.k, self.phase = experiment, k, phase
+
+    def __enter__(self) -> None:
+        return None
+
+    def __exit__(self, tp: type[BaseException] | None, e: BaseException | None,
+                 tb: Any) -> bool:
+        if e is None:
+            return False
+        exp, k, phase = self.experiment, self.k, self.phase
+        if isinstance(e, SlamNumericalError):
+            if e.step is not None:
+                return False
+            raise _located(type(e), e.reason, exp, k, phase) from e
+        if isinstance(e, _NUMERICAL):
+            raise _located(SlamNumericalError, f"{type(e).__name__}: {e}", exp, k,
+                           phase) from e
+        # numpy/scipy's "infs or NaNs", a feature's "contains NaN", a robot's "finite"
+        if (isinstance(e, ValueError) and not isinstance(e, NavbookInputError)
+                and _NAN_WORDS.search(str(e))):
+            raise _located(SlamNumericalError, f"NaN or inf ({e})", exp, k, phase) from e
+        return False
 
 
 def _located(cls: type[SlamNumericalError], reason: str, experiment: Experiment, k: int,
