@@ -9,7 +9,12 @@ Rows:
 - one full SLAM step (robot displacement, measurement prediction, NNSF, stacked update)
   on synthetic maps of 100 ... 1000 point landmarks with 20 observations; the fitted
   exponent of time ~ n^k (target <= 2.2: nothing O(n^3)) and the 1000-landmark time
-  (target <= 50 ms).
+  (target <= 50 ms);
+- a long run (issue 13): 10 000 steps of a synthetic beacon experiment written by
+  :func:`write_long_run` (three laps of a 20 m circle through 200 beacons), run by
+  ``run_slam`` in a fresh interpreter: peak memory (target <= 300 MB), no NaN, and the
+  covariance symmetric PSD at every 100th step (``check_map_covariance(fast=True)``
+  raises otherwise), the final smallest eigenvalue.
 """
 
 from __future__ import annotations
@@ -107,4 +112,154 @@ def run() -> list[dict]:
                         50.0 if n == 1000 else None))
     k = float(np.polyfit(np.log(sizes), np.log(times), 1)[0])
     rows.append(row("slam step cost growth exponent (time ~ n^k)", k, "", 2.2))
+    rows.extend(_long_rows(_long_run()))
     return rows
+
+
+def _long_rows(got: dict) -> list[dict]:
+    what = f"slam {got['steps']}-step synthetic run"
+    return [
+        row(f"{what}, wall time", got["seconds"], "s",
+            note=f"one BLAS thread; {got['features']} map features "
+                 f"({LONG_BEACONS} beacons), {got['pairings']} pairings"),
+        row(f"{what}, peak memory", got["rss_mb"], "MB", 300.0,
+            note="history kept as per-step summaries (keep='summary')"),
+        row(f"{what}, checks with NaN/inf", got["nan"], "", 0,
+            note=f"state and covariance at every {CHECK_EVERY}th step ({got['checks']})"),
+        row(f"{what}, max |C - C^T| at the checks", got["asym"], "", 1e-12,
+            note=f"covariance symmetric PSD at every {CHECK_EVERY}th step "
+                 "(check_map_covariance, fast=True)"),
+        row(f"{what}, final min eigenvalue / max |C|", got["min_eig_rel"], "", -1e-9,
+            higher_is_better=True),
+    ]
+
+
+# ------------------------------------------------------------ a long synthetic run
+LONG_STEPS = 10_000
+LONG_BEACONS = 200
+CHECK_EVERY = 100
+
+_LONG_TOML = """
+mastersensid = 2
+alpha = 0.999
+beaconthreshdist = 0.15
+minnpoints = 1
+Cb = [[4e-4, 0], [0, 4e-4]]
+
+[sensor1]
+name = "wheel encoders"
+datafile = "long.enc"
+label = "E"
+isrelative = 1
+indexstr = "1,2,3,4"
+kl = 0.00001
+kr = 0.00001
+
+[sensor2]
+name = "beacon scanner"
+datafile = "long.bcn"
+label = "B"
+indexstr = "1,2,3,4:2:end,5:2:end"
+extractionfnc = "extractbeacons"
+xs = [0, 0, 0]
+
+[robot]
+name = "simulated"
+class = "robotdd"
+b = 0.4
+rl = 0.05
+rr = 0.05
+x = [20, 0, 1.5707963267948966]
+C = [[1e-4, 0, 0], [0, 1e-4, 0], [0, 0, 1e-4]]
+"""
+
+
+def write_long_run(folder: str, steps: int = LONG_STEPS, n_beacons: int = LONG_BEACONS,
+                   seed: int = 13, laps: float = 3.0) -> None:
+    """Write ``long.toml``, ``long.enc`` and ``long.bcn`` into ``folder``: a robot that
+    drives ``laps`` laps of a circle of radius 20 m through a ring of point beacons (at
+    least 1 m apart), 4 encoder readings and one beacon scan (range 5 m, ±90°, σ = 2 cm)
+    a step.
+    """
+    from pathlib import Path
+
+    rng = np.random.default_rng(seed)
+    radius, b, rw = 20.0, 0.4, 0.05
+    beacons: list[np.ndarray] = []
+    while len(beacons) < n_beacons:
+        a, r = rng.uniform(0, 2 * np.pi), radius + rng.uniform(-3, 3)
+        p = np.array([r * np.cos(a), r * np.sin(a)])
+        if all(np.hypot(*(p - q)) > 1.0 for q in beacons):
+            beacons.append(p)
+    B = np.array(beacons)
+    ticks = 4
+    ds = laps * 2 * np.pi * radius / (steps * ticks)    # 3.8 cm a step for the defaults
+    dth = ds / radius
+    sl, sr = ds - dth * b / 2, ds + dth * b / 2
+    pose = np.array([radius, 0.0, np.pi / 2])
+    phi = np.zeros(2)
+    t = 0.0
+    folder_p = Path(folder)
+    with open(folder_p / "long.enc", "w") as fe, open(folder_p / "long.bcn", "w") as fb:
+        fe.write("E 0.000 0.000000 0.000000\n")
+        for _ in range(steps):
+            for _ in range(ticks):
+                # the wheels roll sl, sr; the encoders count them with the noise the
+                # setup's kl = kr = 1e-5 models (variance kl |s| per reading)
+                phi[0] += (sl + np.sqrt(1e-5 * abs(sl)) * rng.standard_normal()) / rw
+                phi[1] += (sr + np.sqrt(1e-5 * abs(sr)) * rng.standard_normal()) / rw
+                d, dt = (sl + sr) / 2, (sr - sl) / b
+                pose[0] += d * np.cos(pose[2] + dt / 2)
+                pose[1] += d * np.sin(pose[2] + dt / 2)
+                pose[2] += dt
+                t += 0.05
+                fe.write(f"E {t:.3f} {phi[0]:.6f} {phi[1]:.6f}\n")
+            c, s = np.cos(pose[2]), np.sin(pose[2])
+            rel = (B - pose[:2]) @ np.array([[c, -s], [s, c]])   # robot frame
+            seen = rel[(np.hypot(*rel.T) < 5.0) & (rel[:, 0] > 0)]
+            seen = seen[np.argsort(np.arctan2(seen[:, 1], seen[:, 0]))]
+            seen = seen + 0.02 * rng.standard_normal(seen.shape)
+            fb.write(f"B {t:.3f} {len(seen)}" + "".join(f" {x:.4f} {y:.4f}" for x, y in seen)
+                     + "\n")
+    (folder_p / "long.toml").write_text(_LONG_TOML)
+
+
+_LONG_CHILD = """
+import json, sys, time
+import numpy as np
+from navbook.io import read_setup
+from navbook.slam import check_map_covariance, run_slam
+folder, every = sys.argv[1], int(sys.argv[2])
+exp = read_setup(folder + "/long.toml")
+worst = {"asym": 0.0, "checks": 0, "nan": 0}
+def on_step(res, m):
+    if res.k % every == 0:
+        C = m.C
+        worst["nan"] += int(not (np.isfinite(C).all() and np.isfinite(m.x).all()))
+        worst["asym"] = max(worst["asym"], float(np.abs(C - C.T).max()))
+        check_map_covariance(m, res.k, fast=True)      # raises when not symmetric PSD
+        worst["checks"] += 1
+t0 = time.perf_counter()
+res = run_slam(exp, on_step=on_step)
+secs = time.perf_counter() - t0
+C = res.map.C
+lam = float(np.linalg.eigvalsh(C).min())
+hwm = [ln for ln in open("/proc/self/status") if ln.startswith("VmHWM:")]
+print(json.dumps({"seconds": secs, "steps": res.n_steps, "features": len(res.map),
+                  "pairings": res.n_pairings, "rss_mb": int(hwm[0].split()[1]) / 1024,
+                  "min_eig_rel": lam / float(np.abs(C).max()), **worst}))
+"""
+
+
+def _long_run(steps: int = LONG_STEPS, n_beacons: int = LONG_BEACONS) -> dict:
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix="navbook-bench-") as folder:
+        write_long_run(folder, steps, n_beacons)
+        # one BLAS thread: on a shared machine, OpenBLAS's spinning threads make the
+        # many small (p, n) products of this run several times slower, and noisy
+        env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1",
+                   MKL_NUM_THREADS="1")
+        out = subprocess.run([sys.executable, "-c", _LONG_CHILD, folder, str(CHECK_EVERY)],
+                             check=True, capture_output=True, text=True, env=env)
+    return json.loads(out.stdout.strip().splitlines()[-1])

@@ -147,3 +147,17 @@ def test_line_segments_are_merged_not_appended(lines_runs):
         # the kept segments span what was observed (projected on the final line)
         assert abs(t.min() - allp.min()) < 0.05 and abs(t.max() - allp.max()) < 0.05
     assert n_kept < n_observed / 3, (n_kept, n_observed)
+
+
+def test_the_long_run_benchmark_data_is_a_sane_slam_run(tmp_path):
+    # benchmarks/bench_slam.py writes a 10 000-step synthetic run; a short one here
+    from benchmarks.bench_slam import write_long_run
+    from navbook.io import read_setup
+    from navbook.slam import check_map_covariance
+
+    write_long_run(str(tmp_path), steps=200, n_beacons=200, laps=3 * 200 / 10_000)
+    res = run_slam(read_setup(tmp_path / "long.toml"), check=True)
+    assert res.n_steps == 200
+    assert res.n_pairings > 3 * 200 and len(res.map) < 40
+    assert all(s.is_summary for s in res.history)
+    check_map_covariance(res.map)
