@@ -483,8 +483,30 @@ def estimate(m: StochasticMap, prediction: MeasurementPrediction,
                                        check_finite=False)   # L⁻¹ [H C | ν], (p, n + 1)
     W = Wv[:, :n]                                   # (p, n)
     x += W.T @ Wv[:, n]
-    C -= W.T @ W                                    # exactly symmetric (one BLAS syrk)
+    _subtract_gram(C, W)                            # C −= Wᵀ W, exactly symmetric
     return nu
+
+
+def _subtract_gram(C: NDArray[np.float64], W: NDArray[np.float64], block: int = 256) -> None:
+    """``C −= Wᵀ W`` in place, ``O(n² p)``, keeping an exactly symmetric ``C`` exactly
+    symmetric, without an ``(n, n)`` temporary.
+
+    By row panels of ``block`` rows: the diagonal block with ``Wᵢᵀ Wᵢ`` (BLAS ``syrk``,
+    exactly symmetric), the panel right of it with one product ``B = Wᵢᵀ W_{>i}``,
+    subtracted from the panel and, transposed, from its mirror below the diagonal.
+    """
+    n = C.shape[0]
+    if n <= 2 * block:
+        C -= W.T @ W
+        return
+    for i0 in range(0, n, block):
+        i1 = min(i0 + block, n)
+        Wi = W[:, i0:i1]
+        C[i0:i1, i0:i1] -= Wi.T @ Wi
+        if i1 < n:
+            B = Wi.T @ W[:, i1:]
+            C[i0:i1, i1:] -= B
+            C[i1:, i0:i1] -= B.T
 
 
 def _cholesky_innovation(S: NDArray[np.float64]) -> NDArray[np.float64]:

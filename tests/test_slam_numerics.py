@@ -81,6 +81,20 @@ def test_default_update_is_the_kalman_update_and_exactly_symmetric(seed):
     _assert_symmetric_psd(a.C)
 
 
+@pytest.mark.parametrize("n", [5, 512, 513, 1300])
+def test_subtract_gram_is_exactly_symmetric_and_right(n):
+    from navbook.slam import _subtract_gram
+
+    rng = np.random.default_rng(n)
+    A = rng.normal(size=(n, n))
+    C0 = A + A.T
+    W = np.asfortranarray(rng.normal(size=(7, n)))
+    C = C0.copy()
+    _subtract_gram(C, W)
+    assert np.array_equal(C, C.T)
+    np.testing.assert_allclose(C, C0 - W.T @ W, rtol=0, atol=1e-12)
+
+
 def test_original_update_keeps_the_original_arithmetic():
     rng = np.random.default_rng(3)
     m, obs, pred, res = _scene(rng)
