@@ -346,3 +346,13 @@ def test_issue_settings_that_crashed_late_are_one_line_errors(data_dir, tmp_path
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert "Warning" not in err
     assert setting.split("=")[0] in err
+
+
+@pytest.mark.data
+@pytest.mark.parametrize("extra", [[], ["--filterpy"]])
+def test_cli_unit_robot_covariance_writes_a_symmetric_psd_map(data_dir, tmp_path, extra):
+    # issue 13: `navbook slam sjursflat-lines --set 'robot.C=eye(3)' [--filterpy]`
+    mp = tmp_path / "m.json"
+    assert main(["slam", "sjursflat-lines", "--set", "robot.C=eye(3)", "--quiet",
+                 "--save-map", str(mp), *extra]) == 0
+    _assert_symmetric_psd(np.array(json.loads(mp.read_text())["covariance"]))
