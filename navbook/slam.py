@@ -26,7 +26,9 @@ the update ``O(n² p)`` — the covariance is one dense array, and nothing is ``
 from __future__ import annotations
 
 import csv
+import functools
 import os
+import re
 import time as _time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
@@ -38,6 +40,7 @@ import scipy.linalg
 from numpy.typing import NDArray
 
 from navbook.features import ArLineFeature, Feature, PointFeature
+from navbook.io.errors import NavbookInputError
 from navbook.map import StochasticMap
 from navbook.robots import Compat, Robot, get_robot_class
 from navbook.stats import chi2inv
@@ -52,12 +55,14 @@ __all__ = [
     "StepResult",
     "SlamResult",
     "CovarianceError",
+    "SlamNumericalError",
     "robot_displacement",
     "observe",
     "predict_measurements",
     "match_nnsf",
     "estimate",
     "integrate_new",
+    "merge_segments",
     "slam_step",
     "run_slam",
     "resolve_experiment",
@@ -75,8 +80,39 @@ HISTORY_HEADER = ("step", "n_obs", "n_matched", "n_new", "x", "y", "theta",
                   "Cxx", "Cxy", "Cxtheta", "Cyy", "Cytheta", "Cthetatheta")
 
 
-class CovarianceError(ArithmeticError):
-    """The map covariance stopped being symmetric positive semi-definite (debug mode)."""
+class SlamNumericalError(NavbookInputError, ArithmeticError):
+    """A SLAM run failed numerically: a ``LinAlgError``, a NaN or inf in the state or the
+    covariance, a covariance that is no longer symmetric positive semi-definite.
+
+    Raised by :func:`slam_step` (and so :func:`run_slam`) with a one-line message that
+    names the setup file, the step, the phase of the step and the settings that most
+    likely caused it, e.g. ``setup file x.m: step 33 (update): the innovation covariance
+    ... is not positive definite; likely settings: robot.C, ...``. It is a
+    :class:`navbook.io.NavbookInputError` (the cause is a setting), so the command line
+    reports it in one line and exits with status 2.
+
+    Attributes
+    ----------
+    step : int or None
+        The 1-based step number.
+    phase : str or None
+        ``"prediction"``, ``"observation"``, ``"measurement prediction"``, ``"matching"``,
+        ``"update"``, ``"integration"`` or ``"covariance check"``.
+    settings : tuple of str
+        The likely settings, in the names of :meth:`navbook.io.Experiment.with_overrides`.
+    """
+
+    def __init__(self, message: str, *, file: Any = None, line: int | None = None,
+                 field: str | None = None, kind: str | None = None,
+                 step: int | None = None, phase: str | None = None,
+                 settings: Sequence[str] = ()) -> None:
+        self.step, self.phase, self.settings = step, phase, tuple(settings)
+        super().__init__(message, file=file, line=line, field=field, kind=kind)
+
+
+class CovarianceError(SlamNumericalError):
+    """The map covariance stopped being symmetric positive semi-definite, or an update's
+    innovation covariance is not positive definite."""
 
 
 # ---------------------------------------------------------------------------- step 1
@@ -255,10 +291,12 @@ class Matching:
         Observations with no candidate: new features.
     ambiguous : list of int
         Observations with candidates but no unambiguous pairing: dropped.
-    distances : ndarray, shape (n_obs, n_features)
+    distances : ndarray, shape (n_obs, n_features), or None
         ``d_ij``; ``inf`` where observation and feature are of different types.
-    candidates : ndarray of bool, shape (n_obs, n_features)
+        ``None`` in a summary (:meth:`summary`).
+    candidates : ndarray of bool, shape (n_obs, n_features), or None
         ``d_ij`` below the gate ``chi2inv(alpha, dim)`` of its feature class.
+        ``None`` in a summary.
     gates : dict
         ``{cls: chi2inv(alpha, cls.dim)}`` per observed feature class.
     """
@@ -266,9 +304,16 @@ class Matching:
     pairings: list[Pairing]
     new: list[int]
     ambiguous: list[int]
-    distances: NDArray[np.float64]
-    candidates: NDArray[np.bool_]
+    distances: NDArray[np.float64] | None
+    candidates: NDArray[np.bool_] | None
     gates: dict[type, float] = field(default_factory=dict)
+
+    def summary(self) -> Matching:
+        """A copy without the ``(n_obs, n_features)`` matrices (pairings, new, ambiguous
+        and gates are kept): what :func:`run_slam` keeps per step by default."""
+        out = object.__new__(type(self))          # a shallow copy (any further field kept)
+        out.__dict__.update(self.__dict__, distances=None, candidates=None)
+        return out
 
 
 def match_nnsf(prediction: MeasurementPrediction, observations: Sequence[Feature],
@@ -355,19 +400,21 @@ def _stack(m: StochasticMap, prediction: MeasurementPrediction,
         cols.extend(int(i) for i in idx)
     p = sum(len(v) for v in nus)
     Hc = np.zeros((p, len(cols)))
-    row = 0
-    for Hr, Hm, c0 in blocks:
+    R = np.zeros((p, p))                        # block-diagonal (filled here: cheaper
+    row = 0                                     # than scipy.linalg.block_diag)
+    for (Hr, Hm, c0), Ri in zip(blocks, Rs, strict=True):
         d = Hr.shape[0]
         Hc[row:row + d, 0:3] = Hr
         Hc[row:row + d, c0:c0 + Hm.shape[1]] = Hm
+        R[row:row + d, row:row + d] = Ri
         row += d
-    return (np.concatenate(nus), scipy.linalg.block_diag(*Rs), Hc,
-            np.array(cols, dtype=np.intp), np.concatenate(zp))
+    return (np.concatenate(nus), R, Hc, np.array(cols, dtype=np.intp), np.concatenate(zp))
 
 
 def estimate(m: StochasticMap, prediction: MeasurementPrediction,
              observations: Sequence[Feature], matching: Matching | Sequence[Pairing],
-             *, method: Literal["navbook", "filterpy"] = "navbook") -> NDArray[np.float64]:
+             *, method: Literal["navbook", "original", "filterpy"] = "navbook"
+             ) -> NDArray[np.float64]:
     """Stacked EKF update over all accepted pairings (toolbox ``estimatemap``).
 
     ``S = H C Hᵀ + R``, ``K = C Hᵀ S⁻¹``, ``x ← x + K ν``, ``C ← C − K H C``, with the
@@ -375,6 +422,12 @@ def estimate(m: StochasticMap, prediction: MeasurementPrediction,
     covariances and ``H`` holding ``H_r`` at the robot and ``H_m`` at the feature. Only
     the non-zero columns of ``H`` are formed, so the cost is ``O(n² p)``. Like the
     original, no angle is re-wrapped afterwards (a map may hold α < 0 or ≥ 2π).
+
+    The default computes the same update in a form that keeps ``C`` symmetric: with the
+    Cholesky factor ``S = L Lᵀ`` and ``W = L⁻¹ H C`` ``(p, n)``, ``x ← x + Wᵀ L⁻¹ ν``
+    and ``C ← C − Wᵀ W`` (``Wᵀ W`` is exactly symmetric, so no asymmetry can build up
+    from step to step and be amplified, which is what broke ``C − K H C`` for a large
+    initial robot covariance).
 
     Parameters
     ----------
@@ -385,33 +438,95 @@ def estimate(m: StochasticMap, prediction: MeasurementPrediction,
     observations : sequence of Feature
         The local map.
     matching : Matching or sequence of Pairing
-    method : {"navbook", "filterpy"}
-        ``"filterpy"`` performs the same update through
-        :meth:`filterpy.kalman.ExtendedKalmanFilter.update` (Joseph form, full ``H``,
-        an angle-aware residual) — a cross-check, ``O(n³)``.
+    method : {"navbook", "original", "filterpy"}
+        ``"navbook"``: the symmetric Cholesky form above. ``"original"``: the original's
+        arithmetic ``K = solve(S, H C)ᵀ``, ``C −= K H C`` bit for bit (what
+        :func:`slam_step` uses in compatibility mode). ``"filterpy"`` performs the same
+        update through :meth:`filterpy.kalman.ExtendedKalmanFilter.update` (Joseph form,
+        full ``H``, an angle-aware residual) — a cross-check, ``O(n³)``; its covariance
+        is symmetrised afterwards.
 
     Returns
     -------
     ndarray, shape (p,)
         The stacked innovation ``ν`` (empty when nothing was matched).
+
+    Raises
+    ------
+    CovarianceError
+        When ``S`` is not positive definite (checked in every method; the message
+        says so, :func:`slam_step` adds the step).
     """
     pairings = matching.pairings if isinstance(matching, Matching) else list(matching)
     if not pairings:
         return np.zeros(0)
+    if method not in ("navbook", "original", "filterpy"):
+        raise ValueError(f"method must be 'navbook', 'original' or 'filterpy', got {method!r}")
     nu, R, Hc, cols, zp = _stack(m, prediction, observations, pairings)
     x, C = m.x, m.C
     if method == "filterpy":
+        _cholesky_innovation(Hc @ C[np.ix_(cols, cols)] @ Hc.T + R)
         _update_filterpy(m, observations, pairings, zp, R, Hc, cols)
         return nu
-    if method != "navbook":
-        raise ValueError(f"method must be 'navbook' or 'filterpy', got {method!r}")
-    PHt = C[:, cols] @ Hc.T                     # C Hᵀ, (n, p)
-    S = Hc @ PHt[cols, :] + R                   # (p, p)
-    K = scipy.linalg.solve(S, PHt.T, assume_a="sym").T  # C Hᵀ S⁻¹, (n, p)
-    HC = Hc @ C[cols, :]                        # H C, (p, n)
-    x += K @ nu
-    C -= K @ HC
+    if method == "original":
+        PHt = C[:, cols] @ Hc.T                     # C Hᵀ, (n, p)
+        S = Hc @ PHt[cols, :] + R                   # (p, p)
+        _cholesky_innovation(S)                     # only checks: the arithmetic is the original's
+        K = scipy.linalg.solve(S, PHt.T, assume_a="sym").T  # C Hᵀ S⁻¹, (n, p)
+        HC = Hc @ C[cols, :]                        # H C, (p, n)
+        x += K @ nu
+        C -= K @ HC
+        return nu
+    HC = Hc @ C[cols, :]                            # H C, (p, n)
+    S = HC[:, cols] @ Hc.T + R                      # (p, p)
+    L = _cholesky_innovation(S)
+    n = C.shape[0]
+    Wv = scipy.linalg.solve_triangular(L, np.column_stack([HC, nu]), lower=True,
+                                       check_finite=False)   # L⁻¹ [H C | ν], (p, n + 1)
+    W = Wv[:, :n]                                   # (p, n)
+    x += W.T @ Wv[:, n]
+    _subtract_gram(C, W)                            # C −= Wᵀ W, exactly symmetric
     return nu
+
+
+def _subtract_gram(C: NDArray[np.float64], W: NDArray[np.float64], block: int = 256) -> None:
+    """``C −= Wᵀ W`` in place, ``O(n² p)``, keeping an exactly symmetric ``C`` exactly
+    symmetric, without an ``(n, n)`` temporary.
+
+    By row panels of ``block`` rows: the diagonal block with ``Wᵢᵀ Wᵢ`` (BLAS ``syrk``,
+    exactly symmetric), the panel right of it with one product ``B = Wᵢᵀ W_{>i}``,
+    subtracted from the panel and, transposed, from its mirror below the diagonal.
+    """
+    n = C.shape[0]
+    if n <= 2 * block:
+        C -= W.T @ W
+        return
+    for i0 in range(0, n, block):
+        i1 = min(i0 + block, n)
+        Wi = W[:, i0:i1]
+        C[i0:i1, i0:i1] -= Wi.T @ Wi
+        if i1 < n:
+            B = Wi.T @ W[:, i1:]
+            C[i0:i1, i1:] -= B
+            C[i1:, i0:i1] -= B.T
+
+
+def _cholesky_innovation(S: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Lower Cholesky factor of the (symmetrised) innovation covariance ``S (p, p)``.
+
+    Raises :class:`CovarianceError` when ``S`` is not finite or not positive definite.
+    """
+    S = (S + S.T) / 2
+    if not np.isfinite(S).all():
+        raise CovarianceError("the innovation covariance S = H C H^T + R of the update "
+                              "is not finite")
+    try:
+        return np.linalg.cholesky(S)
+    except np.linalg.LinAlgError:
+        lam = float(np.linalg.eigvalsh(S).min())
+        raise CovarianceError("the innovation covariance S = H C H^T + R of the update is "
+                              f"not positive definite (smallest eigenvalue {lam:.3g})"
+                              ) from None
 
 
 def _update_filterpy(m: StochasticMap, observations: Sequence[Feature],
@@ -441,7 +556,10 @@ def _update_filterpy(m: StochasticMap, observations: Sequence[Feature],
     ekf.x = m.x.copy()
     ekf.P = m.C.copy()
     ekf.update(z, HJacobian=lambda _x: H, Hx=lambda _x: zp, R=R, residual=residual)
-    m.set_state(ekf.x, ekf.P)
+    P = np.asarray(ekf.P, dtype=float)
+    # filterpy's Joseph form (I-KH) P (I-KH)^T + K R K^T is symmetric only to rounding;
+    # left alone, that asymmetry grows from step to step (issue 13)
+    m.set_state(ekf.x, (P + P.T) / 2)
 
 
 @dataclass
@@ -557,7 +675,9 @@ def _world_extras(obs: Feature, x_r: NDArray[np.float64]) -> dict[str, Any]:
 
 def _track_segments(m: StochasticMap, observations: Sequence[Feature],
                     pairings: Sequence[Pairing]) -> None:
-    """Append the observed segments of matched lines (world frame) to their map entry."""
+    """Add the observed segments of matched lines (world frame) to their map entry,
+    merged with the segments it holds (:func:`merge_segments` along the updated line),
+    so that a line seen in thousands of steps keeps a handful of segments."""
     x_r = m.x[0:3].copy()
     for pr in pairings:
         obs = observations[pr.observation]
@@ -565,7 +685,51 @@ def _track_segments(m: StochasticMap, observations: Sequence[Feature],
             e = m.entity(pr.feature_id)
             seg = _to_world(obs.endpoints, x_r)
             old = e.extras.get("endpoints")
-            e.extras["endpoints"] = seg if old is None else np.concatenate([old, seg])
+            if old is not None:
+                seg = merge_segments(np.concatenate([old, seg]), float(m.x[e.slice][0]))
+            e.extras["endpoints"] = seg
+
+
+def merge_segments(segments: NDArray[np.float64], alpha: float) -> NDArray[np.float64]:
+    """Merge the segments of one line that overlap along it.
+
+    Every segment is projected on the direction ``(−sin α, cos α)`` of the line; segments
+    whose projections overlap or touch become one, from the endpoint with the smallest
+    projection to the one with the largest (both kept as observed, so a single segment
+    is unchanged). Disjoint segments stay apart (a door in a wall stays a gap).
+
+    Parameters
+    ----------
+    segments : ndarray, shape (k, 2, 2)
+        First and last point of each segment, world frame [m].
+    alpha : float
+        The line's angle [rad] (its normal direction).
+
+    Returns
+    -------
+    ndarray, shape (k', 2, 2)
+        ``k' ≤ k`` segments ordered along the line, each oriented along it.
+    """
+    seg = np.asarray(segments, dtype=float).reshape(-1, 2, 2)
+    if len(seg) < 2:
+        return seg
+    u = np.array([-np.sin(alpha), np.cos(alpha)])
+    t = seg @ u                                             # (k, 2) positions along the line
+    flip = t[:, 0] > t[:, 1]
+    seg = np.where(flip[:, None, None], seg[:, ::-1], seg)
+    t = np.sort(t, axis=1)
+    order = np.argsort(t[:, 0], kind="stable")
+    seg, t = seg[order], t[order]
+    reach = np.maximum.accumulate(t[:, 1])                  # furthest end so far
+    first = np.flatnonzero(np.concatenate([[True], t[1:, 0] > reach[:-1]]))
+    if len(first) == len(seg):
+        return seg
+    last = np.concatenate([first[1:], [len(seg)]]) - 1
+    out = seg[first].copy()                                 # each run starts at its first start
+    for r, (a, b) in enumerate(zip(first, last, strict=True)):
+        if b > a:
+            out[r, 1] = seg[a + int(np.argmax(t[a:b + 1, 1])), 1]
+    return out
 
 
 # ---------------------------------------------------------------------------- one step
@@ -585,9 +749,11 @@ class StepResult:
         Robot pose ``(3,)`` and covariance ``(3, 3)`` after the prediction.
     updated : tuple of ndarray
         Robot pose and covariance after the update and the augmentation.
-    observations : list of Feature
-        The local map (robot frame).
+    observations : list of Feature or None
+        The local map (robot frame); ``None`` in a summary (:meth:`summary`).
     matching : Matching
+        In a summary without its distance and candidate matrices
+        (:meth:`Matching.summary`).
     new_ids : list of int
         Ids of the features added in this step.
     innovation : Innovation or None
@@ -599,14 +765,32 @@ class StepResult:
     n_readings: int
     predicted: tuple[NDArray[np.float64], NDArray[np.float64]]
     updated: tuple[NDArray[np.float64], NDArray[np.float64]]
-    observations: list[Feature]
+    observations: list[Feature] | None
     matching: Matching
     new_ids: list[int]
     innovation: Innovation | None = None
+    _n_obs: int | None = field(default=None, repr=False)
 
     @property
     def n_obs(self) -> int:
-        return len(self.observations)
+        return len(self.observations) if self.observations is not None else int(self._n_obs or 0)
+
+    @property
+    def is_summary(self) -> bool:
+        """Whether the step's local map and matrices were dropped (:meth:`summary`)."""
+        return self.observations is None
+
+    def summary(self) -> StepResult:
+        """A copy that keeps what the history of a long run needs: step, time, robot
+        before and after the update, the counts, the pairings, the new and ambiguous
+        observations and the new ids; the local map and the ``(n_obs, n_features)``
+        distance and candidate matrices are dropped. Any further field is kept."""
+        if self.observations is None:
+            return self
+        out = object.__new__(type(self))          # a shallow copy (any further field kept)
+        out.__dict__.update(self.__dict__, observations=None,
+                            matching=self.matching.summary(), _n_obs=len(self.observations))
+        return out
 
     @property
     def n_matched(self) -> int:
@@ -627,9 +811,22 @@ class StepResult:
                 C[0, 0], C[0, 1], C[0, 2], C[1, 1], C[1, 2], C[2, 2])
 
 
+def _quiet_numerics(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """Run ``fn`` without numpy's RuntimeWarnings: its NaN, inf and overflow are checked
+    and reported as :class:`SlamNumericalError` instead."""
+
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        with np.errstate(all="ignore"):
+            return fn(*args, **kwargs)
+
+    return wrapper
+
+
+@_quiet_numerics
 def slam_step(m: StochasticMap, experiment: Experiment, step: Step, *,
               compat: bool | Compat = False,
-              update: Literal["navbook", "filterpy"] = "navbook",
+              update: Literal["navbook", "original", "filterpy"] = "navbook",
               check: bool = False, associate: Associate | None = None) -> StepResult:
     """Run one SLAM step (spec §8) on map ``m`` in place.
 
@@ -640,12 +837,14 @@ def slam_step(m: StochasticMap, experiment: Experiment, step: Step, *,
     experiment : navbook.io.Experiment
     step : navbook.io.Step
     compat : bool or navbook.robots.Compat
-        Reproduce the original's odometry quirks (the only difference between modes).
-    update : {"navbook", "filterpy"}
+        Reproduce the original's odometry quirks and, when any quirk is on, the
+        original's update arithmetic (``update="navbook"`` then means
+        ``method="original"`` of :func:`estimate`).
+    update : {"navbook", "original", "filterpy"}
         Which EKF update to use (see :func:`estimate`).
     check : bool
         Debug mode: raise :class:`CovarianceError` naming the step when the covariance
-        is no longer symmetric positive semi-definite.
+        is no longer symmetric positive semi-definite (an ``O(n³)`` eigenvalue check).
     associate : callable, optional
         ``associate(m, prediction, observations, step, alpha) -> Matching`` replaces
         :func:`match_nnsf` (see :data:`Associate`).
@@ -653,31 +852,163 @@ def slam_step(m: StochasticMap, experiment: Experiment, step: Step, *,
     Returns
     -------
     StepResult
+
+    Raises
+    ------
+    SlamNumericalError
+        Any numerical failure (``LinAlgError``, NaN or inf in the robot, the
+        observations, the state or the covariance, a negative variance; in
+        compatibility mode also a covariance that lost its symmetry), naming the step,
+        its phase and the likely settings. Every step checks the state and the
+        covariance for NaN/inf and negative variances (``O(n²)``).
     """
+    q = Compat.resolve(compat)
+    method = "original" if (update == "navbook" and q.any) else update
     readings = _encoder_readings(step)
     robot = m.robot
     if robot is None:
         raise ValueError("slam_step needs a map that holds the robot (see initial_map)")
-    pred, F, _ = robot.predict_step(readings, experiment.sensors[1], compat=compat)
-    t = _step_time(step, experiment)
-    pred.time = m.time = t  # the map and its robot carry the master sensor's timestamp
-    robot_displacement(m, pred, F)
+    with _phase(experiment, step.k, "prediction"):
+        pred, F, _ = robot.predict_step(readings, experiment.sensors[1], compat=q)
+        t = _step_time(step, experiment)
+        pred.time = m.time = t  # the map and its robot carry the master sensor's timestamp
+        robot_displacement(m, pred, F)
+        _finite("the predicted robot pose", m.x[0:3])
+        _finite("the predicted robot covariance", m.C[0:3, :])
     predicted = (m.x[0:3].copy(), m.C[0:3, 0:3].copy())
-    local = observe(experiment, step)
-    prediction = predict_measurements(m)
-    if associate is None:
-        matching = match_nnsf(prediction, local, experiment.params.alpha)
-    else:
-        matching = associate(m, prediction, local, step, experiment.params.alpha)
-    innov = innovation(m, prediction, local, matching)
-    estimate(m, prediction, local, matching, method=update)
+    with _phase(experiment, step.k, "observation"):
+        local = observe(experiment, step)
+        _finite_features("observation", local)
+    with _phase(experiment, step.k, "measurement prediction"):
+        prediction = predict_measurements(m)
+        for g in prediction.groups.values():
+            _finite("the predicted measurements", g.z, g.C)
+    with _phase(experiment, step.k, "matching"):
+        if associate is None:
+            matching = match_nnsf(prediction, local, experiment.params.alpha)
+        else:
+            matching = associate(m, prediction, local, step, experiment.params.alpha)
+    with _phase(experiment, step.k, "update"):
+        innov = innovation(m, prediction, local, matching)
+        estimate(m, prediction, local, matching, method=method)
+        if matching.pairings:
+            _finite("the updated state", m.x)
+            _finite("the updated covariance", m.C)
+            _sane_covariance(m.C, symmetric=method == "original")
     _track_segments(m, local, matching.pairings)
-    new_ids = integrate_new(m, local, matching.new)
+    with _phase(experiment, step.k, "integration"):
+        n0 = m.size
+        new_ids = integrate_new(m, local, matching.new)
+        if m.size > n0:
+            _finite("the new features", m.x[n0:], m.C[n0:, :])
+            _sane_covariance(m.C, symmetric=False)
     if check:
-        check_map_covariance(m, step.k)
+        with _phase(experiment, step.k, "covariance check"):
+            check_map_covariance(m)
     return StepResult(step.k, t, len(readings), predicted,
                       (m.x[0:3].copy(), m.C[0:3, 0:3].copy()), local, matching, new_ids,
                       innovation=innov)
+
+
+def _finite(what: str, *arrays: NDArray[np.float64]) -> None:
+    for a in arrays:
+        if not np.isfinite(a).all():
+            raise SlamNumericalError(f"NaN or inf in {what}")
+
+
+def _finite_features(what: str, features: Sequence[Feature]) -> None:
+    """:func:`_finite` over the states and covariances of many features, in one call."""
+    if features and not np.isfinite(np.concatenate(
+            [a for f in features for a in (f.x.ravel(), f.C.ravel())])).all():
+        for i, f in enumerate(features):
+            _finite(f"{what} {i}", f.x, f.C)
+
+
+def _sane_covariance(C: NDArray[np.float64], *, symmetric: bool, tol: float = 1e-9) -> None:
+    """The cheap checks of every step: no negative variance (``O(n)``) and, for the
+    original's update (which does not keep ``C`` symmetric), symmetry (``O(n²)``)."""
+    d = np.diagonal(C)
+    scale = max(float(np.abs(d).max(initial=0.0)), 1e-300)
+    if d.size and float(d.min()) < -tol * scale:
+        i = int(np.argmin(d))
+        raise CovarianceError(f"the map covariance has a negative variance "
+                              f"C[{i},{i}] = {float(d[i]):.3g}")
+    if symmetric:
+        asym = float(np.abs(C - C.T).max(initial=0.0))
+        if asym > tol * max(float(np.abs(C).max(initial=0.0)), 1e-300):
+            raise CovarianceError(f"the map covariance is no longer symmetric: "
+                                  f"max |C - C^T| = {asym:.3g}")
+
+
+#: The settings that most likely cause a numerical failure in each phase of a step.
+_LIKELY = {
+    "prediction": ("robot.x", "robot.C", "robot.b", "robot.rl", "robot.rr",
+                   "sensor1.kl", "sensor1.kr", "the encoder data"),
+    "observation": ("sensorN.stdrho", "sensorN.anglereso", "sensorN.xs", "the scan data"),
+    "measurement prediction": ("robot.C", "robot.x"),
+    "matching": ("alpha", "sensorN.stdrho", "robot.C"),
+    "update": ("robot.C", "sensor1.kl", "sensor1.kr", "sensorN.stdrho"),
+    "integration": ("robot.x", "robot.C", "sensorN.stdrho", "sensorN.xs"),
+    "covariance check": ("robot.C", "sensor1.kl", "sensor1.kr", "sensorN.stdrho"),
+}
+
+#: Exceptions of numpy/scipy that mean a numerical failure (a ``ValueError`` only when
+#: it speaks of NaN, inf or finiteness: scipy's "array must not contain infs or NaNs", a
+#: feature's "C contains NaN", a robot's "pose x must be finite").
+_NUMERICAL = (np.linalg.LinAlgError, FloatingPointError, OverflowError, ZeroDivisionError)
+_NAN_WORDS = re.compile(r"(?i)\b(nan|nans|inf|infs|finite)\b")
+
+
+class _phase:
+    """``with _phase(experiment, k, "update"): ...`` turns a numerical failure inside one
+    phase of step ``k`` into a :class:`SlamNumericalError` naming the setup file, the
+    step, the phase and the likely settings. (A class, not a generator: it is entered
+    six times a step.)"""
+
+    __slots__ = ("experiment", "k", "phase")
+
+    def __init__(self, experiment: Experiment, k: int, phase: str) -> None:
+        self.experiment, self.k, self.phase = experiment, k, phase
+
+    def __enter__(self) -> None:
+        return None
+
+    def __exit__(self, tp: type[BaseException] | None, e: BaseException | None,
+                 tb: Any) -> bool:
+        if e is None:
+            return False
+        exp, k, phase = self.experiment, self.k, self.phase
+        if isinstance(e, SlamNumericalError):
+            if e.step is not None:
+                return False
+            raise _located(type(e), e.reason, exp, k, phase) from e
+        if isinstance(e, _NUMERICAL):
+            raise _located(SlamNumericalError, f"{type(e).__name__}: {e}", exp, k,
+                           phase) from e
+        # numpy/scipy's "infs or NaNs", a feature's "contains NaN", a robot's "finite"
+        if (isinstance(e, ValueError) and not isinstance(e, NavbookInputError)
+                and _NAN_WORDS.search(str(e))):
+            raise _located(SlamNumericalError, f"NaN or inf ({e})", exp, k, phase) from e
+        return False
+
+
+def _located(cls: type[SlamNumericalError], reason: str, experiment: Experiment, k: int,
+             phase: str) -> SlamNumericalError:
+    sids = [str(s) for s in sorted(getattr(experiment, "sensors", {}) or {})
+            if getattr(experiment.sensors[s], "extractionfnc", None)]
+    likely: list[str] = []
+    for name in _LIKELY.get(phase, ()):
+        if name.startswith("sensorN."):
+            likely.extend(f"sensor{s}.{name[8:]}" for s in sids or ["N"])
+        else:
+            likely.append(name)
+    reason = " ".join(str(reason).split())
+    if len(reason) > 160:
+        reason = reason[:157] + "..."
+    path = getattr(experiment, "path", None)
+    msg = f"step {k} ({phase}): {reason}; likely settings: {', '.join(likely)}"
+    return cls(msg, file=path,
+               kind="setup file" if path else None, step=k, phase=phase, settings=likely)
 
 
 def _encoder_readings(step: Step) -> Any:
@@ -694,20 +1025,36 @@ def _step_time(step: Step, experiment: Experiment) -> float:
     return float(rs[-1].time) if rs else float("nan")
 
 
-def check_map_covariance(m: StochasticMap, k: int | None = None, *, tol: float = 1e-9) -> None:
+def check_map_covariance(m: StochasticMap, k: int | None = None, *, tol: float = 1e-9,
+                         fast: bool = False) -> None:
     """Raise :class:`CovarianceError` if the map covariance is not symmetric PSD.
 
     Symmetry is checked relative to the largest entry; definiteness through the smallest
-    eigenvalue (``O(n³)``, so only in debug mode).
+    eigenvalue, ``λ_min ≥ −tol · max|C|`` (``O(n³)``, so only in debug mode and once at
+    the end of :func:`run_slam`). ``fast=True`` tests the same bound with one Cholesky
+    factorisation of ``C + tol · max|C| · I`` (a few times faster than the eigenvalues,
+    which are then computed only for the message).
     """
     C = m.C
     where = f" after step {k}" if k is not None else ""
+    if not np.isfinite(C).all():
+        raise CovarianceError(f"map covariance holds NaN or inf{where}")
     scale = max(float(np.abs(C).max(initial=0.0)), 1e-300)
     asym = float(np.abs(C - C.T).max(initial=0.0))
     if asym > tol * scale:
         raise CovarianceError(f"map covariance is not symmetric{where}: "
                               f"max |C - C^T| = {asym:.3g}")
-    lam = float(np.linalg.eigvalsh((C + C.T) / 2).min()) if C.size else 0.0
+    if not C.size:
+        return
+    Cs = (C + C.T) / 2
+    if fast:
+        Cs[np.diag_indices_from(Cs)] += tol * scale
+        try:
+            scipy.linalg.cholesky(Cs, lower=True, check_finite=False, overwrite_a=True)
+            return
+        except np.linalg.LinAlgError:
+            Cs = (C + C.T) / 2
+    lam = float(np.linalg.eigvalsh(Cs).min())
     if lam < -tol * scale:
         raise CovarianceError(f"map covariance is not positive semi-definite{where}: "
                               f"smallest eigenvalue {lam:.3g}")
@@ -723,7 +1070,8 @@ class SlamResult:
     map : StochasticMap
         The final map.
     history : list of StepResult
-        One entry per step run.
+        One entry per step run: summaries (:meth:`StepResult.summary`) unless the run
+        was asked to ``keep="full"``.
     experiment : navbook.io.Experiment
         The experiment as run (overrides applied).
     compat : Compat
@@ -818,9 +1166,10 @@ def run_slam(experiment: Experiment | str | os.PathLike[str], start: int = 1,
              steps: int | None = None,
              compat: bool | Compat = False, overrides: dict[str, Any] | None = None,
              on_step: Callable[[StepResult, StochasticMap], Any] | None = None, *,
-             update: Literal["navbook", "filterpy"] = "navbook",
+             update: Literal["navbook", "original", "filterpy"] = "navbook",
              check: bool = False,
-             associate: Associate | Literal["nnsf", "labels"] | None = None) -> SlamResult:
+             associate: Associate | Literal["nnsf", "labels"] | None = None,
+             keep: Literal["summary", "full"] = "summary") -> SlamResult:
     """Build a stochastic map from an experiment's data (toolbox ``slam``).
 
     Parameters
@@ -841,15 +1190,22 @@ def run_slam(experiment: Experiment | str | os.PathLike[str], start: int = 1,
         Setup parameters to replace, e.g. ``{"alpha": 0.99, "windowsize": 9}``.
     on_step : callable, optional
         Called as ``on_step(step_result, map)`` after every step (progress bars,
-        animations). The map is the live map: copy it to keep a snapshot.
-    update : {"navbook", "filterpy"}
-        ``"filterpy"`` runs every EKF update through filterpy (a cross-check).
+        animations) with the step's *full* result, whatever ``keep`` says. The map is
+        the live map: copy it to keep a snapshot.
+    update : {"navbook", "original", "filterpy"}
+        ``"filterpy"`` runs every EKF update through filterpy (a cross-check);
+        ``"original"`` the original's arithmetic (what compatibility mode uses).
     check : bool
         Debug mode: check the covariance after every step (see :func:`slam_step`).
     associate : callable, "nnsf" or "labels", optional
         Data association instead of NNSF: ``"labels"`` pairs observations by a simulated
         experiment's known association (:class:`navbook.sim.KnownAssociation`, from the
         ``labels.csv`` beside the setup file), or pass your own :data:`Associate`.
+    keep : {"summary", "full"}
+        What the history keeps of each step. ``"summary"`` (default): the counts,
+        pairings, ambiguous and new observations, the robot before and after the update
+        (:meth:`StepResult.summary`), a few hundred bytes a step. ``"full"``: also the
+        local map and the distance and candidate matrices (which grow with the map).
 
     Returns
     -------
@@ -860,6 +1216,9 @@ def run_slam(experiment: Experiment | str | os.PathLike[str], start: int = 1,
     navbook.io.SetupFileError
         When the settings lack something SLAM needs
         (:meth:`navbook.io.Experiment.check_slam`).
+    SlamNumericalError
+        When a step fails numerically (see :func:`slam_step`), or the final covariance
+        is not symmetric positive semi-definite (checked once at the end, ``O(n³)``).
     """
     from navbook import io
 
@@ -867,15 +1226,22 @@ def run_slam(experiment: Experiment | str | os.PathLike[str], start: int = 1,
     exp = resolve_experiment(experiment, overrides)
     exp.check_slam()  # a missing alpha, kl, extraction parameter, ... named before step 1
     q = Compat.resolve(compat)
+    if keep not in ("summary", "full"):
+        raise ValueError(f"keep must be 'summary' or 'full', got {keep!r}")
     m = initial_map(exp)
     assoc = _resolve_associate(associate, exp)
     history: list[StepResult] = []
+    k = None
     for step in io.iter_steps(exp, start=start, steps=steps):
         res = slam_step(m, exp, step, compat=q, update=update, check=check,
                         associate=assoc)
-        history.append(res)
+        k = step.k
+        history.append(res if keep == "full" else res.summary())
         if on_step is not None:
             on_step(res, m)
+    if k is not None and not check:  # check=True has checked every step already
+        with _phase(exp, k, "covariance check"):
+            check_map_covariance(m, fast=True)
     return SlamResult(m, history, exp, q, _time.perf_counter() - t0)
 
 
@@ -940,9 +1306,11 @@ def compare_modes(experiment: Experiment | str | os.PathLike[str], steps: int | 
                   overrides: dict[str, Any] | None = None) -> ModeComparison:
     """Run an experiment in compatibility and in default mode and compare the results.
 
-    The two modes differ only in the odometry model (the original's three quirks,
-    :class:`navbook.robots.Compat`). Feature differences are reported when both final
-    maps hold the same feature types in the same order.
+    The two modes differ in the odometry model (the original's three quirks,
+    :class:`navbook.robots.Compat`) and, at the level of rounding, in the arithmetic of
+    the update (:func:`estimate`: the original's ``C − K H C`` in compatibility mode, the
+    symmetric Cholesky form by default). Feature differences are reported when both
+    final maps hold the same feature types in the same order.
 
     Parameters
     ----------
