@@ -303,6 +303,9 @@ class Worker:
                "--setenv", "LANG", "C.UTF-8", "--setenv", "OPENBLAS_NUM_THREADS", "1",
                "--setenv", "OMP_NUM_THREADS", "1", "--setenv", "MKL_NUM_THREADS", "1",
                "--setenv", "MPLBACKEND", "Agg"]
+        # the sandbox's own /tmp first: what is bound below it afterwards (a venv or a
+        # checkout under /tmp) stays visible on top of the tmpfs instead of hidden by it
+        cmd += ["--size", str(self.limits.tmpfs_size), "--tmpfs", "/tmp"]
         binds: list[str] = []
         for d in ("/usr", "/etc/alternatives", "/etc/ld.so.cache"):
             if os.path.exists(d):
@@ -326,7 +329,6 @@ class Worker:
             if any(h.startswith(b + "/") for b in binds) and os.path.isdir(h):
                 cmd += ["--tmpfs", h]
         cmd += ["--proc", "/proc", "--dev", "/dev",
-                "--size", str(self.limits.tmpfs_size), "--tmpfs", "/tmp",
                 "--ro-bind", str(self.root), inner_sub,
                 "--ro-bind", str(WORKER_FILE), "/opt/navbook-grader/worker.py"]
         if self.allow_navbook:
