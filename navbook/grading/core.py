@@ -37,6 +37,7 @@ EXERCISE_MODULES: tuple[str, ...] = (
     "ex05_gating",
     "ex06_augment",
     "ex07_update",
+    "ex09_line_model",
 )
 
 
