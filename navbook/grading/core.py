@@ -38,6 +38,7 @@ EXERCISE_MODULES: tuple[str, ...] = (
     "ex06_augment",
     "ex07_update",
     "ex09_line_model",
+    "ex10_nees",
 )
 
 
