@@ -37,6 +37,7 @@ EXERCISE_MODULES: tuple[str, ...] = (
     "ex05_gating",
     "ex06_augment",
     "ex07_update",
+    "ex08_localization",
     "ex09_line_model",
     "ex10_nees",
 )

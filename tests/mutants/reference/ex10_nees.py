@@ -1,6 +1,7 @@
 """Reference solution of exercise 10: navbook's own functions (graded with allow_navbook)."""
 
 import numpy as np
+
 from navbook.consistency import chi2_bounds as _chi2_bounds
 from navbook.consistency import nees as _nees
 from navbook.consistency import pose_errors as _pose_errors
