@@ -40,6 +40,7 @@ EXERCISE_MODULES: tuple[str, ...] = (
     "ex08_localization",
     "ex09_line_model",
     "ex10_nees",
+    "ex11_tuning",
 )
 
 
