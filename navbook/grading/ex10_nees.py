@@ -176,8 +176,9 @@ def _anees_out(fn, E, p, n):
         fail(f"anees has shape {a.shape}, expected ({n},): average over the runs "
              f"(axis 0 of E, shape (N, n) = {E.shape}), one value per step.")
     a = as_array(a, (n,), "anees")
-    if not isinstance(b, tuple | list) or len(b) != 2:
-        fail("the second output of anees_test must be the bounds (lo, hi)")
+    if not isinstance(b, tuple) or len(b) != 2:
+        fail(f"the second output of anees_test must be the bounds, a tuple (lo, hi) of two "
+             f"floats, got {type(b).__name__}")
     lo, hi = as_float(b[0], "lo"), as_float(b[1], "hi")
     return a, lo, hi, as_float(f, "fraction")
 
