@@ -6,8 +6,8 @@ that). The statement is in ``ex09_line_model.ipynb``; check your work with
 ``navbook grade ex09_line_model.py`` or the notebook's last cell.
 
 A map line ``x_f = (α_W, r_W)`` is ``x cos α_W + y sin α_W = r_W`` in the world frame; the
-robot is at ``x_r = (x, y, θ)`` (m, m, rad). Manual: arlinefeature/predict (2.5.5
-predictmeasurements); the toolbox's algorithms appendix, the (α, r)-line feature.
+robot is at ``x_r = (x, y, θ)`` (m, m, rad). Manual (the toolbox's user's guide): 2.8.8
+arlinefeature/predict, 2.5.5 predictmeasurements.
 """
 
 from __future__ import annotations

@@ -7,8 +7,9 @@ Write ``scale_k`` with numpy only (you may use ``navbook.geometry`` but not
 
 The odometry model is Chong and Kleeman's: a wheel that rolls ``s`` metres has a
 displacement error of variance ``k·|s|`` (``kl`` for the left wheel, ``kr`` for the right
-one, in m; the setup file's ``params.sensor1.kl``, ``params.sensor1.kr``). Here
-``kl = kr = k``.
+one; a variance in m² per metre rolled, so in m — the manual writes 1/[m]; the setup
+file's ``params.sensor1.kl``, ``params.sensor1.kr``). Here ``kl = kr = k``. Manual (the
+toolbox's user's guide): 2.11.5 robotdd/predict.
 """
 
 from __future__ import annotations
