@@ -37,6 +37,10 @@ EXERCISE_MODULES: tuple[str, ...] = (
     "ex05_gating",
     "ex06_augment",
     "ex07_update",
+    "ex08_localization",
+    "ex09_line_model",
+    "ex10_nees",
+    "ex11_tuning",
 )
 
 
