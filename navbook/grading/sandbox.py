@@ -535,7 +535,10 @@ def _import_message(info: dict[str, Any]) -> str:
 
 
 def uid_processes(uid: int) -> list[int]:
-    """Pids of every process whose real or effective uid is ``uid`` (Linux ``/proc``)."""
+    """Pids of every live process whose real or effective uid is ``uid`` (Linux ``/proc``).
+
+    Zombies are left out: they run nothing, cannot be killed, and where the container's
+    init does not reap orphans they would otherwise keep :func:`kill_uid` waiting."""
     out = []
     try:
         entries = os.listdir("/proc")
@@ -547,6 +550,8 @@ def uid_processes(uid: int) -> list[int]:
         try:
             with open(f"/proc/{e}/status", encoding="ascii", errors="replace") as fh:
                 for line in fh:
+                    if line.startswith("State:") and line.split()[1:2] in (["Z"], ["X"]):
+                        break
                     if line.startswith("Uid:"):
                         ids = line.split()[1:3]
                         if str(uid) in ids:
