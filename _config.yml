@@ -5,7 +5,9 @@ author: "the navbook developers, after Kai O. Arras's CAS Robot Navigation Toolb
 copyright: "2004 (toolbox), navbook developers"
 logo: ""
 only_build_toc_files: true
-exclude_patterns: [_build, ".*", "**/.*", node_modules, data, exercises, tests, benchmarks, navbook,
+# exercises/ is not excluded: its statement notebooks are pages of the book (see _toc.yml);
+# only the notebooks the TOC names are read (only_build_toc_files), never the .py stubs.
+exclude_patterns: [_build, ".*", "**/.*", node_modules, data, tests, benchmarks, navbook,
                    "**.ipynb_checkpoints", README.md, CONTRIBUTING.md]
 
 execute:
@@ -14,6 +16,13 @@ execute:
   allow_errors: false             # an exception in a chapter fails the build
   stderr_output: warn             # stderr in a chapter becomes a warning, i.e. an error (-W)
   run_in_temp: false              # chapters run in chapters/
+  # The exercise statements are shown, not run: their cells import the reader's stub module
+  # and their self-check runs the grader on it (make test checks the exercises separately).
+  exclude_patterns: ["exercises/*.ipynb"]
+
+# The bibliography ({cite} in the chapters, {bibliography} on chapters/bibliography.md).
+bibtex_bibfiles:
+  - references.bib
 
 parse:
   myst_enable_extensions: [amsmath, colon_fence, deflist, dollarmath, substitution]
@@ -60,3 +69,5 @@ sphinx:
     # text/markdown outputs (the name table of appendix A1) are MyST, so tables render
     nb_render_markdown_format: myst
     html_show_sourcelink: false
+    bibtex_reference_style: author_year
+    bibtex_default_style: plain

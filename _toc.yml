@@ -2,8 +2,8 @@
 format: jb-book
 root: chapters/index
 parts:
-  # Getting started is chapter 0 of the text: unnumbered, so that "chapter 1" in the
-  # chapters' cross-references is Spatial relationships in the sidebar too.
+  # Getting started is unnumbered. The chapters refer to each other by {doc} links (the
+  # title), never by number, so adding or moving a chapter cannot make a reference wrong.
   - caption: Start here
     chapters:
       - file: chapters/00_getting_started
@@ -24,9 +24,22 @@ parts:
   - caption: Exercises
     chapters:
       - file: chapters/exercises
+        sections:
+          # the statement notebooks, rendered but not executed (execute.exclude_patterns)
+          - file: exercises/ex01_geometry
+          - file: exercises/ex02_odometry
+          - file: exercises/ex03_fitline
+          - file: exercises/ex04_beacons
+          - file: exercises/ex05_gating
+          - file: exercises/ex06_augment
+          - file: exercises/ex07_update
       - file: chapters/instructors
   - caption: Appendices
     chapters:
       - file: chapters/a1_name_table
       - file: chapters/a2_errata
       - file: chapters/a3_quirks
+      - file: chapters/notation
+      - file: chapters/glossary
+      - file: chapters/bibliography
+      - file: chapters/further_reading
