@@ -1038,7 +1038,7 @@ def extract_lines_xy(x: ArrayLike, y: ArrayLike, *, stdrho: float, windowsize: i
     threshfidel : float
         Compactness threshold.
     fusealpha : float
-        Significance level in (0, 1) of the fusion test (gate ``chi2inv(fusealpha, 2)``).
+        Confidence level in (0, 1) of the fusion test (gate ``chi2inv(fusealpha, 2)``).
     minlength : float
         Minimal length of a line's longest segment, m.
     compensa, compensr : float

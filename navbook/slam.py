@@ -288,7 +288,8 @@ def match_nnsf(prediction: MeasurementPrediction, observations: Sequence[Feature
     observations : sequence of Feature
         The local map (robot frame).
     alpha : float
-        Significance level in (0, 1) (``params.alpha``).
+        Confidence level of the gate in (0, 1) (``params.alpha``): a correct pairing
+        passes with this probability; one minus it is the significance.
 
     Returns
     -------
