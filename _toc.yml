@@ -35,6 +35,10 @@ parts:
           - file: exercises/ex05_gating
           - file: exercises/ex06_augment
           - file: exercises/ex07_update
+          - file: exercises/ex08_localization
+          - file: exercises/ex09_line_model
+          - file: exercises/ex10_nees
+          - file: exercises/ex11_tuning
       - file: chapters/instructors
   - caption: Appendices
     chapters:
