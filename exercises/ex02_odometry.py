@@ -42,6 +42,8 @@ def odometry_jacobians(x, s_l, s_r, b):
         Derivative of the new pose by the old pose.
     F_u : ndarray, shape (3, 2)
         Derivative of the new pose by ``(s_l, s_r)``.
+
+    The values are returned as a tuple: ``return F_x, F_u`` (not a list).
     """
     raise NotImplementedError
 

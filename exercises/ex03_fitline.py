@@ -30,5 +30,7 @@ def fit_line_polar(phi, rho, sigma):
         ``(α, r)`` with ``r ≥ 0`` (so ``α`` is in ``(−π/2, 3π/2]``).
     C : ndarray, shape (2, 2)
         ``[[σ_αα, σ_αr], [σ_αr, σ_rr]]``, first-order propagation of the ``σ_i``.
+
+    The values are returned as a tuple: ``return x, C`` (not a list).
     """
     raise NotImplementedError

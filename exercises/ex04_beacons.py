@@ -71,5 +71,7 @@ def extract_beacons(points, xs, threshdist, minnpoints, Cb):
         Beacon positions in the robot frame, in cluster order.
     C : ndarray, shape (k, 2, 2)
         Their covariances.
+
+    The values are returned as a tuple: ``return X, C`` (not a list).
     """
     raise NotImplementedError

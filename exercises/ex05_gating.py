@@ -64,11 +64,13 @@ def match_nnsf(z_obs, C_obs, z_pred, C_pred, alpha):
 
     Returns
     -------
-    pairs : list of (int, int)
+    pairs : list of tuple (int, int)
         Accepted ``(i, j)``.
     new : list of int
         Observations with no candidate at all (they become new features).
     ambiguous : list of int
         Observations with candidates but no accepted pairing (they are dropped).
+
+    The values are returned as a tuple: ``return pairs, new, ambiguous`` (not a list).
     """
     raise NotImplementedError

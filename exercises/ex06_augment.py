@@ -36,6 +36,8 @@ def integrate_point(p_R, C_p, x_R, C_R):
         Its covariance (robot and observation uncertainty).
     G_r : ndarray, shape (2, 3)
         ``∂p_W/∂x_R``.
+
+    The values are returned as a tuple: ``return p_W, C_W, G_r`` (not a list).
     """
     raise NotImplementedError
 
@@ -57,5 +59,7 @@ def augment(x, C, p_R, C_p):
     x_new : ndarray, shape (n + 2,)
     C_new : ndarray, shape (n + 2, n + 2)
         With the new feature's cross-covariances with the robot *and* every feature.
+
+    The values are returned as a tuple: ``return x_new, C_new`` (not a list).
     """
     raise NotImplementedError

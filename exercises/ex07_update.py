@@ -46,6 +46,8 @@ def stack_measurements(pairs, z_obs, C_obs, z_pred, H_r, H_m, n):
     H : ndarray, shape (p, n)
         Row block ``b``: ``H_r[j]`` at the robot's columns, ``H_m[j]`` at feature ``j``'s
         columns, zeros elsewhere.
+
+    The values are returned as a tuple: ``return nu, R, H`` (not a list).
     """
     raise NotImplementedError
 
@@ -73,5 +75,7 @@ def stack_update(x, C, nu, R, H):
         like the original).
     C_new : ndarray, shape (n, n)
         ``C − K H C``.
+
+    The values are returned as a tuple: ``return x_new, C_new`` (not a list).
     """
     raise NotImplementedError

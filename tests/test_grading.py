@@ -326,3 +326,68 @@ def test_the_report_names_the_graded_file_and_warns_about_others(tmp_path):
     assert data["extra_data"]["files"] == {"ex01_geometry": "ex01_geometry.py"}
     assert "ex01_geometry: graded ex01_geometry.py" in rep.table()
     assert data["extra_data"]["isolation"] == rep.isolation
+
+
+# ------------------------------------------------------------------ documented types
+# (exercise, function, code appended to the independent solution, words of the message)
+TYPE_CASES = [
+    ("ex02_odometry", "odometry_jacobians",
+     "_o = odometry_jacobians\ndef odometry_jacobians(*a):\n    return list(_o(*a))\n",
+     "not `return [a, b]`"),
+    ("ex03_fitline", "fit_line_polar",
+     "_o = fit_line_polar\ndef fit_line_polar(*a):\n    return list(_o(*a))\n", "a tuple of 2"),
+    ("ex04_beacons", "cluster_points",
+     "_o = cluster_points\ndef cluster_points(*a):\n    return [c.tolist() for c in _o(*a)]\n",
+     "1-D ndarray of int"),
+    ("ex04_beacons", "cluster_points",
+     "_o = cluster_points\ndef cluster_points(*a):\n    return tuple(_o(*a))\n",
+     "should return a list"),
+    ("ex04_beacons", "extract_beacons",
+     "_o = extract_beacons\ndef extract_beacons(*a):\n    return list(_o(*a))\n", "a tuple"),
+    ("ex05_gating", "match_nnsf",
+     "_o = match_nnsf\ndef match_nnsf(*a):\n    p, n, m = _o(*a)\n"
+     "    return [list(x) for x in p], n, m\n", "tuple (i, j)"),
+    ("ex05_gating", "match_nnsf",
+     "import numpy as _np\n_o = match_nnsf\ndef match_nnsf(*a):\n    p, n, m = _o(*a)\n"
+     "    return p, _np.array(n, dtype=int), m\n", "new should be a list"),
+    ("ex05_gating", "match_nnsf",
+     "_o = match_nnsf\ndef match_nnsf(*a):\n    return list(_o(*a))\n", "a tuple of 3"),
+    ("ex06_augment", "integrate_point",
+     "_o = integrate_point\ndef integrate_point(*a):\n    return list(_o(*a))\n", "a tuple"),
+    ("ex06_augment", "augment",
+     "_o = augment\ndef augment(*a):\n    return list(_o(*a))\n", "a tuple"),
+    ("ex07_update", "stack_measurements",
+     "_o = stack_measurements\ndef stack_measurements(*a):\n    return list(_o(*a))\n",
+     "a tuple"),
+    ("ex07_update", "stack_update",
+     "_o = stack_update\ndef stack_update(*a):\n    return list(_o(*a))\n", "a tuple"),
+]
+
+
+@pytest.mark.parametrize(("key", "fn", "code", "expect"), TYPE_CASES,
+                         ids=[f"{c[1]}-{i}" for i, c in enumerate(TYPE_CASES)])
+def test_documented_return_containers_are_enforced(tmp_path, key, fn, code, expect):
+    """A list where the stub documents a tuple (or the reverse), or lists where it documents
+    arrays, fails that function's checks (those whose cases return anything) with a message
+    saying what is expected."""
+    src = (MUTANTS / "solutions" / f"{key}.py").read_text(encoding="utf-8")
+    target = tmp_path / f"{key}.py"
+    target.write_text(src + "\n\n" + code, encoding="utf-8")
+    report = grade(target, functions=[fn])
+    failed = [t for t in report.tests if t.function == fn and not t.passed]
+    assert failed, f"{fn} returning the wrong container still scores full"
+    assert all(expect in t.output for t in failed), [t.output for t in failed]
+
+
+def test_the_answer_channel_keeps_tuples_and_lists_apart():
+    import json as _json
+
+    import numpy as np
+
+    from navbook.grading.sandbox_worker import decode, encode
+
+    value = ([(1, 2)], (np.zeros(2), [np.int64(3)]))
+    back = decode(_json.loads(_json.dumps(encode(value))))
+    assert type(back) is tuple and type(back[0]) is list and type(back[0][0]) is tuple
+    assert type(back[1]) is tuple and type(back[1][1]) is list
+    assert isinstance(back[1][0], np.ndarray) and isinstance(back[1][1][0], np.integer)

@@ -7,6 +7,7 @@ import numpy as np
 from navbook.grading.core import Exercise
 from navbook.grading.tools import (
     as_array,
+    as_tuple,
     assert_close,
     assert_covariance,
     call,
@@ -121,8 +122,7 @@ def _fx(fn, rng):
     for k in range(NE + 30):
         x, s_l, s_r, b = _case(rng, k)
         out = call(fn, x, s_l, s_r, b)
-        if not isinstance(out, tuple | list) or len(out) != 2:
-            fail("odometry_jacobians must return a pair (F_x, F_u)")
+        out = as_tuple(out, 2, "odometry_jacobians must return a pair (F_x, F_u)")
         F_x = as_array(out[0], (3, 3), "F_x")
         fd = num_jacobian(lambda v, s_l=s_l, s_r=s_r, b=b: odometry_step(v, s_l, s_r, b), x,
                           angular_out=[2])
@@ -139,8 +139,7 @@ def _fu(fn, rng):
     for k in range(NE + 30):
         x, s_l, s_r, b = _case(rng, k)
         out = call(fn, x, s_l, s_r, b)
-        if not isinstance(out, tuple | list) or len(out) != 2:
-            fail("odometry_jacobians must return a pair (F_x, F_u)")
+        out = as_tuple(out, 2, "odometry_jacobians must return a pair (F_x, F_u)")
         F_u = as_array(out[1], (3, 2), "F_u")
         fd = num_jacobian(lambda u, x=x, b=b: odometry_step(x, u[0], u[1], b), np.array([s_l, s_r]),
                           angular_out=[2])

@@ -9,6 +9,7 @@ from navbook.grading.core import Exercise
 from navbook.grading.tools import (
     angle_diff,
     as_array,
+    as_tuple,
     assert_close,
     assert_covariance,
     call,
@@ -79,8 +80,8 @@ def _variant(phi, rho, sigma, half=True, weighted=True, flip=True):
 
 
 def _unpack(out):
-    if not isinstance(out, tuple | list) or len(out) != 2:
-        fail("fit_line_polar must return a pair (x, C) with x = (α, r) and C its 2×2 covariance")
+    out = as_tuple(out, 2, "fit_line_polar must return a pair (x, C) with x = (α, r) and C "
+                   "its 2×2 covariance")
     return (as_array(out[0], (2,), "x = (α, r)"), as_array(out[1], (2, 2), "C"))
 
 

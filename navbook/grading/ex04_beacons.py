@@ -7,7 +7,16 @@ import numpy as np
 from navbook.extraction import extract_beacons_xy
 from navbook.geometry import compound
 from navbook.grading.core import Exercise
-from navbook.grading.tools import as_array, assert_close, call, fail, fmt, random_cov
+from navbook.grading.tools import (
+    _short,
+    as_array,
+    as_tuple,
+    assert_close,
+    call,
+    fail,
+    fmt,
+    random_cov,
+)
 
 EXERCISE = Exercise(
     key="ex04_beacons",
@@ -101,10 +110,18 @@ def _s2r(fn, rng):
 
 # ---------------------------------------------------------------- cluster_points
 def _as_clusters(out, n: int, what: str):
-    try:
-        cl = [sorted(int(i) for i in np.asarray(c).ravel()) for c in out]
-    except (TypeError, ValueError):
-        fail(f"{what} should return a list of index arrays, got {type(out).__name__}")
+    """The clusters as documented: a list of 1-D integer ndarrays (sorted for comparison)."""
+    if type(out) is not list:
+        fail(f"{what} should return a list of index arrays, got a {type(out).__name__}: "
+             f"{_short(out)}")
+    for c in out:
+        if not isinstance(c, np.ndarray) or c.ndim != 1 or c.dtype.kind not in "iu":
+            desc = (f"an ndarray of dtype {c.dtype} and shape {c.shape}"
+                    if isinstance(c, np.ndarray) else f"a {type(c).__name__}")
+            fail(f"{what}: every cluster should be a 1-D ndarray of int point indices, got "
+                 f"{desc}: {_short(c)}\n  Hint: np.array(indices) of Python ints, or "
+                 "np.arange(...).")
+    cl = [sorted(int(i) for i in c) for c in out]
     flat = sorted(i for c in cl for i in c)
     if flat != list(range(n)):
         fail(f"{what}: every point index 0..{n - 1} must be in exactly one cluster; got {cl}")
@@ -171,8 +188,7 @@ def _clusters_equal(fn, rng):
 # ---------------------------------------------------------------- extract_beacons
 def _unpack(out, what):
     """``(X (k, 2), C (k, 2, 2))`` exactly: ndarrays of those shapes, even for k = 0."""
-    if not isinstance(out, tuple | list) or len(out) != 2:
-        fail(f"{what} must return a pair (X (k, 2), C (k, 2, 2))")
+    out = as_tuple(out, 2, f"{what} must return a pair (X (k, 2), C (k, 2, 2))")
     X0 = out[0]
     k = X0.shape[0] if isinstance(X0, np.ndarray) and X0.ndim == 2 else -1
     if k < 0:

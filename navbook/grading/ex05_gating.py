@@ -6,7 +6,17 @@ import numpy as np
 
 from navbook.features import ArLineFeature, PointFeature
 from navbook.grading.core import Exercise
-from navbook.grading.tools import as_array, as_float, assert_close, call, fail, fmt, random_cov
+from navbook.grading.tools import (
+    _short,
+    as_array,
+    as_float,
+    as_tuple,
+    assert_close,
+    call,
+    fail,
+    fmt,
+    random_cov,
+)
 from navbook.map import StochasticMap
 from navbook.robots import DiffDriveRobot
 from navbook.slam import match_nnsf, predict_measurements
@@ -132,16 +142,29 @@ def _oracle(zo, Co, zp, Cp, alpha):
     return match_nnsf(pred, obs, alpha)
 
 
+def _is_int(v) -> bool:
+    return isinstance(v, int | np.integer) and not isinstance(v, bool | np.bool_)
+
+
 def _norm(out):
-    if not isinstance(out, tuple | list) or len(out) != 3:
-        fail("match_nnsf must return three lists: (pairs, new, ambiguous)")
-    try:
-        pairs = sorted((int(i), int(j)) for i, j in out[0])
-        new = sorted(int(i) for i in out[1])
-        amb = sorted(int(i) for i in out[2])
-    except (TypeError, ValueError):
-        fail("match_nnsf must return (pairs as a list of (i, j), new as a list of i, "
-             "ambiguous as a list of i)")
+    """``(pairs, new, ambiguous)`` as documented: a tuple of three lists, ``pairs`` a list of
+    ``(i, j)`` tuples, ``new`` and ``ambiguous`` lists of int (sorted for comparison)."""
+    out = as_tuple(out, 3, "match_nnsf must return three lists: (pairs, new, ambiguous)")
+    for name, v in zip(("pairs", "new", "ambiguous"), out, strict=True):
+        if type(v) is not list:
+            fail(f"match_nnsf: {name} should be a list, got a {type(v).__name__}: "
+                 f"{_short(v)}\n  Hint: build it with [] and .append(...), or list(...).")
+    for p in out[0]:
+        if type(p) is not tuple or len(p) != 2 or not all(_is_int(v) for v in p):
+            fail(f"match_nnsf: every pair should be a tuple (i, j) of two ints, got "
+                 f"{_short(p)}")
+    for name, v in zip(("new", "ambiguous"), out[1:], strict=True):
+        bad = [i for i in v if not _is_int(i)]
+        if bad:
+            fail(f"match_nnsf: {name} should be a list of int, got {_short(bad[0])}")
+    pairs = sorted((int(i), int(j)) for i, j in out[0])
+    new = sorted(int(i) for i in out[1])
+    amb = sorted(int(i) for i in out[2])
     return pairs, new, amb
 
 

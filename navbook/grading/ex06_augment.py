@@ -8,10 +8,10 @@ from navbook.features import PointFeature
 from navbook.grading.core import Exercise
 from navbook.grading.tools import (
     as_array,
+    as_tuple,
     assert_close,
     assert_covariance,
     call,
-    fail,
     fmt,
     num_jacobian,
     random_cov,
@@ -62,8 +62,7 @@ def _ctx(k, p, Cp, xR, CR):
 
 
 def _unpack3(out):
-    if not isinstance(out, tuple | list) or len(out) != 3:
-        fail("integrate_point must return (p_W (2,), C_W (2, 2), G_r (2, 3))")
+    out = as_tuple(out, 3, "integrate_point must return (p_W (2,), C_W (2, 2), G_r (2, 3))")
     return (as_array(out[0], (2,), "p_W"), as_array(out[1], (2, 2), "C_W"),
             as_array(out[2], (2, 3), "G_r"))
 
@@ -135,8 +134,7 @@ def _aug_case(fn, rng):
     p = rng.uniform(-6, 6, 2)
     Cp = random_cov(rng, 2, 0.05)
     out = call(fn, x, C, p, Cp)
-    if not isinstance(out, tuple | list) or len(out) != 2:
-        fail("augment must return (x_new (n+2,), C_new (n+2, n+2))")
+    out = as_tuple(out, 2, "augment must return (x_new (n+2,), C_new (n+2, n+2))")
     n = x.size
     xn = as_array(out[0], (n + 2,), "x_new")
     Cn = as_array(out[1], (n + 2, n + 2), "C_new")

@@ -12,6 +12,7 @@ from navbook.features import ArLineFeature
 from navbook.grading.core import Exercise
 from navbook.grading.tools import (
     as_array,
+    as_tuple,
     assert_close,
     assert_covariance,
     call,
@@ -159,8 +160,7 @@ def _expected(sc: _Scene) -> tuple[np.ndarray, ...]:
 
 # ---------------------------------------------------------------- stack_measurements
 def _unpack_stack(out, p: int, n: int):
-    if not isinstance(out, tuple | list) or len(out) != 3:
-        fail("stack_measurements must return (nu (p,), R (p, p), H (p, n))")
+    out = as_tuple(out, 3, "stack_measurements must return (nu (p,), R (p, p), H (p, n))")
     return (as_array(out[0], (p,), "nu"), as_array(out[1], (p, p), "R"),
             as_array(out[2], (p, n), "H"))
 
@@ -253,8 +253,7 @@ def _empty(fn, rng):
 
 # ---------------------------------------------------------------- stack_update
 def _unpack_update(out, n: int):
-    if not isinstance(out, tuple | list) or len(out) != 2:
-        fail("stack_update must return (x_new (n,), C_new (n, n))")
+    out = as_tuple(out, 2, "stack_update must return (x_new (n,), C_new (n, n))")
     return as_array(out[0], (n,), "x_new"), as_array(out[1], (n, n), "C_new")
 
 

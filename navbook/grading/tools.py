@@ -19,6 +19,7 @@ __all__ = [
     "fail",
     "call",
     "as_array",
+    "as_tuple",
     "as_float",
     "fmt",
     "close",
@@ -75,6 +76,24 @@ def as_array(value: Any, shape: tuple[int, ...], what: str) -> np.ndarray:
     if not np.isfinite(arr).all():
         fail(f"{what} contains NaN or inf: {fmt(arr)}")
     return arr
+
+
+def as_tuple(value: Any, n: int, what: str) -> tuple[Any, ...]:
+    """``value`` if it is a tuple of exactly ``n`` items; else a clear failure.
+
+    The stubs document several return values as a tuple (``return a, b``), which is what
+    the sandbox's answer channel carries (it keeps tuples and lists apart): a list, an
+    array or a tuple of another length fails. ``what`` names the documented return,
+    e.g. ``"odometry_jacobians must return (F_x, F_u)"``.
+    """
+    if type(value) is not tuple:
+        got = type(value).__name__
+        hint = (" Hint: write `return a, b` (a tuple), not `return [a, b]`."
+                if isinstance(value, list) else "")
+        fail(f"{what}: a tuple of {n}, got a {got}: {_short(value)}{hint}")
+    if len(value) != n:
+        fail(f"{what}: a tuple of {n}, got a tuple of {len(value)}")
+    return value
 
 
 def _short(value: Any) -> str:
