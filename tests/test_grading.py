@@ -328,6 +328,63 @@ def test_the_report_names_the_graded_file_and_warns_about_others(tmp_path):
     assert data["extra_data"]["isolation"] == rep.isolation
 
 
+# ------------------------------------------------------------------ seed-free coverage
+def _load_local(src: str, name: str) -> dict:
+    ns: dict = {"__name__": name}
+    exec(compile(src, name, "exec"), ns)  # our own test files, not submissions
+    return ns
+
+
+EX06_MUTANTS = sorted((MUTANTS / "ex06_augment").glob("*.py"))
+
+
+def test_ex06_hand_built_cases_alone_pass_the_solution_and_catch_every_mutant(monkeypatch):
+    """With every random case replaced by a hand-built one, the independent solution still
+    passes each ex06 check and each ex06 mutant still fails one: the edge cases catch them
+    whatever the seed."""
+    import numpy as np
+
+    import navbook.grading.ex06_augment as ex06
+    from navbook.grading.core import GradingFailure
+
+    orig_case, orig_aug = ex06._case, ex06._aug_input
+    monkeypatch.setattr(ex06, "_case", lambda rng, k=None: orig_case(rng, (k or 0) % ex06.NE))
+    monkeypatch.setattr(ex06, "_aug_input", lambda rng, k: orig_aug(rng, k % ex06.NE_AUG))
+    assert ex06.NE_AUG >= 8
+    src = (MUTANTS / "solutions" / "ex06_augment.py").read_text(encoding="utf-8")
+    good = _load_local(src, "sol06")
+    for c in ex06.EXERCISE.checks:
+        c.run(good[c.function], np.random.default_rng(0))
+    for mutant in EX06_MUTANTS:
+        fn = _mutant_meta(mutant)["function"]
+        ns = _load_local(src + "\n\n" + mutant.read_text(encoding="utf-8"), mutant.stem)
+        caught = []
+        for c in ex06.EXERCISE.checks:
+            if c.function != fn:
+                continue
+            try:
+                c.run(ns[fn], np.random.default_rng(0))
+            except GradingFailure as exc:
+                caught.append(str(exc))
+        assert caught, f"{mutant.stem} passes every hand-built case of {fn}"
+
+
+def test_ex06_hand_built_maps_cover_the_edges():
+    import numpy as np
+
+    from navbook.grading.ex06_augment import EDGE_MAPS
+
+    poses = np.array([e[0] for e in EDGE_MAPS])
+    sizes = {len(e[1]) // 2 for e in EDGE_MAPS}
+    assert {0, 1} <= sizes and max(sizes) >= 3  # no, one and several features
+    th = poses[:, 2]
+    assert any(np.allclose(p, 0) for p in poses)  # the identity
+    assert any(t < 0 for t in th) and any(t >= 2 * np.pi for t in th)
+    quadrants = {int(t % (2 * np.pi) // (np.pi / 2)) for t in th if t % (np.pi / 2)}
+    assert quadrants == {0, 1, 2, 3}
+    assert any(np.allclose(e[2], 0) for e in EDGE_MAPS)  # a point at the sensor's origin
+
+
 # ------------------------------------------------------------------ documented types
 # (exercise, function, code appended to the independent solution, words of the message)
 TYPE_CASES = [

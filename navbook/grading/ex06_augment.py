@@ -129,43 +129,78 @@ def _oracle_aug(x, C, m, p, Cp):
     return M.x.copy(), M.C.copy()
 
 
-def _aug_case(fn, rng):
+# Hand-built maps every augment check runs first (their covariances from a fixed seed, so
+# they do not depend on the grading seed): the identity pose with no, one and several
+# features, robot orientations in each quadrant and outside [0, 2π), a pure translation,
+# and an observation at the sensor's origin. Entries: (x_R, features (α..: x, y pairs), p_R).
+EDGE_MAPS = [
+    ((0.0, 0.0, 0.0), (), (1.0, 2.0)),
+    ((0.0, 0.0, 0.0), (3.0, -1.0), (2.0, 0.5)),
+    ((0.0, 0.0, 0.0), (3.0, -1.0, -2.0, 4.0, 0.5, 0.5), (-1.0, 1.5)),
+    ((2.0, -1.0, 0.0), (1.0, 1.0, -3.0, 2.0), (1.0, 2.0)),
+    ((1.0, 1.0, 0.4), (4.0, 0.0), (3.0, 0.5)),
+    ((-1.0, 2.0, 2.1), (0.0, 5.0, -4.0, -4.0), (0.5, 3.0)),
+    ((1.0, -1.0, 3.6), (2.0, 2.0, -2.0, 1.0, 5.0, -3.0), (-2.0, 1.0)),
+    ((0.5, 0.5, 5.3), (-1.0, -1.0), (2.0, -2.0)),
+    ((-1.0, 0.5, -0.8), (2.0, 3.0, 1.0, -2.0), (1.5, 1.5)),
+    ((0.5, 0.5, 7.0), (3.0, 3.0), (-1.0, -3.0)),
+    ((1.0, -2.0, 1.0), (0.0, 4.0, 3.0, 0.0), (0.0, 0.0)),
+]
+NE_AUG = len(EDGE_MAPS)
+
+
+def _aug_input(rng, k: int):
+    """State ``x, C`` with ``m`` features and an observation ``p, C_p``: map ``k`` of
+    :data:`EDGE_MAPS` for ``k < NE_AUG``, else a random one."""
+    if k < NE_AUG:
+        pose, feats, p = EDGE_MAPS[k]
+        frng = np.random.default_rng(3000 + k)
+        x = np.array([*pose, *feats], dtype=float)
+        return (x, random_cov(frng, x.size, 0.1), len(feats) // 2, np.array(p, dtype=float),
+                random_cov(frng, 2, 0.05))
     x, C, m = _state(rng)
-    p = rng.uniform(-6, 6, 2)
-    Cp = random_cov(rng, 2, 0.05)
+    return x, C, m, rng.uniform(-6, 6, 2), random_cov(rng, 2, 0.05)
+
+
+def _aug_case(fn, rng, k: int):
+    x, C, m, p, Cp = _aug_input(rng, k)
     out = call(fn, x, C, p, Cp)
     out = as_tuple(out, 2, "augment must return (x_new (n+2,), C_new (n+2, n+2))")
     n = x.size
     xn = as_array(out[0], (n + 2,), "x_new")
     Cn = as_array(out[1], (n + 2, n + 2), "C_new")
     wx, wC = _oracle_aug(x, C, m, p, Cp)
-    ctx = f"\n  (state of {m} features, n = {n}; x = {fmt(x)}, p_R = {fmt(p)})"
+    ctx = (f"\n  (case {k}: state of {m} features, n = {n}; x = {fmt(x)}, p_R = {fmt(p)}, "
+           f"C_p = {fmt(Cp)})")
     return x, C, p, Cp, xn, Cn, wx, wC, ctx
 
 
-@ex.check("augment", "x_new = [x; x_R ⊕ p_R] and the old blocks unchanged, 20 states", 1)
+@ex.check("augment", "x_new = [x; x_R ⊕ p_R] and the old blocks unchanged, "
+          f"{NE_AUG} hand-built + 20 random states", 1)
 def _aug_x(fn, rng):
-    for _ in range(20):
-        x, C, p, Cp, xn, Cn, wx, wC, ctx = _aug_case(fn, rng)
+    for k in range(NE_AUG + 20):
+        x, C, p, Cp, xn, Cn, wx, wC, ctx = _aug_case(fn, rng, k)
         n = x.size
         assert_close(xn, wx, "x_new", atol=1e-9, context=ctx)
         assert_close(Cn[:n, :n], C, "C_new[:n, :n] (the old map must not change)", atol=1e-14,
                      context=ctx)
 
 
-@ex.check("augment", "the new feature's covariance block C_new[n:, n:], 20 states", 1)
+@ex.check("augment", "the new feature's covariance block C_new[n:, n:], "
+          f"{NE_AUG} hand-built + 20 random states", 1)
 def _aug_ff(fn, rng):
-    for _ in range(20):
-        x, C, p, Cp, xn, Cn, wx, wC, ctx = _aug_case(fn, rng)
+    for k in range(NE_AUG + 20):
+        x, C, p, Cp, xn, Cn, wx, wC, ctx = _aug_case(fn, rng, k)
         n = x.size
         assert_close(Cn[n:, n:], wC[n:, n:], "C_new[n:, n:]", atol=1e-12, rtol=1e-8,
                      context=ctx)
 
 
-@ex.check("augment", "cross-covariances C_new[n:, :n] = G_r C[0:3, :], 20 states", 3)
+@ex.check("augment", "cross-covariances C_new[n:, :n] = G_r C[0:3, :], "
+          f"{NE_AUG} hand-built + 20 random states", 3)
 def _aug_cross(fn, rng):
-    for _ in range(20):
-        x, C, p, Cp, xn, Cn, wx, wC, ctx = _aug_case(fn, rng)
+    for k in range(NE_AUG + 20):
+        x, C, p, Cp, xn, Cn, wx, wC, ctx = _aug_case(fn, rng, k)
         n = x.size
         want = wC[n:, :n]
         robot_only = want.copy()
@@ -186,8 +221,9 @@ def _aug_cross(fn, rng):
                      "C_new[n:, :n])", atol=1e-12, rtol=1e-8, context=ctx)
 
 
-@ex.check("augment", "C_new is symmetric positive semi-definite", 1)
+@ex.check("augment", "C_new is symmetric positive semi-definite, "
+          f"{NE_AUG} hand-built + 20 random states", 1)
 def _aug_psd(fn, rng):
-    for _ in range(20):
-        x, C, p, Cp, xn, Cn, wx, wC, ctx = _aug_case(fn, rng)
+    for k in range(NE_AUG + 20):
+        x, C, p, Cp, xn, Cn, wx, wC, ctx = _aug_case(fn, rng, k)
         assert_covariance(Cn, "C_new", ctx)
