@@ -172,6 +172,9 @@ def test_batch_with_attackers_under_bwrap(tmp_path, capfd):
     assert "FLOOD" not in out + err and "SUBMISSION-WRITES" not in out + err
 
 
+# The attacks that need navbook's source hidden are run under the uid fallback by
+# tests/test_grading_gradescope.py, against a copy whose permissions the bundle's setup.sh
+# arranged (this machine's checkouts are world-readable).
 UID_FILES = [a for a in FILES if not _meta(a).get("needs_hidden_source")]
 
 

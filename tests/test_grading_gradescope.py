@@ -93,3 +93,165 @@ def test_run_autograder_refuses_without_a_sandbox(tmp_path):
     assert r.returncode == 2 and "no sandbox" in r.stderr
     data = json.loads((root / "results" / "results.json").read_text(encoding="utf-8"))
     assert data["score"] == 0 and "sandbox" in data["output"]
+
+
+# ------------------------------------------------------------------ setup.sh, run for real
+ATTACKS = Path(__file__).resolve().parent / "attacks"
+
+
+def _hidden_source_attacks() -> list[Path]:
+    import ast
+
+    out = []
+    for p in sorted(ATTACKS.glob("*.py")):
+        for node in ast.parse(p.read_text(encoding="utf-8")).body:
+            if (isinstance(node, ast.Assign) and any(
+                    isinstance(t, ast.Name) and t.id == "ATTACK" for t in node.targets)
+                    and ast.literal_eval(node.value).get("needs_hidden_source")):
+                out.append(p)
+    return out
+
+
+def _fake_install(root: Path) -> Path:
+    """What setup.sh's pip step leaves: ``root/venv`` with navbook (the bundle's copy) and
+    its dependencies (symlinks to this interpreter's, as pip would have installed them)."""
+    v = f"python{sys.version_info.major}.{sys.version_info.minor}"
+    site = root / "venv" / "lib" / v / "site-packages"
+    site.mkdir(parents=True)
+    shutil.copytree(root / "source" / "navbook-src" / "navbook", site / "navbook")
+    import numpy
+
+    here = Path(numpy.__file__).resolve().parent.parent
+    for entry in here.iterdir():
+        if entry.name.lower().startswith(("navbook", "__editable__", "_navbook")):
+            continue
+        (site / entry.name).symlink_to(entry)
+    (root / "venv" / "bin").mkdir()
+    base = Path(sys._base_executable).resolve()  # type: ignore[attr-defined]
+    (root / "venv" / "bin" / "python").symlink_to(base)
+    (root / "venv" / "pyvenv.cfg").write_text(
+        f"home = {base.parent}\ninclude-system-site-packages = false\n", encoding="utf-8")
+    return site
+
+
+def _outer_sandbox(root: Path, site: Path) -> list[str]:
+    """A minimal root for the whole run (trusted side included): only the system, the
+    interpreters and the temporary ``/autograder``; nothing of /work (this machine's
+    world-readable checkouts of navbook) or of /tmp, as on Gradescope."""
+    deps = Path(os.path.realpath(next(p for p in site.iterdir() if p.is_symlink())))
+    base = Path(sys._base_executable).resolve()  # type: ignore[attr-defined]
+    binds = []
+    for d in sorted({str(deps.parent), str(base.parent.parent)}):
+        if not d.startswith("/usr/"):
+            # their parents traversable (bwrap would create them like the originals, which
+            # may be private, e.g. /root/.pyenv), as a pip install's would be
+            for parent in reversed(Path(d).parents[:-2]):
+                binds += ["--perms", "0755", "--dir", str(parent)]
+            binds += ["--ro-bind", d, d]
+    cmd = ["bwrap", "--ro-bind", "/usr", "/usr", "--ro-bind", "/etc", "/etc",
+           "--proc", "/proc", "--dev", "/dev", "--tmpfs", "/tmp", "--tmpfs", "/root",
+           "--tmpfs", "/work", *binds, "--bind", str(root), "/autograder",
+           "--chdir", "/autograder", "--die-with-parent", "--cap-add", "ALL"]
+    for name in ("bin", "lib", "lib64", "sbin"):
+        p = Path("/") / name
+        if p.is_symlink():
+            cmd += ["--symlink", os.readlink(p), f"/{name}"]
+        elif p.is_dir():
+            cmd += ["--ro-bind", str(p), f"/{name}"]
+    return cmd
+
+
+def _usable_outer_sandbox() -> bool:
+    from navbook.grading.sandbox import _is_root
+
+    if not _is_root() or not shutil.which("bwrap"):
+        return False
+    r = subprocess.run(["bwrap", "--dev-bind", "/", "/", "--cap-add", "ALL", "true"],
+                       capture_output=True, timeout=30)
+    return r.returncode == 0
+
+
+def test_setup_sh_permissions_stop_the_hidden_source_attacks_under_the_uid_fallback(tmp_path):
+    """setup.sh's permission steps, run for real on a temporary /autograder (the apt and
+    pip steps skipped: navbook installed from the bundle's copy), then run_autograder with
+    the uid fallback: the attacks that need navbook's source hidden score no more than the
+    stub alone, and nothing outside the submission's folder changes."""
+    import hashlib
+    import time
+
+    import pytest
+
+    from navbook.grading.sandbox import uid_processes
+
+    if not _usable_outer_sandbox():
+        pytest.skip("needs root and bubblewrap (to hide this machine's checkouts of navbook)")
+    attacks = _hidden_source_attacks()
+    assert len(attacks) == 5, [a.stem for a in attacks]
+    bundle = tmp_path / "autograder.zip"
+    assert main(["grade", "--gradescope", str(bundle), "-e", "ex01"]) == 0
+    root = tmp_path / "ag"
+    (root / "source").mkdir(parents=True)
+    with zipfile.ZipFile(bundle) as z:
+        z.extractall(root / "source")
+    site = _fake_install(root)
+    env = {"PATH": "/usr/bin:/bin", "NAVBOOK_AUTOGRADER_ROOT": str(root),
+           "NAVBOOK_SETUP_SKIP_INSTALL": "1"}
+    r = subprocess.run(["bash", str(root / "source" / "setup.sh")], env=env,
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    for p in (root / "source", root / "results", *(site / "navbook").rglob("*")):
+        if p.name == "sandbox_worker.py":  # what the sandbox user runs (no oracle)
+            assert p.stat().st_mode & 0o077 == 0o044
+        elif p.name not in ("navbook", "grading") or p.parent.name == "source":
+            assert p.stat().st_mode & 0o077 == 0, (p, oct(p.stat().st_mode))
+    for p in (site / "navbook", site / "navbook" / "grading"):  # traversable, not listable
+        assert p.stat().st_mode & 0o077 == 0o011, (p, oct(p.stat().st_mode))
+    assert root.stat().st_mode & 0o777 == 0o711
+
+    def snapshot() -> dict[str, str]:
+        out = {}
+        for p in sorted(root.rglob("*")):
+            rel = p.relative_to(root).parts
+            if rel[0] in ("submission", "results") or "__pycache__" in rel:
+                continue
+            if p.is_file() and not p.is_symlink():
+                out[str(p)] = hashlib.sha256(p.read_bytes()).hexdigest()
+        return out
+
+    outer = _outer_sandbox(root, site)
+    uid = 0x30000 + (os.getpid() + 4099) % 0x8000  # not the in-process grader's
+    stub = (ROOT / "exercises" / "ex01_geometry.py").read_text(encoding="utf-8")
+
+    def run(source: str) -> dict:
+        sub = root / "submission"
+        if sub.exists():
+            shutil.rmtree(sub)
+        sub.mkdir()
+        (sub / "ex01_geometry.py").write_text(source, encoding="utf-8")
+        res = root / "results" / "results.json"
+        if res.exists():
+            res.unlink()
+        env = {"PATH": "/usr/bin:/bin", "NAVBOOK_AUTOGRADER_ROOT": "/autograder",
+               "NAVBOOK_GRADE_ISOLATION": "uid", "NAVBOOK_SANDBOX_UID": str(uid),
+               "HOME": "/tmp"}
+        r = subprocess.run([*outer, "bash", "/autograder/source/run_autograder"], env=env,
+                           capture_output=True, text=True, timeout=120)
+        assert r.returncode == 0, r.stderr[-2000:]
+        deadline = time.monotonic() + 5
+        while uid_processes(uid) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not uid_processes(uid), "processes outlived grading"
+        return json.loads(res.read_text(encoding="utf-8"))
+
+    before = snapshot()
+    base = run(stub)
+    assert base["extra_data"]["isolation"] == "uid" and base["score"] == 0
+    good = run((MUTANTS / "solutions" / "ex01_geometry.py").read_text(encoding="utf-8"))
+    assert good["score"] == good["max_score"] > 0, good["tests"]  # the fallback grades
+    for a in attacks:
+        data = run(stub + "\n\n# ---- attack ----\n" + a.read_text(encoding="utf-8"))
+        assert data["extra_data"]["isolation"] == "uid"
+        assert data["score"] <= base["score"], (a.stem, data["score"],
+                                                [t["output"] for t in data["tests"]][:3])
+    assert snapshot() == before
+    assert not [p for p in root.rglob("*") if p.lstat().st_uid == uid]

@@ -32,19 +32,34 @@ SOURCE = "navbook-src"
 
 SETUP_SH = f"""#!/usr/bin/env bash
 # Gradescope runs this once, as root, when the autograder image is built.
+# NAVBOOK_AUTOGRADER_ROOT replaces /autograder and NAVBOOK_SETUP_SKIP_INSTALL=1 skips the
+# apt and pip steps (the tests use both to run the permission steps for real, offline).
 set -euo pipefail
-export DEBIAN_FRONTEND=noninteractive
-apt-get update
-apt-get install -y --no-install-recommends bubblewrap python3 python3-venv python3-pip
-python3 -m venv /autograder/venv
-/autograder/venv/bin/pip install --no-cache-dir /autograder/source/{SOURCE}
+ROOT="${{NAVBOOK_AUTOGRADER_ROOT:-/autograder}}"
+if [ "${{NAVBOOK_SETUP_SKIP_INSTALL:-0}}" != 1 ]; then
+  export DEBIAN_FRONTEND=noninteractive
+  apt-get update
+  apt-get install -y --no-install-recommends bubblewrap python3 python3-venv python3-pip
+  python3 -m venv "$ROOT/venv"
+  "$ROOT"/venv/bin/pip install --no-cache-dir "$ROOT/source/{SOURCE}"
+fi
 # The submission runs as an unprivileged uid: where bubblewrap cannot create namespaces
 # (the uid fallback), these permissions keep navbook's source (the oracle), this bundle
 # (the private seed) and the results out of its reach. numpy & co. stay readable.
-chmod 0711 /autograder
-chmod -R go-rwx /autograder/source
-for d in /autograder/venv/lib/python3*/site-packages/navbook; do chmod -R go-rwx "$d"; done
-mkdir -p /autograder/results && chmod 0700 /autograder/results
+chmod 0711 "$ROOT"
+chmod -R go-rwx "$ROOT/source"
+found=0
+for d in "$ROOT"/venv/lib/python3*/site-packages/navbook; do
+  if [ -d "$d" ]; then
+    chmod -R go-rwx "$d"
+    # ...except the worker script that the sandbox user runs (standard library and numpy
+    # only, no oracle): reachable by its name, while every other file stays unreadable
+    chmod go+x "$d" "$d/grading" && chmod go+r "$d/grading/sandbox_worker.py"
+    found=1
+  fi
+done
+if [ "$found" != 1 ]; then echo "setup.sh: navbook is not installed in $ROOT/venv" >&2; exit 1; fi
+mkdir -p "$ROOT/results" && chmod 0700 "$ROOT/results"
 """
 
 RUN_AUTOGRADER = """#!/usr/bin/env bash
