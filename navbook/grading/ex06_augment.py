@@ -176,7 +176,7 @@ def _aug_case(fn, rng, k: int):
 
 
 @ex.check("augment", "x_new = [x; x_R ⊕ p_R] and the old blocks unchanged, "
-          f"{NE_AUG} hand-built + 20 random states", 1)
+          f"{NE_AUG + 20} states", 1)
 def _aug_x(fn, rng):
     for k in range(NE_AUG + 20):
         x, C, p, Cp, xn, Cn, wx, wC, ctx = _aug_case(fn, rng, k)
@@ -186,8 +186,8 @@ def _aug_x(fn, rng):
                      context=ctx)
 
 
-@ex.check("augment", "the new feature's covariance block C_new[n:, n:], "
-          f"{NE_AUG} hand-built + 20 random states", 1)
+@ex.check("augment", f"the new feature's covariance block C_new[n:, n:], {NE_AUG + 20} states",
+          1)
 def _aug_ff(fn, rng):
     for k in range(NE_AUG + 20):
         x, C, p, Cp, xn, Cn, wx, wC, ctx = _aug_case(fn, rng, k)
@@ -196,8 +196,8 @@ def _aug_ff(fn, rng):
                      context=ctx)
 
 
-@ex.check("augment", "cross-covariances C_new[n:, :n] = G_r C[0:3, :], "
-          f"{NE_AUG} hand-built + 20 random states", 3)
+@ex.check("augment", f"cross-covariances C_new[n:, :n] = G_r C[0:3, :], {NE_AUG + 20} states",
+          3)
 def _aug_cross(fn, rng):
     for k in range(NE_AUG + 20):
         x, C, p, Cp, xn, Cn, wx, wC, ctx = _aug_case(fn, rng, k)
@@ -221,8 +221,7 @@ def _aug_cross(fn, rng):
                      "C_new[n:, :n])", atol=1e-12, rtol=1e-8, context=ctx)
 
 
-@ex.check("augment", "C_new is symmetric positive semi-definite, "
-          f"{NE_AUG} hand-built + 20 random states", 1)
+@ex.check("augment", f"C_new is symmetric positive semi-definite, {NE_AUG + 20} states", 1)
 def _aug_psd(fn, rng):
     for k in range(NE_AUG + 20):
         x, C, p, Cp, xn, Cn, wx, wC, ctx = _aug_case(fn, rng, k)
