@@ -326,3 +326,125 @@ def test_the_report_names_the_graded_file_and_warns_about_others(tmp_path):
     assert data["extra_data"]["files"] == {"ex01_geometry": "ex01_geometry.py"}
     assert "ex01_geometry: graded ex01_geometry.py" in rep.table()
     assert data["extra_data"]["isolation"] == rep.isolation
+
+
+# ------------------------------------------------------------------ seed-free coverage
+def _load_local(src: str, name: str) -> dict:
+    ns: dict = {"__name__": name}
+    exec(compile(src, name, "exec"), ns)  # our own test files, not submissions
+    return ns
+
+
+EX06_MUTANTS = sorted((MUTANTS / "ex06_augment").glob("*.py"))
+
+
+def test_ex06_hand_built_cases_alone_pass_the_solution_and_catch_every_mutant(monkeypatch):
+    """With every random case replaced by a hand-built one, the independent solution still
+    passes each ex06 check and each ex06 mutant still fails one: the edge cases catch them
+    whatever the seed."""
+    import numpy as np
+
+    import navbook.grading.ex06_augment as ex06
+    from navbook.grading.core import GradingFailure
+
+    orig_case, orig_aug = ex06._case, ex06._aug_input
+    monkeypatch.setattr(ex06, "_case", lambda rng, k=None: orig_case(rng, (k or 0) % ex06.NE))
+    monkeypatch.setattr(ex06, "_aug_input", lambda rng, k: orig_aug(rng, k % ex06.NE_AUG))
+    assert ex06.NE_AUG >= 8
+    src = (MUTANTS / "solutions" / "ex06_augment.py").read_text(encoding="utf-8")
+    good = _load_local(src, "sol06")
+    for c in ex06.EXERCISE.checks:
+        c.run(good[c.function], np.random.default_rng(0))
+    for mutant in EX06_MUTANTS:
+        fn = _mutant_meta(mutant)["function"]
+        ns = _load_local(src + "\n\n" + mutant.read_text(encoding="utf-8"), mutant.stem)
+        caught = []
+        for c in ex06.EXERCISE.checks:
+            if c.function != fn:
+                continue
+            try:
+                c.run(ns[fn], np.random.default_rng(0))
+            except GradingFailure as exc:
+                caught.append(str(exc))
+        assert caught, f"{mutant.stem} passes every hand-built case of {fn}"
+
+
+def test_ex06_hand_built_maps_cover_the_edges():
+    import numpy as np
+
+    from navbook.grading.ex06_augment import EDGE_MAPS
+
+    poses = np.array([e[0] for e in EDGE_MAPS])
+    sizes = {len(e[1]) // 2 for e in EDGE_MAPS}
+    assert {0, 1} <= sizes and max(sizes) >= 3  # no, one and several features
+    th = poses[:, 2]
+    assert any(np.allclose(p, 0) for p in poses)  # the identity
+    assert any(t < 0 for t in th) and any(t >= 2 * np.pi for t in th)
+    quadrants = {int(t % (2 * np.pi) // (np.pi / 2)) for t in th if t % (np.pi / 2)}
+    assert quadrants == {0, 1, 2, 3}
+    assert any(np.allclose(e[2], 0) for e in EDGE_MAPS)  # a point at the sensor's origin
+
+
+# ------------------------------------------------------------------ documented types
+# (exercise, function, code appended to the independent solution, words of the message)
+TYPE_CASES = [
+    ("ex02_odometry", "odometry_jacobians",
+     "_o = odometry_jacobians\ndef odometry_jacobians(*a):\n    return list(_o(*a))\n",
+     "not `return [a, b]`"),
+    ("ex03_fitline", "fit_line_polar",
+     "_o = fit_line_polar\ndef fit_line_polar(*a):\n    return list(_o(*a))\n", "a tuple of 2"),
+    ("ex04_beacons", "cluster_points",
+     "_o = cluster_points\ndef cluster_points(*a):\n    return [c.tolist() for c in _o(*a)]\n",
+     "1-D ndarray of int"),
+    ("ex04_beacons", "cluster_points",
+     "_o = cluster_points\ndef cluster_points(*a):\n    return tuple(_o(*a))\n",
+     "should return a list"),
+    ("ex04_beacons", "extract_beacons",
+     "_o = extract_beacons\ndef extract_beacons(*a):\n    return list(_o(*a))\n", "a tuple"),
+    ("ex05_gating", "match_nnsf",
+     "_o = match_nnsf\ndef match_nnsf(*a):\n    p, n, m = _o(*a)\n"
+     "    return [list(x) for x in p], n, m\n", "tuple (i, j)"),
+    ("ex05_gating", "match_nnsf",
+     "import numpy as _np\n_o = match_nnsf\ndef match_nnsf(*a):\n    p, n, m = _o(*a)\n"
+     "    return p, _np.array(n, dtype=int), m\n", "new should be a list"),
+    ("ex05_gating", "match_nnsf",
+     "_o = match_nnsf\ndef match_nnsf(*a):\n    return list(_o(*a))\n", "a tuple of 3"),
+    ("ex06_augment", "integrate_point",
+     "_o = integrate_point\ndef integrate_point(*a):\n    return list(_o(*a))\n", "a tuple"),
+    ("ex06_augment", "augment",
+     "_o = augment\ndef augment(*a):\n    return list(_o(*a))\n", "a tuple"),
+    ("ex07_update", "stack_measurements",
+     "_o = stack_measurements\ndef stack_measurements(*a):\n    return list(_o(*a))\n",
+     "a tuple"),
+    ("ex07_update", "stack_update",
+     "_o = stack_update\ndef stack_update(*a):\n    return list(_o(*a))\n", "a tuple"),
+]
+
+
+@pytest.mark.parametrize(("key", "fn", "code", "expect"), TYPE_CASES,
+                         ids=[f"{c[1]}-{i}" for i, c in enumerate(TYPE_CASES)])
+def test_documented_return_containers_are_enforced(tmp_path, key, fn, code, expect):
+    """A list where the stub documents a tuple (or the reverse), or lists where it documents
+    arrays, fails that function's checks (those whose cases return anything) with a message
+    saying what is expected."""
+    src = (MUTANTS / "solutions" / f"{key}.py").read_text(encoding="utf-8")
+    target = tmp_path / f"{key}.py"
+    target.write_text(src + "\n\n" + code, encoding="utf-8")
+    report = grade(target, functions=[fn])
+    failed = [t for t in report.tests if t.function == fn and not t.passed]
+    assert failed, f"{fn} returning the wrong container still scores full"
+    assert all(expect in t.output for t in failed), [t.output for t in failed]
+
+
+def test_the_answer_channel_keeps_tuples_and_lists_apart():
+    import json as _json
+
+    import numpy as np
+
+    from navbook.grading.sandbox_worker import decode, encode
+
+    value = ([(1, 2)], (np.zeros(2), [np.int64(3)]))
+    back = decode(_json.loads(_json.dumps(encode(value))))
+    assert type(back) is tuple and type(back[0]) is list and type(back[0][0]) is tuple
+    assert type(back[1]) is tuple and type(back[1][1]) is list
+    assert isinstance(back[1][0], np.ndarray) and isinstance(back[1][1][0], np.integer)
