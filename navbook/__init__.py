@@ -28,11 +28,18 @@ from navbook.geometry import (  # noqa: F401
 )
 from navbook.stats import chi2inv, mahalanobis, meanwm  # noqa: F401
 
+_LAZY = ("run_slam",)
+
 
 def __getattr__(name: str):
     # run_slam lives in navbook.slam; imported lazily so that `import navbook` stays light.
     if name == "run_slam":
+        import navbook.sim  # noqa: F401 - registers the sim-* experiments run_slam accepts
         from navbook.slam import run_slam
 
         return run_slam
     raise AttributeError(f"module 'navbook' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_LAZY} - {"annotations"})

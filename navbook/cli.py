@@ -60,15 +60,23 @@ def subcommand(fn: Callable[[argparse._SubParsersAction], None]):
     return fn
 
 
+def _datasets():
+    """:mod:`navbook.datasets`, with the simulated experiments (``sim-*``) registered."""
+    import navbook.sim  # noqa: F401 - registers its sim-* names with navbook.datasets
+    from navbook import datasets
+
+    return datasets
+
+
 def load_experiment(spec: str, *, root: str | None = None):
     """An :class:`~navbook.io.Experiment` from a setup file path or an experiment name.
 
     ``spec`` is taken as a file when it exists or ends in ``.m``/``.toml``, else as a
-    name from :data:`navbook.datasets.DATASETS`.
+    name from :data:`navbook.datasets.DATASETS` or a simulated one (``sim-beacons``).
     """
-    from navbook import datasets
     from navbook.io import read_setup
 
+    datasets = _datasets()
     p = Path(spec)
     if p.exists() or p.suffix.lower() in (".m", ".toml"):
         return read_setup(p)
@@ -263,9 +271,9 @@ def _cmd_import(args: argparse.Namespace) -> int:
 def _experiment_unchecked(spec: str, root: str | None = None):
     """The experiment's settings without requiring its data files (for rawdata and for
     naming a missing file before a SLAM run)."""
-    from navbook import datasets
     from navbook.io import read_setup
 
+    datasets = _datasets()
     p = Path(spec)
     if p.exists() or p.suffix.lower() in (".m", ".toml"):
         return read_setup(p, check_files=False)
@@ -278,7 +286,8 @@ def _experiment_unchecked(spec: str, root: str | None = None):
 
 
 def _missing_observation_files(exp) -> list[Path]:
-    """Data files of sensors other than the encoders (sensor 1) that do not exist.
+    """Data files of sensors other than the odometry's (the encoders, sensor 1 for
+    ``robotdd``) that do not exist.
 
     Raises
     ------
@@ -288,10 +297,12 @@ def _missing_observation_files(exp) -> list[Path]:
     """
     from navbook.io.errors import DataFileError
     from navbook.io.setup import _file_problem
+    from navbook.robots import odometry_sensor
 
     missing = []
+    odo = odometry_sensor(exp)
     for i, s in sorted(exp.sensors.items()):
-        if i == 1:
+        if i == odo:
             continue
         problem = _file_problem(s.datafile)
         if problem == "not found":
@@ -457,7 +468,9 @@ def _cmd_slam(args: argparse.Namespace) -> int:
         print(f"navbook: note: {w.message}", file=sys.stderr)
     if overrides:
         exp = exp.with_overrides(overrides, allow_new=args.allow_new)  # validated now
-    exp.check_slam()
+    from navbook.slam import check_slam
+
+    check_slam(exp)
     bar = None
     poses: list = []                     # the estimated path, for --plot
 
@@ -534,17 +547,18 @@ def _cmd_rawdata(args: argparse.Namespace) -> int:
     _Outputs.check("--plot", args.plot, figure=True)
     from navbook.io.errors import DataFileError
     from navbook.io.setup import _file_problem
+    from navbook.robots import odometry_sensor, robot_problems
 
     exp = _experiment_unchecked(args.experiment, args.root)
-    enc = exp.sensors[1]
+    sid = odometry_sensor(exp)
+    enc = exp.sensors[sid]
     problem = _file_problem(enc.datafile)
     if problem is not None:
-        raise DataFileError(f"{problem} (the encoder file, params.sensor1.datafile)",
+        raise DataFileError(f"{problem} (the encoder file, params.sensor{sid}.datafile)",
                             file=enc.datafile)
-    # what rawdata needs of SLAM's prerequisites: the encoders and the robot model
-    for pr in exp.slam_problems():
-        if pr.field in ("params.sensor1.indexstr", "params.robot.class"):
-            raise pr
+    # what rawdata needs of SLAM's prerequisites: the robot model and its odometry sensor
+    for pr in robot_problems(exp, replay=True):
+        raise pr
     missing = _missing_observation_files(exp)
     fig = Figure(figsize=(8, 7))
     ax = fig.add_subplot()

@@ -26,6 +26,7 @@ from __future__ import annotations
 import hashlib
 import os
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from os import PathLike
 from pathlib import Path
@@ -34,6 +35,7 @@ import platformdirs
 
 from navbook.io import Experiment, read_setup
 from navbook.io.errors import DatasetChecksumError, DatasetNotFoundError, NavbookInputError
+from navbook.registry import Registry
 
 __all__ = [
     "DATASETS",
@@ -54,8 +56,10 @@ __all__ = [
     "status",
     "FileStatus",
     "file_status",
-    "fetch",
     "testdata_experiment",
+    "sim_names",
+    "register_simulated",
+    "SIMULATED",
     "DatasetNotFoundError",
     "DatasetChecksumError",
 ]
@@ -135,23 +139,42 @@ def names() -> list[str]:
     return list(DATASETS)
 
 
-# -- simulated experiments (navbook.sim): generated on first use, no download ----------
-def sim_names() -> list[str]:
-    """The simulated experiments (``"sim-corridor"``, ``"sim-beacons"``)."""
-    from navbook.sim import SIM_DATASETS
+# -- simulated experiments: provided by a higher floor (navbook.sim registers its own) --
+#: Loaders of experiments generated on first use, by name (``"sim-corridor"``): each
+#: ``loader(name) -> setup file``. :mod:`navbook.sim` registers its ``sim-*`` experiments
+#: when imported (``import navbook.sim``; ``navbook.run_slam`` and the command line do).
+SIMULATED: Registry[Callable[[str], Path]] = Registry("simulated experiment")
 
-    return list(SIM_DATASETS)
+
+def register_simulated(name: str, loader: Callable[[str], Path], *,
+                       replace: bool = False) -> None:
+    """Make :func:`load` know the generated experiment ``name``.
+
+    Parameters
+    ----------
+    name : str
+        ``"sim-corridor"``; looked up by :mod:`navbook.registry`'s case rule (``_`` may
+        stand for ``-``).
+    loader : callable
+        ``loader(name) -> pathlib.Path``: the setup file, generated on first use.
+    replace : bool
+        Allow replacing a name registered with another loader.
+    """
+    SIMULATED.register(name, loader, replace=replace)
+
+
+def sim_names() -> list[str]:
+    """The registered simulated experiments (``"sim-corridor"``, ``"sim-beacons"`` once
+    :mod:`navbook.sim` is imported)."""
+    return SIMULATED.names()
 
 
 def _simulated(name: str) -> Experiment | None:
-    """The simulated experiment ``name`` (generated into a cache folder on first use by
-    :func:`navbook.sim.sim_dataset`), or ``None`` when ``name`` is not a ``sim-*`` name."""
+    """The registered simulated experiment ``name``, or ``None`` when ``name`` is none."""
     key = name.strip().lower().replace("_", "-")
-    if key not in sim_names():
+    if key not in SIMULATED:
         return None
-    from navbook.sim import sim_dataset
-
-    exp = read_setup(sim_dataset(key))
+    exp = read_setup(SIMULATED.get(key)(key))
     exp.name = key
     return exp
 
@@ -166,7 +189,8 @@ def _canonical(name: str) -> str:
     key = aliases.get(key, key)
     if key not in DATASETS:
         raise DatasetNotFoundError(
-            f"unknown experiment {name!r}; known: {', '.join(DATASETS)}", file=None
+            f"unknown experiment {name[:40]!r}; known: {', '.join([*DATASETS, *sim_names()])}",
+            file=None
         )
     return key
 
@@ -583,10 +607,3 @@ def file_status(root: str | PathLike | None = None) -> list[FileStatus]:
         out.append(FileStatus(rel, "modified", path, bad) if bad
                    else FileStatus(rel, "verified", path))
     return out
-
-
-def fetch(names=None, **kwargs):
-    """Download the missing dataset files and verify them: :func:`navbook.fetch.fetch`."""
-    from navbook.fetch import fetch as _fetch
-
-    return _fetch(names, **kwargs)

@@ -61,7 +61,7 @@ from numpy.lib.stride_tricks import sliding_window_view
 from numpy.typing import ArrayLike, NDArray
 
 from navbook.geometry import compound, diffangleunwrap
-from navbook.io.errors import NavbookInputError
+from navbook.io.errors import NavbookInputError, excerpt
 from navbook.registry import Registry, UnknownNameError
 from navbook.stats import chi2inv, meanwm
 
@@ -94,6 +94,9 @@ __all__ = [
     "get_extractor",
     "register_extractor",
     "available_extractors",
+    "extractor_problems",
+    "LineTables",
+    "extract_line_tables",
     "EXTRACTORS",
     "UnknownExtractorError",
 ]
@@ -1516,8 +1519,7 @@ def extract_beacons(readings: Sequence[Any], sensor: Any, params: Any) -> list:
     return [PointFeature(int(i), x, C) for i, x, C in zip(res.ids, res.x, res.C, strict=True)]
 
 
-def extract_lines(readings: Sequence[Any], sensor: Any, params: Any, *,
-                  return_tables: bool = False):
+def extract_lines(readings: Sequence[Any], sensor: Any, params: Any) -> list[Any]:
     """Extract (α, r)-lines from one step's readings of a range sensor.
 
     Toolbox name: ``extractlines``. Uses the last reading of the step, its fields
@@ -1532,18 +1534,13 @@ def extract_lines(readings: Sequence[Any], sensor: Any, params: Any, *,
         Empty gives an empty local map.
     sensor : navbook.io.SensorSettings
     params : navbook.io.AlgorithmParams
-    return_tables : bool
-        Also return the segment and line tables (the manual's ``[L, segs, lines]``).
 
     Returns
     -------
-    features : list of navbook.features.ArLineFeature
+    list of navbook.features.ArLineFeature
         Robot frame, increasing cluster id (the feature's id); ``endpoints`` of shape
         ``(k, 2, 2)`` hold the start and stop point of each of the line's segments.
-    segments : list of LineSegment
-        Only with ``return_tables``.
-    lines : list of LineRecord
-        Only with ``return_tables``; all clusters, with an ``accepted`` flag.
+        :func:`extract_line_tables` also gives the segment and line tables.
 
     Raises
     ------
@@ -1551,6 +1548,10 @@ def extract_lines(readings: Sequence[Any], sensor: Any, params: Any, *,
         NaN/inf coordinates (naming the reading), missing or invalid parameters (e.g. an
         even or too small ``windowsize``).
     """
+    return _extract_lines(readings, sensor, params).features
+
+
+def _extract_lines(readings: Sequence[Any], sensor: Any, params: Any) -> LineTables:
     from navbook.features import ArLineFeature
 
     kw = dict(
@@ -1574,9 +1575,38 @@ def extract_lines(readings: Sequence[Any], sensor: Any, params: Any, *,
     res = extract_lines_xy(xa, ya, xs=_sensor_xs(sensor), **kw)
     feats = [ArLineFeature(int(i), x, C, endpoints=e)
              for i, x, C, e in zip(res.ids, res.x, res.C, res.endpoints, strict=True)]
-    if return_tables:
-        return feats, res.segments, res.lines
-    return feats
+    return LineTables(feats, res.segments, res.lines)
+
+
+@dataclass(frozen=True)
+class LineTables:
+    """What :func:`extract_line_tables` returns: the manual's ``[L, segs, lines]``.
+
+    Attributes
+    ----------
+    features : list of navbook.features.ArLineFeature
+        The local map, as :func:`extract_lines` returns it.
+    segments : list of LineSegment
+        Every raw segment.
+    lines : list of LineRecord
+        Every cluster, with its ``accepted`` flag (minimum length).
+    """
+
+    features: list[Any]
+    segments: list[LineSegment]
+    lines: list[LineRecord]
+
+
+def extract_line_tables(readings: Sequence[Any], sensor: Any, params: Any) -> LineTables:
+    """:func:`extract_lines` with its segment and line tables (toolbox ``[L, segs, lines]
+    = extractlines(...)``).
+
+    Returns
+    -------
+    LineTables
+        ``features`` (what :func:`extract_lines` returns), ``segments``, ``lines``.
+    """
+    return _extract_lines(readings, sensor, params)
 
 
 # --------------------------------------------------------------------------------------
@@ -1609,7 +1639,7 @@ _REGISTRY = EXTRACTORS  # the name tests and older code use
 
 
 # The setup parameters each built-in extractor reads ("sensor.X" is the sensor's own
-# params.sensorN.X). Experiment.check_slam() reports missing ones before a run, naming
+# params.sensorN.X). extractor_problems() reports missing ones before a run, naming
 # the setup file and the field; a user's extractor may declare ``requires`` the same way.
 extract_beacons.requires = ("beaconthreshdist", "minnpoints", "Cb")  # type: ignore[attr-defined]
 extract_lines.requires = ("windowsize", "threshfidel", "fusealpha",  # type: ignore[attr-defined]
@@ -1660,6 +1690,55 @@ def get_extractor(name: str) -> Extractor:
         calling).
     """
     return EXTRACTORS.get(name)
+
+
+def extractor_problems(experiment: Any) -> list[NavbookInputError]:
+    """What the extraction functions of an experiment's sensors need that it lacks.
+
+    For every sensor with an ``extractionfnc``, in sensor order: the name is registered
+    (:func:`get_extractor`), and the parameters the function declares in its optional
+    attribute ``requires`` (a tuple of names: ``"windowsize"`` for ``params.windowsize``
+    or a user field of that name, ``"sensor.stdrho"`` for the sensor's own
+    ``params.sensorN.stdrho``) are present. An extractor without ``requires`` is not
+    checked. Reading a setup file does not check any of this (the extractors registered
+    are not the setup file's business); :func:`navbook.slam.slam_problems` does.
+
+    Parameters
+    ----------
+    experiment : navbook.io.Experiment
+
+    Returns
+    -------
+    list of navbook.io.SetupFileError
+        Each naming the setup file, the field and (when known) its line.
+    """
+    out: list[NavbookInputError] = []
+    for i, s in sorted(experiment.sensors.items()):
+        if not s.extractionfnc:
+            continue
+        try:
+            fn = get_extractor(s.extractionfnc)
+        except UnknownExtractorError as e:
+            out.append(experiment.field_error(
+                f"sensor{i}.extractionfnc",
+                f"{e.reason}; register others with navbook.extraction.register_extractor"))
+            continue
+        for name in getattr(fn, "requires", None) or ():
+            name = str(name)
+            if name.startswith("sensor."):
+                key = name[len("sensor."):]
+                present = getattr(s, key, None) is not None or s.extra.get(key) is not None
+                path = f"sensor{i}.{key}"
+            else:
+                key = name
+                present = (getattr(experiment.params, key, None) is not None
+                           or experiment.params.extra.get(key) is not None)
+                path = key
+            if not present:
+                out.append(experiment.field_error(
+                    path, f"is missing: the extraction function "
+                    f"{excerpt(s.extractionfnc, 40)!r} of sensor {i} needs it"))
+    return out
 
 
 def available_extractors() -> list[str]:

@@ -19,6 +19,12 @@ A feature *instance* (``PointFeature(id, x, C)``, ``ArLineFeature(id, x, C)``) i
 feature with its own estimate ``x (dim,)`` and covariance ``C (dim, dim)``, in the robot
 frame when it comes from the extraction and in the world frame when it sits in a map.
 
+Three hooks let a type keep per-feature data in the map without any code elsewhere
+naming it: :meth:`Feature.world_extras` (the extras of a new map feature),
+:meth:`Feature.merge_extras` (record a matched observation, e.g. a line's segments) and
+:meth:`Feature.differences` (what :func:`navbook.slam.compare_modes` reports). Drawing is
+dispatched by class through :data:`navbook.plotting.DRAWERS`.
+
 Two vectorised helpers have generic fallbacks that loop over the scalar methods, so a new
 type need not implement them: :meth:`Feature.predict_many` (many features, one robot pose)
 and :meth:`Feature.innovation` broadcasting over leading axes.
@@ -49,6 +55,7 @@ __all__ = [
     "get_feature_class",
     "feature_types",
     "FEATURE_TYPES",
+    "merge_segments",
 ]
 
 #: The feature types by ``kind`` (a :class:`navbook.registry.Registry`: one case rule,
@@ -268,6 +275,38 @@ class Feature:
         return type(self).from_state(self.id, self.x.copy(), self.C.copy(),
                                      _copy_extras(self.extras()))
 
+    # ------------------------------------------------------------------ hooks of the map
+    def world_extras(self, x_r: NDArray[np.float64]) -> dict[str, Any]:
+        """The extras of the map feature this robot-frame observation becomes.
+
+        The SLAM loop calls it when it adds the observation to the map
+        (:func:`navbook.slam.integrate_new`) with the updated robot pose ``x_r (3,)``;
+        the result goes to :meth:`from_state`. Default: none (lines: the observed segments
+        in the world frame).
+        """
+        return {}
+
+    def merge_extras(self, extras: dict[str, Any], x_r: NDArray[np.float64],
+                     x_f: NDArray[np.float64]) -> None:
+        """Record this observation in the ``extras`` of the map feature it was matched to.
+
+        The SLAM loop calls it after the EKF update, in place: ``extras`` is the map
+        entry's dict, ``x_r (3,)`` the updated robot pose and ``x_f (dim,)`` the updated
+        state of the map feature. Default: nothing (lines add their observed segments,
+        world frame, to ``extras["endpoints"]``).
+        """
+
+    @classmethod
+    def differences(cls, x_a: ArrayLike, x_b: ArrayLike) -> dict[str, float]:
+        """Named sizes of the difference between two estimates of one feature.
+
+        :func:`navbook.slam.compare_modes` reports the largest of each name over the map.
+        Default: ``{kind: max |x_a - x_b|}`` (points: ``point_position`` [m]; lines:
+        ``line_alpha`` [rad], ``line_r`` [m]).
+        """
+        d = np.abs(np.asarray(x_a, dtype=float) - np.asarray(x_b, dtype=float))
+        return {cls.kind: float(d.max(initial=0.0))}
+
     def draw(self, ax: Any = None, **kw: Any) -> Any:
         """Draw the feature (delegates to :func:`navbook.plotting.draw_feature`).
 
@@ -306,6 +345,55 @@ class Feature:
         return repr(self)
 
 
+def merge_segments(segments: NDArray[np.float64], alpha: float) -> NDArray[np.float64]:
+    """Merge the segments of one line that overlap along it.
+
+    Every segment is projected on the direction ``(−sin α, cos α)`` of the line; segments
+    whose projections overlap or touch become one, from the endpoint with the smallest
+    projection to the one with the largest (both kept as observed, so a single segment
+    is unchanged). Disjoint segments stay apart (a door in a wall stays a gap).
+
+    Parameters
+    ----------
+    segments : ndarray, shape (k, 2, 2)
+        First and last point of each segment, world frame [m].
+    alpha : float
+        The line's angle [rad] (its normal direction).
+
+    Returns
+    -------
+    ndarray, shape (k', 2, 2)
+        ``k' ≤ k`` segments ordered along the line, each oriented along it.
+    """
+    seg = np.asarray(segments, dtype=float).reshape(-1, 2, 2)
+    if len(seg) < 2:
+        return seg
+    u = np.array([-np.sin(alpha), np.cos(alpha)])
+    t = seg @ u                                             # (k, 2) positions along the line
+    flip = t[:, 0] > t[:, 1]
+    seg = np.where(flip[:, None, None], seg[:, ::-1], seg)
+    t = np.sort(t, axis=1)
+    order = np.argsort(t[:, 0], kind="stable")
+    seg, t = seg[order], t[order]
+    reach = np.maximum.accumulate(t[:, 1])                  # furthest end so far
+    first = np.flatnonzero(np.concatenate([[True], t[1:, 0] > reach[:-1]]))
+    if len(first) == len(seg):
+        return seg
+    last = np.concatenate([first[1:], [len(seg)]]) - 1
+    out = seg[first].copy()                                 # each run starts at its first start
+    for r, (a, b) in enumerate(zip(first, last, strict=True)):
+        if b > a:
+            out[r, 1] = seg[a + int(np.argmax(t[a:b + 1, 1])), 1]
+    return out
+
+
+def _to_world(points: NDArray[np.float64], x_r: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Robot-frame points ``(..., 2)`` in the world frame of the robot pose ``x_r``."""
+    c, s = np.cos(x_r[2]), np.sin(x_r[2])
+    Rm = np.array([[c, -s], [s, c]])
+    return points @ Rm.T + x_r[:2]
+
+
 def _copy_extras(d: dict[str, Any]) -> dict[str, Any]:
     return {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in d.items()}
 
@@ -324,6 +412,11 @@ class PointFeature(Feature):
     dim: ClassVar[int] = 2
     kind: ClassVar[str] = "point"
     typename: ClassVar[str] = "point feature"
+
+    @classmethod
+    def differences(cls, x_a: ArrayLike, x_b: ArrayLike) -> dict[str, float]:
+        """``point_position``: the distance [m] of the two points."""
+        return {"point_position": float(np.hypot(*(np.asarray(x_a) - np.asarray(x_b))))}
 
     @classmethod
     def predict(cls, x_f: ArrayLike, x_r: ArrayLike
@@ -430,6 +523,30 @@ class ArLineFeature(Feature):
 
     def extras(self) -> dict[str, Any]:
         return {} if self.endpoints is None else {"endpoints": self.endpoints}
+
+    def world_extras(self, x_r: NDArray[np.float64]) -> dict[str, Any]:
+        """``{"endpoints": (k, 2, 2)}``: the observed segments in the world frame."""
+        if self.endpoints is None:
+            return {}
+        return {"endpoints": _to_world(self.endpoints, x_r)}
+
+    def merge_extras(self, extras: dict[str, Any], x_r: NDArray[np.float64],
+                     x_f: NDArray[np.float64]) -> None:
+        """Add the observed segments (world frame) to ``extras["endpoints"]``, merged with
+        those it holds along the updated line ``x_f`` (:func:`merge_segments`)."""
+        if self.endpoints is None:
+            return
+        seg = _to_world(self.endpoints, x_r)
+        old = extras.get("endpoints")
+        if old is not None:   # merged along the updated line: a handful of segments
+            seg = merge_segments(np.concatenate([old, seg]), float(x_f[0]))
+        extras["endpoints"] = seg
+
+    @classmethod
+    def differences(cls, x_a: ArrayLike, x_b: ArrayLike) -> dict[str, float]:
+        """``line_alpha`` (|Δα| unwrapped, rad) and ``line_r`` (|Δr|, m)."""
+        return {"line_alpha": abs(float(diffangleunwrap(x_a[0], x_b[0]))),
+                "line_r": abs(float(x_a[1] - x_b[1]))}
 
     def _state_lines(self) -> list[str]:
         return [f"alpha = {self.x[0]:.5g}", f"r = {self.x[1]:.5g}"]

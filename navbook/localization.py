@@ -36,12 +36,19 @@ from numpy.typing import NDArray
 from navbook.features import Feature
 from navbook.io.errors import NavbookInputError
 from navbook.map import MapFileError, StochasticMap
-from navbook.robots import Compat, Robot, get_robot_class
+from navbook.robots import (
+    Compat,
+    Robot,
+    get_robot_class,
+    odometry_readings,
+    odometry_sensor,
+)
 from navbook.slam import (
     HISTORY_HEADER,
     Innovation,
     Matching,
     MeasurementPrediction,
+    check_slam,
     innovation,
     match_nnsf,
     observe,
@@ -192,10 +199,11 @@ def localization_step(lmap: StochasticMap, experiment: Experiment, step: Step, *
     compat : bool or Compat
         The odometry quirks of the original (as for SLAM).
     """
-    from navbook.slam import _encoder_readings, _step_time
+    from navbook.slam import _step_time
 
-    readings = _encoder_readings(step)
-    pred, _, _ = lmap.robot.predict_step(readings, experiment.sensors[1], compat=compat)
+    sid = odometry_sensor(experiment)
+    readings = odometry_readings(step, sid)
+    pred, _, _ = lmap.robot.predict_step(readings, experiment.sensors[sid], compat=compat)
     t = _step_time(step, experiment)
     pred.time = lmap.time = t
     prediction = predict_against_map(lmap, pred)
@@ -305,7 +313,7 @@ def run_localization(experiment: Experiment | str | os.PathLike[str],
 
     t0 = _time.perf_counter()
     exp = resolve_experiment(experiment, overrides)
-    exp.check_slam()
+    check_slam(exp)
     fixed = load_map(map) if isinstance(map, (str, os.PathLike, Path)) else map
     if not isinstance(fixed, StochasticMap):
         raise NavbookInputError(f"map must be a StochasticMap or a JSON file, got "

@@ -28,6 +28,7 @@ world-frame endpoints) instead of an infinite line, which turns a
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 from pathlib import Path as FilePath
 from typing import Any
 
@@ -43,6 +44,7 @@ from matplotlib.textpath import TextPath
 from matplotlib.transforms import Affine2D
 from numpy.typing import ArrayLike, NDArray
 
+from navbook.registry import Registry, _same_definition
 from navbook.stats import chi2inv
 
 __all__ = [
@@ -72,6 +74,10 @@ __all__ = [
     "scan_points",
     "clip_line",
     "register_feature_drawer",
+    "register_drawer",
+    "drawer_for",
+    "Drawer",
+    "DRAWERS",
     "label_path",
     "rounded_rect_points",
     "transform_curve",
@@ -801,11 +807,69 @@ def _draw_arline(feature: Any, ax: Axes, pose, ids, segments, axisvec, color, kw
     return out
 
 
-_DRAWERS: dict[str, Callable[..., list[Artist]]] = {}
+@dataclass(frozen=True)
+class Drawer:
+    """How this module draws one kind of entity (a feature type or a robot type).
+
+    Registered in :data:`DRAWERS` under the class's ``kind`` and found by class: an
+    object is drawn by the drawer of the first class in its MRO that has one, so a
+    subclass without a drawer of its own is drawn as its base class.
+
+    Attributes
+    ----------
+    draw : callable
+        ``draw(obj, ax, frame=None, ids=True, color='k', **kw) -> list[Artist]``
+        (:func:`draw_feature`); it also receives the keywords named in ``options``.
+    options : tuple of str
+        Which of :func:`draw_feature`'s ``ellipse``, ``alpha``, ``segments``, ``axisvec``
+        ``draw`` takes (default none: a drawer of :func:`register_feature_drawer`).
+    in_map : callable, optional
+        ``in_map(obj, extras, ax, style) -> list[Artist]``: how :func:`draw_map` draws it
+        (``style``: ``ids``, ``ellipses``, ``alpha``, ``segments``, ``axisvec``,
+        ``color``, ``kw``); default: ``draw`` as :func:`draw_feature` calls it.
+    late : bool
+        :func:`draw_map` draws it after setting the axes limits (a line spanning the view).
+    extent : callable, optional
+        ``extent(obj, extras) -> (k, 2) world points or None``: what a floor plan's
+        default view must include (besides observed segments).
+    infinite : callable, optional
+        ``infinite(obj, ax, box) -> list[Artist]``: the faint infinite form of
+        :func:`draw_floor_plan` (``infinite=True``).
+    band : callable, optional
+        ``band(obj, segments, ax) -> Artist or None``: the uncertainty band of
+        :func:`draw_floor_plan` (``uncertainty=True``).
+    """
+
+    draw: Callable[..., list[Artist]]
+    options: tuple[str, ...] = ()
+    in_map: Callable[..., list[Artist]] | None = None
+    late: bool = False
+    extent: Callable[[Any, dict[str, Any]], Any] | None = None
+    infinite: Callable[..., list[Artist]] | None = None
+    band: Callable[..., Any] | None = None
 
 
-def register_feature_drawer(kind: str, fn: Callable[..., list[Artist]]) -> None:
-    """Teach :func:`draw_feature` a new feature kind.
+#: The drawers by entity kind (a :class:`navbook.registry.Registry`: one case rule, an
+#: error on a duplicate kind, :class:`navbook.registry.UnknownNameError` on lookup).
+DRAWERS: Registry[Drawer] = Registry("drawer")
+
+
+def register_drawer(kind: str, drawer: Drawer, *, replace: bool = False) -> Drawer:
+    """Register a :class:`Drawer` for the entities of ``kind`` (a class's ``kind``).
+
+    Registering a drawer whose ``draw`` is the same function again, or a re-definition
+    of it (a re-run notebook cell), needs no ``replace``.
+    """
+    if not isinstance(drawer, Drawer):
+        raise TypeError(f"drawer must be a navbook.plotting.Drawer, got {drawer!r}")
+    old = DRAWERS.get(kind, None)
+    same = old is not None and _same_definition(old.draw, drawer.draw)
+    return DRAWERS.register(kind, drawer, replace=replace or same)
+
+
+def register_feature_drawer(kind: str, fn: Callable[..., list[Artist]], *,
+                            replace: bool = False) -> None:
+    """Teach :func:`draw_feature` and :func:`draw_map` a new feature kind.
 
     Parameters
     ----------
@@ -813,8 +877,38 @@ def register_feature_drawer(kind: str, fn: Callable[..., list[Artist]]) -> None:
         The feature class's ``kind``.
     fn : callable
         ``fn(feature, ax, frame=None, ids=True, color='k', **kw) -> list[Artist]``.
+    replace : bool
+        Allow replacing the drawer of a kind drawn by another function (also a built-in
+        one, ``'point'``, ``'arline'``).
+
+    Raises
+    ------
+    navbook.registry.DuplicateNameError
+        For a kind another function draws, without ``replace``.
     """
-    _DRAWERS[str(kind)] = fn
+    if not callable(fn):
+        raise TypeError(f"a feature drawer must be callable, got {fn!r}")
+    register_drawer(kind, Drawer(fn), replace=replace)
+
+
+def drawer_for(obj: Any) -> Drawer:
+    """The :class:`Drawer` of ``obj``: of the first class in its MRO with a registered
+    ``kind``, else of ``obj.kind``.
+
+    Raises
+    ------
+    TypeError
+        When no drawer is registered for it.
+    """
+    for klass in type(obj).__mro__:
+        kind = klass.__dict__.get("kind")
+        if isinstance(kind, str) and kind in DRAWERS:
+            return DRAWERS.get(kind)
+    kind = getattr(obj, "kind", None)
+    if isinstance(kind, str) and kind in DRAWERS:
+        return DRAWERS.get(kind)
+    raise TypeError(f"no drawer for {type(obj).__name__} (kind {kind!r}); register one "
+                    "with navbook.plotting.register_feature_drawer")
 
 
 def draw_feature(feature: Any, ax: Axes | None = None, frame: Any = None, ids: bool = True,
@@ -831,7 +925,7 @@ def draw_feature(feature: Any, ax: Axes | None = None, frame: Any = None, ids: b
     feature : navbook.features.Feature
         A :class:`~navbook.features.PointFeature` (``x = (x, y)``) or an
         :class:`~navbook.features.ArLineFeature` (``x = (alpha, r)``); other kinds via
-        :func:`register_feature_drawer`.
+        :func:`register_feature_drawer` (dispatched by class, :func:`drawer_for`).
     ax : Axes, optional
     frame : None, str or array_like, shape (3,)
         ``None`` or a frame name (``'W'``, ``'R'``) draws the feature as it is; a pose
@@ -861,16 +955,79 @@ def draw_feature(feature: Any, ax: Axes | None = None, frame: Any = None, ids: b
         Point: marker, ellipse (if asked), id text. Line: the line (or segments), id text.
     """
     ax = _axes(ax)
-    pose = _frame_pose(frame)
-    kind = getattr(feature, "kind", None)
-    if kind in _DRAWERS:
-        return _DRAWERS[kind](feature, ax, frame=frame, ids=ids, color=color, **kw)
-    if kind == "point":
-        return _draw_point(feature, ax, pose, ids, ellipse, alpha, color, kw)
-    if kind == "arline":
-        return _draw_arline(feature, ax, pose, ids, segments, axisvec, color, kw)
-    raise TypeError(f"draw_feature: no drawer for feature kind {kind!r} "
-                    f"({type(feature).__name__}); use register_feature_drawer")
+    d = drawer_for(feature)
+    given = {"ellipse": ellipse, "alpha": alpha, "segments": segments, "axisvec": axisvec}
+    opts = {k: given[k] for k in d.options}
+    return d.draw(feature, ax, frame=frame, ids=ids, color=color, **opts, **kw)
+
+
+# the built-in drawers: points, (α, r)-lines, the differential-drive robot
+def _point_draw(feature: Any, ax: Axes, frame: Any = None, ids: bool = True,
+                color: Any = "k", ellipse: bool = False, alpha: float = 0.95,
+                **kw: Any) -> list[Artist]:
+    return _draw_point(feature, ax, _frame_pose(frame), ids, ellipse, alpha, color, kw)
+
+
+def _point_in_map(obj: Any, extras: dict[str, Any], ax: Axes, st: dict[str, Any]
+                  ) -> list[Artist]:
+    return _draw_point(obj, ax, None, st["ids"], st["ellipses"], st["alpha"], st["color"],
+                       st["kw"])
+
+
+def _point_extent(obj: Any, extras: dict[str, Any]) -> NDArray[np.float64]:
+    return np.asarray(obj.x, dtype=float)[None, :2]
+
+
+def _arline_draw(feature: Any, ax: Axes, frame: Any = None, ids: bool = True,
+                 color: Any = "k", segments: bool = False, axisvec: ArrayLike | None = None,
+                 **kw: Any) -> list[Artist]:
+    return _draw_arline(feature, ax, _frame_pose(frame), ids, segments, axisvec, color, kw)
+
+
+def _map_segments(extras: dict[str, Any]) -> NDArray[np.float64] | None:
+    segs = extras.get("segments")
+    if segs is None:
+        segs = extras.get("endpoints")  # navbook.slam's key; map lines are world-frame
+    if segs is None:
+        return None
+    segs = np.asarray(segs, dtype=float).reshape(-1, 2, 2)
+    return segs if len(segs) else None
+
+
+def _arline_in_map(obj: Any, extras: dict[str, Any], ax: Axes, st: dict[str, Any]
+                   ) -> list[Artist]:
+    segs = _map_segments(extras) if st["segments"] else None
+    return _draw_arline(obj, ax, None, st["ids"], segs is not None, st["axisvec"],
+                        st["color"], st["kw"], seg_world=segs)
+
+
+def _arline_infinite(obj: Any, ax: Axes, box: NDArray[np.float64]) -> list[Artist]:
+    return _draw_arline(obj, ax, None, False, False, box, "0.8", {"linewidth": 0.7})
+
+
+def _arline_band(obj: Any, segs: Any, ax: Axes) -> Artist | None:
+    return draw_line_uncertainty(obj, ax=ax, extent=segs, color="tab:blue")
+
+
+def _robot_draw(robot: Any, ax: Axes, frame: Any = None, ids: bool = True,
+                color: Any = "k", **kw: Any) -> list[Artist]:
+    return draw_robot(robot, color=color, ids=ids, ax=ax, **kw)
+
+
+def _robot_in_map(obj: Any, extras: dict[str, Any], ax: Axes, st: dict[str, Any]
+                  ) -> list[Artist]:
+    out = draw_robot(obj, color=st["color"], ids=st["ids"], ax=ax, **st["kw"])
+    if st["ellipses"]:
+        out.append(draw_prob_ellipse(obj.x, obj.C, st["alpha"], st["color"], ax=ax,
+                                     **st["kw"]))
+    return out
+
+
+register_drawer("point", Drawer(_point_draw, ("ellipse", "alpha"), _point_in_map,
+                                extent=_point_extent))
+register_drawer("arline", Drawer(_arline_draw, ("segments", "axisvec"), _arline_in_map,
+                                 late=True, infinite=_arline_infinite, band=_arline_band))
+register_drawer("robotdd", Drawer(_robot_draw, (), _robot_in_map))
 
 
 def _map_items(m: Any) -> Iterator[tuple[Any, dict[str, Any]]]:
@@ -950,38 +1107,30 @@ def draw_map(m: Any, ax: Axes | None = None, frame: str | None = "W", ids: bool 
     out: list[Artist] = []
     if frame:
         out += draw_reference([0.0, 0.0, 0.0], str(frame), reference_size, color, ax=ax)
-    lines: list[tuple[Any, dict[str, Any]]] = []
+    style = {"ids": ids, "ellipses": ellipses, "alpha": alpha, "segments": segments,
+             "axisvec": axisvec, "color": color, "kw": kw}
+    late: list[tuple[Any, dict[str, Any], Drawer]] = []
     for obj, extras in _map_items(m):
-        kind = getattr(obj, "kind", None)
-        if kind == "arline":
-            lines.append((obj, extras))
-        elif kind in ("point",) or kind in _DRAWERS:
+        d = drawer_for(obj)         # dispatched by class: no entity type is named here
+        if d.late:
+            late.append((obj, extras, d))
+        elif d.in_map is not None:
+            out += d.in_map(obj, extras, ax, style)
+        else:
             out += draw_feature(obj, ax=ax, ids=ids, ellipse=ellipses, alpha=alpha,
                                 color=color, **kw)
-        elif hasattr(obj, "formtype"):
-            out += draw_robot(obj, color=color, ids=ids, ax=ax, **kw)
-            if ellipses:
-                out.append(draw_prob_ellipse(obj.x, obj.C, alpha, color, ax=ax, **kw))
-        else:
-            raise TypeError(f"draw_map: cannot draw entity {obj!r}")
     if axisvec is not None:
         box = np.asarray(axisvec, dtype=float).ravel()[:4]
         ax.set_xlim(box[0], box[1])
         ax.set_ylim(box[2], box[3])
     else:
         ax.autoscale_view()
-    for obj, extras in lines:
-        segs = None
-        if segments:
-            segs = extras.get("segments")
-            if segs is None:
-                segs = extras.get("endpoints")  # navbook.slam's key; map lines are world-frame
-        if segs is not None:
-            segs = np.asarray(segs, dtype=float).reshape(-1, 2, 2)
-            if not len(segs):
-                segs = None
-        out += _draw_arline(obj, ax, None, ids, segs is not None, axisvec, color, kw,
-                            seg_world=segs)
+    for obj, extras, d in late:
+        if d.in_map is not None:
+            out += d.in_map(obj, extras, ax, style)
+        else:
+            out += draw_feature(obj, ax=ax, ids=ids, ellipse=ellipses, alpha=alpha,
+                                color=color, **kw)
     return out
 
 
@@ -1253,8 +1402,11 @@ def _floor_box(m: Any, path: NDArray[np.float64] | None, margin: float) -> NDArr
         segs = extras.get("segments", extras.get("endpoints"))
         if segs is not None and len(segs):
             pts.append(np.asarray(segs, dtype=float).reshape(-1, 2))
-        elif getattr(obj, "kind", None) == "point":
-            pts.append(np.asarray(obj.x, dtype=float)[None, :2])
+            continue
+        d = drawer_for(obj)
+        ext = d.extent(obj, extras) if d.extent is not None else None
+        if ext is not None and len(ext):
+            pts.append(np.asarray(ext, dtype=float).reshape(-1, 2))
     if path is not None and len(path):
         pts.append(path[:, :2])
     allp = np.vstack(pts)
@@ -1314,9 +1466,9 @@ def draw_floor_plan(m: Any, path: ArrayLike | None = None, ax: Axes | None = Non
                            "bands": [], "box": box}
     if infinite:                       # the lines only, clipped to the view, faint
         for obj, _extras in _map_items(m):
-            if getattr(obj, "kind", None) == "arline":
-                out["infinite"] += _draw_arline(obj, ax, None, False, False, box, "0.8",
-                                                {"linewidth": 0.7})
+            d = drawer_for(obj)
+            if d.infinite is not None:
+                out["infinite"] += d.infinite(obj, ax, box)
     if dead_reckoning is not None:
         D = np.asarray(dead_reckoning, dtype=float).reshape(-1, 3)
         (out["dead_reckoning"],) = ax.plot(D[:, 0], D[:, 1], "--", color="tab:red",
@@ -1326,10 +1478,11 @@ def draw_floor_plan(m: Any, path: ArrayLike | None = None, ax: Axes | None = Non
                                  label="SLAM estimate")
     if uncertainty:
         for obj, extras in _map_items(m):
-            if getattr(obj, "kind", None) == "arline":
+            d = drawer_for(obj)
+            if d.band is not None:
                 segs = extras.get("segments", extras.get("endpoints"))
                 if segs is not None and len(segs):
-                    band = draw_line_uncertainty(obj, ax=ax, extent=segs, color="tab:blue")
+                    band = d.band(obj, segs, ax)
                     if band is not None:
                         out["bands"].append(band)
     out["map"] = draw_map(m, ax=ax, ids=ids, ellipses=ellipses, segments=True,
@@ -1420,20 +1573,21 @@ def _is_beacon_sensor(s: Any) -> bool:
     return "beacon" in name or getattr(s, "label", "") == "B"
 
 
-def _encoder_only(exp: Any) -> Any:
-    """The experiment reduced to its encoder sensor, which becomes the master."""
+def _encoder_only(exp: Any, sid: int) -> Any:
+    """The experiment reduced to its odometry sensor ``sid``, which becomes the master."""
     import dataclasses
 
-    sensors = {1: exp.sensors[1]}
-    return dataclasses.replace(exp, sensors=sensors, master=1)
+    sensors = {sid: exp.sensors[sid]}
+    return dataclasses.replace(exp, sensors=sensors, master=sid)
 
 
 def dead_reckoning_poses(experiment: Any, start: int = 1, steps: int | None = None,
                          compat: bool = False) -> NDArray[np.float64]:
     """The robot pose after every step from the wheel encoders alone.
 
-    The same odometry the SLAM filter predicts with (``DiffDriveRobot.predict`` over each
-    step's encoder readings), without any update: what the robot believes without a map.
+    The same odometry the SLAM filter predicts with (the robot class's dead reckoning,
+    :func:`navbook.robots.dead_reckoning`, over each step's readings of its odometry
+    sensor), without any update: what the robot believes without a map.
 
     Parameters
     ----------
@@ -1450,17 +1604,15 @@ def dead_reckoning_poses(experiment: Any, start: int = 1, steps: int | None = No
         Row 0 the initial pose, row ``i`` the pose after the ``i``-th step [m, m, rad].
     """
     from navbook import io as nio
-    from navbook.robots import DiffDriveRobot
+    from navbook.robots import dead_reckoning, setup_robot
 
     exp = experiment
     if isinstance(exp, str | FilePath):
         exp = nio.read_setup(exp)
-    robot = DiffDriveRobot.from_settings(exp.robot)
-    s1 = exp.sensors[1]
-    kl, kr = getattr(s1, "kl", 0.0) or 0.0, getattr(s1, "kr", 0.0) or 0.0
-    poses = [robot.x.copy()]
-    for step in nio.iter_steps(exp, start=start, steps=steps):
-        robot, _F, _path = robot.predict(step.sensors.get(1, []), kl, kr, compat=compat)
+    start_robot = setup_robot(exp)
+    poses = [start_robot.x.copy()]
+    for _step, robot, _path in dead_reckoning(exp, start=start, steps=steps,
+                                              robot=start_robot, compat=compat, chain=False):
         poses.append(robot.x.copy())
     return np.asarray(poses, dtype=float)
 
@@ -1495,12 +1647,15 @@ def scan_points(experiment: Any, poses: ArrayLike, start: int = 1,
     exp = experiment
     if isinstance(exp, str | FilePath):
         exp = nio.read_setup(exp)
+    from navbook.robots import odometry_sensor
+
     P = np.asarray(poses, dtype=float).reshape(-1, 3)
+    odo = odometry_sensor(exp)
     out: list[NDArray[np.float64]] = []
     for i, step in enumerate(nio.iter_steps(exp, start=start, steps=len(P))):
         for sid, readings in step.sensors.items():
             s = exp.sensors[sid]
-            if sid == 1 or not readings or _is_beacon_sensor(s):
+            if sid == odo or not readings or _is_beacon_sensor(s):
                 continue
             xs = getattr(s, "xs", None)
             xs = np.zeros(3) if xs is None else np.asarray(xs, dtype=float).ravel()
@@ -1520,7 +1675,8 @@ def draw_raw_data(experiment: Any, start: int = 1, steps: int | None = None,
     """Plot an experiment's raw data in the world frame, as dead reckoning sees it.
 
     Toolbox name: ``drawrawdata(setupfilename, startstep, nsteps)`` (manual 2.1.8). The
-    odometry path from the encoders (sensor 1) with the robot drawn every
+    odometry path (:func:`navbook.robots.dead_reckoning`: the robot class's own dead
+    reckoning over its odometry sensor, the encoders, sensor 1) with the robot drawn every
     ``robot_every`` encoder readings (corrected odometry model; the original's quirks
     change only the covariance, not the path), and every other sensor's points (``data2``,
     ``data3``: Cartesian, sensor frame) transformed to W by ``pose ⊕ xs ⊕ p``: range scans
@@ -1554,33 +1710,27 @@ def draw_raw_data(experiment: Any, start: int = 1, steps: int | None = None,
     """
     from navbook import io as nio
     from navbook.geometry import compound
-    from navbook.robots import DiffDriveRobot
+    from navbook.robots import dead_reckoning, odometry_sensor, setup_robot
 
     ax = _axes(ax)
     exp = experiment
     if isinstance(exp, str | FilePath):
         exp = nio.read_setup(exp, check_files=False)
+    odo = odometry_sensor(exp)
     missing = [i for i, s in exp.sensors.items()
-               if i != 1 and not FilePath(s.datafile).is_file()]
+               if i != odo and not FilePath(s.datafile).is_file()]
     if missing:
-        exp = _encoder_only(exp)
-    robot = DiffDriveRobot.from_settings(exp.robot)
-    s1 = exp.sensors[1]
-    kl, kr = getattr(s1, "kl", 0.0) or 0.0, getattr(s1, "kr", 0.0) or 0.0
-    poses: list[NDArray[np.float64]] = [robot.x.copy()]
+        exp = _encoder_only(exp, odo)
+    start_robot = setup_robot(exp)
+    poses: list[NDArray[np.float64]] = [start_robot.x.copy()]
     scan_pts: list[NDArray[np.float64]] = []
     beacon_pts: list[NDArray[np.float64]] = []
-    prev: list[Any] = []
-    for step in nio.iter_steps(exp, start=start, steps=steps):
-        enc = list(step.sensors.get(1, []))
-        if exp.master == 1:
-            # encoder-only stepping gives one reading per step: chain them pairwise
-            enc, prev = prev + enc, enc[-1:] or prev
-        if len(enc) >= 2:
-            robot, _F, path = robot.predict(enc, kl, kr)
-            poses.extend(path.x[1:])
+    # encoder-only stepping gives one reading per step: dead_reckoning chains them
+    for step, robot, path in dead_reckoning(exp, start=start, steps=steps,
+                                            robot=start_robot):
+        poses.extend(path.x[1:])
         for sid, readings in step.sensors.items():
-            if sid == 1 or not readings:
+            if sid == odo or not readings:
                 continue
             s = exp.sensors[sid]
             xs = np.asarray(getattr(s, "xs", np.zeros(3)) if getattr(s, "xs", None) is not None

@@ -19,7 +19,7 @@ change to :mod:`navbook.slam`. :class:`DiffDriveRobot` (``robotdd``) is the tool
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -27,6 +27,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from navbook.geometry import fold_once
+from navbook.io.errors import excerpt
 from navbook.registry import Registry
 
 __all__ = [
@@ -37,7 +38,12 @@ __all__ = [
     "get_robot_class",
     "robot_types",
     "ROBOT_TYPES",
-    "Path",
+    "Trajectory",
+    "odometry_sensor",
+    "robot_problems",
+    "odometry_readings",
+    "dead_reckoning",
+    "setup_robot",
     "odometry_step",
     "odometry_jacobians",
 ]
@@ -100,7 +106,7 @@ class Compat:
 
 
 @dataclass(frozen=True)
-class Path:
+class Trajectory:
     """Poses and covariances after every encoder reading of a prediction.
 
     Attributes
@@ -351,6 +357,107 @@ def robot_types() -> dict[str, type[Robot]]:
     return ROBOT_TYPES.as_dict()
 
 
+def odometry_sensor(experiment: Any) -> int:
+    """The number of the sensor that gives the odometry of ``experiment``'s robot.
+
+    Declared by the robot class (:attr:`Robot.odometry_sensor`, 1 for ``robotdd``: the
+    toolbox's wheel encoders are sensor 1). An unknown robot class gives 1.
+    """
+    try:
+        return int(get_robot_class(experiment.robot.cls).odometry_sensor)
+    except KeyError:
+        return Robot.odometry_sensor
+
+
+def robot_problems(experiment: Any, *, replay: bool = False) -> list[Any]:
+    """What the robot of ``experiment`` needs that its settings lack (not raised).
+
+    ``params.robot.class`` must be registered (:func:`get_robot_class`); then the class
+    says what it needs (:meth:`Robot.setup_problems`, ``replay`` as there).
+
+    Returns
+    -------
+    list of navbook.io.SetupFileError
+        Naming the setup file, the field and its line when known.
+    """
+    try:
+        cls = get_robot_class(experiment.robot.cls)
+    except KeyError:
+        known = ", ".join(ROBOT_TYPES.names())
+        return [experiment.field_error(
+            "robot.class", f"unknown robot class {excerpt(experiment.robot.cls, 40)!r}"
+            + (f"; known: {excerpt(known, 120)}" if known else ""))]
+    return list(cls.setup_problems(experiment, replay=replay))
+
+
+def odometry_readings(step: Any, sensor: int) -> Any:
+    """A step's readings of the odometry sensor as :meth:`Robot.predict_step` takes them:
+    the fast ``(n, k)`` array of its data fields when they are all scalar
+    (:meth:`navbook.io.Step.array`), else the list of readings."""
+    try:
+        return step.array(sensor)
+    except (AttributeError, ValueError, KeyError):
+        return step.sensors.get(sensor, [])
+
+
+def setup_robot(experiment: Any) -> Robot:
+    """The robot of an experiment's ``params.robot``, built by its registered class
+    (:func:`get_robot_class`, :meth:`Robot.from_settings`)."""
+    return get_robot_class(experiment.robot.cls).from_settings(experiment.robot)
+
+
+def dead_reckoning(experiment: Any, start: int = 1, steps: int | None = None,
+                   robot: Robot | None = None, *, compat: bool | Compat = False,
+                   chain: bool | None = None) -> Iterator[tuple[Any, Robot, Trajectory]]:
+    """Replay an experiment's odometry alone: ``(step, robot, path)`` for every step.
+
+    The robot is the setup's (:func:`setup_robot`) unless given; each step is
+    :meth:`Robot.replay_step` over the odometry sensor's readings
+    (:func:`odometry_sensor`). When that sensor is also the master (an experiment reduced
+    to its encoders), every step holds one reading and consecutive steps are chained.
+
+    Parameters
+    ----------
+    experiment : navbook.io.Experiment
+    start, steps : int
+        As :func:`navbook.io.iter_steps`.
+    robot : Robot, optional
+    compat : bool or Compat
+        The original's odometry quirks (:meth:`DiffDriveRobot.predict`).
+    chain : bool, optional
+        Pair the last reading of a step with the first of the next; default: when the
+        odometry sensor is the master.
+
+    Yields
+    ------
+    step : navbook.io.Step
+    robot : Robot
+        At the end of the step.
+    path : Trajectory
+        The poses of the step's readings (row 0: the pose before the step; empty when
+        the step has fewer than two readings to pair).
+    """
+    from navbook.io import iter_steps
+
+    sid = odometry_sensor(experiment)
+    sensor = experiment.sensors[sid]
+    if robot is None:
+        robot = setup_robot(experiment)
+    if chain is None:
+        chain = experiment.master == sid
+    empty = Trajectory(np.zeros((0, 3)), np.zeros((0, 3, 3)))
+    prev: list[Any] = []
+    for step in iter_steps(experiment, start=start, steps=steps):
+        enc = list(step.sensors.get(sid, []))
+        if chain:
+            enc, prev = prev + enc, enc[-1:] or prev
+        if len(enc) >= 2:
+            robot, path = robot.replay_step(enc, sensor, compat=compat)
+        else:
+            path = empty
+        yield step, robot, path
+
+
 class Robot:
     """Base class of the robots a map can hold (toolbox ``@robot``).
 
@@ -365,6 +472,9 @@ class Robot:
     kind: ClassVar[str]
     dim: ClassVar[int] = 3
     typename: ClassVar[str] = "robot"
+    #: The number of the setup's sensor that gives this robot's odometry (the toolbox's
+    #: convention: sensor 1, the wheel encoders). :func:`odometry_sensor` reads it.
+    odometry_sensor: ClassVar[int] = 1
     x: NDArray[np.float64]
     C: NDArray[np.float64]
     id: int
@@ -384,7 +494,7 @@ class Robot:
         raise NotImplementedError
 
     def predict_step(self, readings: Any, sensor: Any, compat: bool | Compat = False
-                     ) -> tuple[Robot, NDArray[np.float64], Path]:
+                     ) -> tuple[Robot, NDArray[np.float64], Trajectory]:
         """Dead-reckon over one step: what the SLAM loop calls.
 
         Parameters
@@ -402,10 +512,50 @@ class Robot:
             The predicted robot (``self`` unchanged).
         F : ndarray, shape (3, 3)
             Process Jacobian of the step.
-        path : Path
+        path : Trajectory
             Pose and covariance after every reading.
         """
         raise NotImplementedError
+
+    def replay_step(self, readings: Any, sensor: Any, compat: bool | Compat = False
+                    ) -> tuple[Robot, Trajectory]:
+        """Dead-reckon the pose over one step for *showing* raw data (``drawrawdata``).
+
+        Unlike :meth:`predict_step` it must work with partial settings (no error model):
+        the covariance may be meaningless. The default calls :meth:`predict_step`.
+
+        Returns
+        -------
+        robot : Robot
+            The robot at the end of the step.
+        path : Trajectory
+            The poses after every reading (row 0: the start pose).
+        """
+        robot, _F, path = self.predict_step(readings, sensor, compat=compat)
+        return robot, path
+
+    @classmethod
+    def setup_problems(cls, experiment: Any, *, replay: bool = False) -> list[Any]:
+        """What this robot type needs from an experiment's settings that they lack.
+
+        The SLAM check (:func:`navbook.slam.slam_problems`) and ``navbook rawdata`` ask
+        the robot class (through :func:`robot_problems`): a new robot type states its own
+        needs here (e.g. its odometry sensor's fields).
+
+        Parameters
+        ----------
+        experiment : navbook.io.Experiment
+        replay : bool
+            Only what :meth:`replay_step` needs (drawing the raw data), not the error
+            model SLAM needs too.
+
+        Returns
+        -------
+        list of navbook.io.SetupFileError
+            Built with :meth:`navbook.io.Experiment.field_error` (file, line, field);
+            empty by default.
+        """
+        return []
 
     def draw(self, ax: Any = None, **kw: Any) -> Any:
         """Draw the robot (delegates to :func:`navbook.plotting.draw_robot`).
@@ -545,7 +695,7 @@ class DiffDriveRobot(Robot):
 
     # ------------------------------------------------------------------ odometry
     def predict_step(self, readings: Any, sensor: Any, compat: bool | Compat = False
-                     ) -> tuple[DiffDriveRobot, NDArray[np.float64], Path]:
+                     ) -> tuple[DiffDriveRobot, NDArray[np.float64], Trajectory]:
         """:meth:`predict` with sensor 1's settings: ``data1 = φ_l``, ``data2 = φ_r`` and
         the error growth ``sensor.kl``, ``sensor.kr`` (see :meth:`Robot.predict_step`)."""
         if isinstance(readings, np.ndarray) and readings.ndim == 2:
@@ -554,7 +704,7 @@ class DiffDriveRobot(Robot):
 
     def predict(self, readings: Sequence[Any] | NDArray[np.float64] | Iterable[Any],
                 kl: float, kr: float, compat: bool | Compat = False
-                ) -> tuple[DiffDriveRobot, NDArray[np.float64], Path]:
+                ) -> tuple[DiffDriveRobot, NDArray[np.float64], Trajectory]:
         """Dead-reckon over one step's encoder readings (toolbox ``robotdd/predict``).
 
         Consecutive readings are processed pairwise (spec §4): ``s_l = Δφ_l r_l``,
@@ -590,7 +740,7 @@ class DiffDriveRobot(Robot):
         F : ndarray, shape (3, 3)
             The step's process Jacobian ``F_n ⋯ F_1`` of the per-pair ``F_x``; the SLAM
             loop propagates the robot–feature cross-covariances with it.
-        path : Path
+        path : Trajectory
             Pose ``(n, 3)`` and covariance ``(n, 3, 3)`` after every reading (row 0: the
             start pose).
         """
@@ -607,12 +757,12 @@ class DiffDriveRobot(Robot):
         c00, c01, c02 = float(C[0, 0]), float(C[0, 1]), float(C[0, 2])
         c11, c12, c22 = float(C[1, 1]), float(C[1, 2]), float(C[2, 2])
         if n == 0:
-            return self.copy(), np.eye(3), Path(np.zeros((0, 3)), np.zeros((0, 3, 3)))
+            return self.copy(), np.eye(3), Trajectory(np.zeros((0, 3)), np.zeros((0, 3, 3)))
         if n == 1 or (q.min_three_readings and n < 3):  # nothing to predict (quirk 3)
             px = np.tile([x, y, th], (n, 1))
             upper = np.array([c00, c01, c02, c11, c12, c22])
             pC = np.tile(upper[[0, 1, 2, 1, 3, 4, 2, 4, 5]].reshape(3, 3), (n, 1, 1))
-            return self.copy(x=px[-1], C=pC[-1]), np.eye(3), Path(px, pC)
+            return self.copy(x=px[-1], C=pC[-1]), np.eye(3), Trajectory(px, pC)
 
         # one increment per pair of consecutive readings: the pose, the Jacobians at the
         # pose before it, the covariance; F = F_n ... F_1 = I + (Σ a) e_3ᵀ (e_3ᵀ a = 0)
@@ -626,7 +776,52 @@ class DiffDriveRobot(Robot):
         F[0, 2], F[1, 2] = f02, f12
         px = np.array(poses)
         pC = np.array(covs)[:, [0, 1, 2, 1, 3, 4, 2, 4, 5]].reshape(n, 3, 3)
-        return self.copy(x=px[-1], C=pC[-1]), F, Path(px, pC)
+        return self.copy(x=px[-1], C=pC[-1]), F, Trajectory(px, pC)
+
+    def replay_step(self, readings: Any, sensor: Any, compat: bool | Compat = False
+                    ) -> tuple[DiffDriveRobot, Trajectory]:
+        """The pose path of one step (:meth:`Robot.replay_step`); a missing ``kl`` or
+        ``kr`` counts as 0 (the path does not depend on them)."""
+        if isinstance(readings, np.ndarray) and readings.ndim == 2:
+            readings = readings[:, :2]
+        robot, _F, path = self.predict(readings, getattr(sensor, "kl", None) or 0.0,
+                                       getattr(sensor, "kr", None) or 0.0, compat=compat)
+        return robot, path
+
+    @classmethod
+    def setup_problems(cls, experiment: Any, *, replay: bool = False) -> list[Any]:
+        """The wheel encoders' needs (:meth:`Robot.setup_problems`), in this order:
+
+        - the odometry sensor's (:attr:`odometry_sensor`, sensor 1) index string maps at
+          least two data fields and the first two, ``data1 = φ_l`` and ``data2 = φ_r``
+          (rad), are scalar (``params.sensor1.indexstr``);
+        - unless ``replay``: ``params.sensor1.kl`` and ``params.sensor1.kr`` (odometry
+          error growth, 1/m).
+        """
+        out: list[Any] = []
+        sid = odometry_sensor(experiment)
+        enc = experiment.sensors.get(sid)
+        if enc is None:
+            return out
+        sf = enc.index.scalar_fields
+        if len(sf) < 2 or not (sf[0] and sf[1]):
+            kinds = ", ".join("scalar" if f else "vector" for f in sf) or "none"
+            out.append(experiment.field_error(
+                f"sensor{sid}.indexstr",
+                f"SLAM reads sensor {sid} as the wheel encoders: its index string must map "
+                f"two scalar data fields, data1 = phi_l and data2 = phi_r (left and right "
+                f"wheel angles in rad), e.g. '1,2,4,3'; {excerpt(enc.indexstr, 40)!r} maps "
+                f"{len(sf)} data field{'s' if len(sf) != 1 else ''} ({kinds})",
+            ))
+        for key, side in (("kl", "left"), ("kr", "right")):
+            if not replay and getattr(enc, key) is None:
+                out.append(experiment.field_error(
+                    f"sensor{sid}.{key}",
+                    f"is missing: SLAM needs the odometry error growth factor of the "
+                    f"{side} wheel in 1/m (sensor {sid}, the wheel encoders), e.g. "
+                    f"params.sensor{sid}.{key} = 0.00005;",
+                ))
+        return out
 
     # ------------------------------------------------------------------ display
     def __eq__(self, other: object) -> bool:

@@ -52,11 +52,13 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from navbook.datasets import register_simulated
 from navbook.features import ArLineFeature, PointFeature
 from navbook.geometry import compound, wrap_angle
 from navbook.io.errors import NavbookInputError
 from navbook.map import StochasticMap
 from navbook.robots import DiffDriveRobot, odometry_step
+from navbook.slam import register_association
 
 if TYPE_CHECKING:
     from navbook.io import Experiment, Step
@@ -873,8 +875,13 @@ def known_association(experiment: Experiment | str | os.PathLike[str]) -> KnownA
     return KnownAssociation(experiment)
 
 
+# run_slam(..., associate="labels") works once navbook.sim is imported
+register_association("labels", known_association)
+
+
 # ---------------------------------------------------------------------------- datasets
-#: The simulated experiments that :func:`navbook.datasets.load` knows by name:
+#: The simulated experiments that :func:`navbook.datasets.load` knows by name (registered
+#: with :func:`navbook.datasets.register_simulated` when this module is imported):
 #: ``{name: (world, seed)}``. Generated on first use into :func:`cache_dir`.
 SIM_DATASETS = {"sim-corridor": ("corridor", 1), "sim-beacons": ("beacons", 1)}
 _SIM_VERSION = 2
@@ -925,6 +932,12 @@ def sim_dataset(name: str) -> Path:
     raise DatasetNotFoundError(f"cannot write the simulated experiment {key} into "
                                f"{cache_dir()} (set NAVBOOK_CACHE to a writable folder)",
                                file=None)
+
+
+# navbook.datasets.load("sim-beacons") works once navbook.sim is imported
+for _name in SIM_DATASETS:
+    register_simulated(_name, sim_dataset)
+del _name
 
 
 def write_shipped_worlds(folder: str | os.PathLike[str] = _WORLD_DIR) -> list[Path]:

@@ -31,15 +31,24 @@ import time as _time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any, Literal, NamedTuple
 
 import numpy as np
 import scipy.linalg
 from numpy.typing import NDArray
 
-from navbook.features import ArLineFeature, Feature, PointFeature
+from navbook.features import Feature
+from navbook.io.errors import NavbookInputError
 from navbook.map import StochasticMap
-from navbook.robots import Compat, Robot, get_robot_class
+from navbook.registry import Registry
+from navbook.robots import (
+    Compat,
+    Robot,
+    get_robot_class,
+    odometry_readings,
+    odometry_sensor,
+    robot_problems,
+)
 from navbook.stats import chi2inv
 
 if TYPE_CHECKING:
@@ -65,6 +74,12 @@ __all__ = [
     "compare_modes",
     "ModeComparison",
     "HISTORY_HEADER",
+    "FeaturePrediction",
+    "check_map_covariance",
+    "slam_problems",
+    "check_slam",
+    "register_association",
+    "ASSOCIATIONS",
     "Innovation",
     "innovation",
 ]
@@ -163,11 +178,36 @@ class MeasurementPrediction:
     def __len__(self) -> int:
         return len(self.ids)
 
-    def feature(self, j: int) -> tuple[NDArray[np.float64], ...]:
-        """``(z, C, H_r, H_m, idx)`` of map feature ``j`` (position in map order)."""
+    def feature(self, j: int) -> FeaturePrediction:
+        """The prediction of map feature ``j`` (position in map order): a
+        :class:`FeaturePrediction` ``(z, C, H_r, H_m, idx)``."""
         cls, row = self.index[j]
         g = self.groups[cls]
-        return g.z[row], g.C[row], g.H_r[row], g.H_m[row], g.idx[row]
+        return FeaturePrediction(g.z[row], g.C[row], g.H_r[row], g.H_m[row], g.idx[row])
+
+
+class FeaturePrediction(NamedTuple):
+    """One map feature predicted into the robot frame (:meth:`MeasurementPrediction.feature`).
+
+    Attributes
+    ----------
+    z : ndarray, shape (dim,)
+        Predicted measurement.
+    C : ndarray, shape (dim, dim)
+        Its covariance ``[H_r H_m] C_joint [H_r H_m]ᵀ``.
+    H_r : ndarray, shape (dim, 3)
+        Jacobian with respect to the robot pose.
+    H_m : ndarray, shape (dim, dim)
+        Jacobian with respect to the feature.
+    idx : ndarray of int, shape (dim,)
+        The feature's positions in the map state.
+    """
+
+    z: NDArray[np.float64]
+    C: NDArray[np.float64]
+    H_r: NDArray[np.float64]
+    H_m: NDArray[np.float64]
+    idx: NDArray[np.intp]
 
 
 @dataclass
@@ -535,37 +575,22 @@ def integrate_new(m: StochasticMap, observations: Sequence[Feature],
         x_r, C = m.x[0:3].copy(), m.C
         x_f, C_f, G_r = cls.integrate(obs.x, obs.C, x_r, C[0:3, 0:3])
         cross = G_r @ C[0:3, :]
-        extras = _world_extras(obs, x_r)
+        extras = obs.world_extras(x_r)     # the type's own extras (lines: segments)
         f = cls.from_state(None, x_f, C_f, extras)
         ids.append(m.add(f, cross=cross, id=m.next_id()))
     return ids
 
 
-def _to_world(points: NDArray[np.float64], x_r: NDArray[np.float64]) -> NDArray[np.float64]:
-    c, s = np.cos(x_r[2]), np.sin(x_r[2])
-    Rm = np.array([[c, -s], [s, c]])
-    return points @ Rm.T + x_r[:2]
-
-
-def _world_extras(obs: Feature, x_r: NDArray[np.float64]) -> dict[str, Any]:
-    """A new map feature's extras: for lines, the observed segment in the world frame."""
-    if isinstance(obs, ArLineFeature) and obs.endpoints is not None:
-        seg = _to_world(obs.endpoints, x_r)
-        return {"endpoints": seg}
-    return {}
-
-
-def _track_segments(m: StochasticMap, observations: Sequence[Feature],
-                    pairings: Sequence[Pairing]) -> None:
-    """Append the observed segments of matched lines (world frame) to their map entry."""
+def _merge_observations(m: StochasticMap, observations: Sequence[Feature],
+                        pairings: Sequence[Pairing]) -> None:
+    """Let every matched observation record itself in its map feature's extras
+    (:meth:`navbook.features.Feature.merge_extras`: lines add their observed segments,
+    world frame, merged along the updated line), with the updated robot pose."""
     x_r = m.x[0:3].copy()
     for pr in pairings:
         obs = observations[pr.observation]
-        if isinstance(obs, ArLineFeature) and obs.endpoints is not None:
-            e = m.entity(pr.feature_id)
-            seg = _to_world(obs.endpoints, x_r)
-            old = e.extras.get("endpoints")
-            e.extras["endpoints"] = seg if old is None else np.concatenate([old, seg])
+        e = m.entity(pr.feature_id)
+        obs.merge_extras(e.extras, x_r, m.x[e.slice])
 
 
 # ---------------------------------------------------------------------------- one step
@@ -654,11 +679,12 @@ def slam_step(m: StochasticMap, experiment: Experiment, step: Step, *,
     -------
     StepResult
     """
-    readings = _encoder_readings(step)
+    sid = odometry_sensor(experiment)
+    readings = odometry_readings(step, sid)
     robot = m.robot
     if robot is None:
         raise ValueError("slam_step needs a map that holds the robot (see initial_map)")
-    pred, F, _ = robot.predict_step(readings, experiment.sensors[1], compat=compat)
+    pred, F, _ = robot.predict_step(readings, experiment.sensors[sid], compat=compat)
     t = _step_time(step, experiment)
     pred.time = m.time = t  # the map and its robot carry the master sensor's timestamp
     robot_displacement(m, pred, F)
@@ -671,22 +697,13 @@ def slam_step(m: StochasticMap, experiment: Experiment, step: Step, *,
         matching = associate(m, prediction, local, step, experiment.params.alpha)
     innov = innovation(m, prediction, local, matching)
     estimate(m, prediction, local, matching, method=update)
-    _track_segments(m, local, matching.pairings)
+    _merge_observations(m, local, matching.pairings)
     new_ids = integrate_new(m, local, matching.new)
     if check:
         check_map_covariance(m, step.k)
     return StepResult(step.k, t, len(readings), predicted,
                       (m.x[0:3].copy(), m.C[0:3, 0:3].copy()), local, matching, new_ids,
                       innovation=innov)
-
-
-def _encoder_readings(step: Step) -> Any:
-    """Sensor 1's readings: the fast ``(n, k)`` array of its data fields when they are all
-    scalar (:meth:`navbook.io.Step.array`), else the list of readings."""
-    try:
-        return step.array(1)
-    except (AttributeError, ValueError, KeyError):
-        return step.sensors.get(1, [])
 
 
 def _step_time(step: Step, experiment: Experiment) -> float:
@@ -769,6 +786,67 @@ class SlamResult:
                 f"{self.seconds:.2f} s.")
 
 
+def slam_problems(experiment: Experiment) -> list[NavbookInputError]:
+    """What SLAM needs that an experiment's settings lack, as errors (not raised).
+
+    Reading a setup file (:mod:`navbook.io`) checks only the settings themselves; what
+    the robot, the extractors and the matching need is checked here, each layer asked for
+    its own part, in this order:
+
+    - the robot (:func:`navbook.robots.robot_problems`): ``params.robot.class`` is a
+      registered robot class, then what that class needs
+      (:meth:`navbook.robots.Robot.setup_problems`; for ``robotdd``: its odometry sensor,
+      sensor 1, maps the two wheel angles ``data1 = φ_l``, ``data2 = φ_r`` as scalar
+      fields, and ``kl``, ``kr`` are given);
+    - ``params.alpha`` (NNSF significance level) when some sensor has an
+      ``extractionfnc``;
+    - the extraction functions (:func:`navbook.extraction.extractor_problems`): each
+      ``extractionfnc`` is registered and the parameters it declares in ``requires`` are
+      present.
+
+    Returns
+    -------
+    list of navbook.io.SetupFileError
+        Each naming the setup file, the field and (when the field is in the file) its
+        line; empty when the settings are complete for :func:`run_slam`.
+    """
+    from navbook.extraction import extractor_problems
+    from navbook.io.errors import excerpt
+
+    out: list[NavbookInputError] = list(robot_problems(experiment))
+    users = [(i, s) for i, s in sorted(experiment.sensors.items()) if s.extractionfnc]
+    if users and experiment.params.alpha is None:
+        which = ", ".join(f"sensor {i} ({excerpt(s.extractionfnc, 40)})" for i, s in users)
+        out.append(experiment.field_error(
+            "alpha", f"is missing: SLAM matches the observations of {which} with the "
+            "significance level alpha in (0, 1), e.g. params.alpha = 0.99;"))
+    out += extractor_problems(experiment)
+    return out
+
+
+def check_slam(experiment: Experiment) -> None:
+    """Raise when an experiment's settings lack something SLAM needs
+    (see :func:`slam_problems`).
+
+    Raises
+    ------
+    navbook.io.SetupFileError
+        The first problem, naming the setup file, the field and its line when known;
+        the message lists the fields of any further problems.
+    """
+    from navbook.io.errors import SetupFileError
+
+    problems = slam_problems(experiment)
+    if not problems:
+        return
+    first = problems[0]
+    more = [p.field for p in problems[1:]]
+    message = first.reason
+    if more:
+        message += f" (also: {', '.join(more)})"
+    raise SetupFileError(message, file=first.file, line=first.line, field=first.field)
+
+
 def resolve_experiment(experiment: Experiment | str | os.PathLike[str],
                        overrides: dict[str, Any] | None = None) -> Experiment:
     """An :class:`navbook.io.Experiment` from an experiment, a setup file or a dataset name.
@@ -806,7 +884,7 @@ def initial_map(experiment: Experiment) -> StochasticMap:
     ------
     KeyError
         When no robot class of that name is registered (:meth:`run_slam` reports it
-        earlier, through :meth:`navbook.io.Experiment.check_slam`).
+        earlier, through :func:`check_slam`).
     """
     cls = get_robot_class(experiment.robot.cls)
     m = StochasticMap("global map", 0.0)
@@ -859,13 +937,13 @@ def run_slam(experiment: Experiment | str | os.PathLike[str], start: int = 1,
     ------
     navbook.io.SetupFileError
         When the settings lack something SLAM needs
-        (:meth:`navbook.io.Experiment.check_slam`).
+        (:func:`check_slam`).
     """
     from navbook import io
 
     t0 = _time.perf_counter()
     exp = resolve_experiment(experiment, overrides)
-    exp.check_slam()  # a missing alpha, kl, extraction parameter, ... named before step 1
+    check_slam(exp)  # a missing alpha, kl, extraction parameter, ... named before step 1
     q = Compat.resolve(compat)
     m = initial_map(exp)
     assoc = _resolve_associate(associate, exp)
@@ -882,14 +960,28 @@ def run_slam(experiment: Experiment | str | os.PathLike[str], start: int = 1,
 def _resolve_associate(associate: Any, exp: Experiment) -> Associate | None:
     if associate is None or associate == "nnsf":
         return None
-    if associate == "labels":
-        from navbook.sim import KnownAssociation
-
-        return KnownAssociation(exp)
+    if isinstance(associate, str):
+        try:
+            factory = ASSOCIATIONS.get(associate)
+        except KeyError as e:
+            raise ValueError(f"associate: {e.args[0]} ('labels' is registered by "
+                             "navbook.sim, which navbook.run_slam imports)") from None
+        return factory(exp)
     if callable(associate):
         return associate
-    raise ValueError(f"associate must be None, 'nnsf', 'labels' or a callable, "
+    raise ValueError(f"associate must be None, 'nnsf', a registered name or a callable, "
                      f"got {associate!r}")
+
+
+#: Data associations by name for ``run_slam(..., associate=NAME)``: ``factory(experiment)
+#: -> Associate``. :mod:`navbook.sim` registers ``"labels"`` (its known association).
+ASSOCIATIONS: Registry[Callable[[Experiment], Associate]] = Registry("data association")
+
+
+def register_association(name: str, factory: Callable[[Experiment], Associate], *,
+                         replace: bool = False) -> None:
+    """Make ``run_slam(..., associate=name)`` use ``factory(experiment)`` instead of NNSF."""
+    ASSOCIATIONS.register(name, factory, replace=replace)
 
 
 # ---------------------------------------------------------------------------- modes
@@ -912,11 +1004,12 @@ class ModeComparison:
         Largest distance [m] between the updated robot positions of the two runs.
     robot_heading : float
         Largest heading difference [rad] of the updated robots.
-    point_position : float or None
-        Largest distance [m] between corresponding final point features (``None``
-        when the maps have no points or do not correspond feature by feature).
-    line_alpha, line_r : float or None
-        Largest differences of corresponding final lines, α [rad] and r [m].
+    feature_differences : dict of str to float
+        Largest difference of corresponding final features by name, as each feature type
+        names them (:meth:`navbook.features.Feature.differences`): ``point_position``
+        [m] for points, ``line_alpha`` [rad] and ``line_r`` [m] for lines; empty when
+        the maps do not correspond feature by feature. ``point_position``, ``line_alpha``
+        and ``line_r`` are also attributes (``None`` when absent).
     sd_ratio : float
         Largest ratio of final standard deviations, default over compat.
     """
@@ -930,10 +1023,23 @@ class ModeComparison:
     steps_with_other_counts: int
     robot_position: float
     robot_heading: float
-    point_position: float | None
-    line_alpha: float | None
-    line_r: float | None
+    feature_differences: dict[str, float]
     sd_ratio: float | None
+
+    @property
+    def point_position(self) -> float | None:
+        """``feature_differences["point_position"]`` (None without points)."""
+        return self.feature_differences.get("point_position")
+
+    @property
+    def line_alpha(self) -> float | None:
+        """``feature_differences["line_alpha"]`` (None without lines)."""
+        return self.feature_differences.get("line_alpha")
+
+    @property
+    def line_r(self) -> float | None:
+        """``feature_differences["line_r"]`` (None without lines)."""
+        return self.feature_differences.get("line_r")
 
 
 def compare_modes(experiment: Experiment | str | os.PathLike[str], steps: int | None = None,
@@ -966,17 +1072,14 @@ def compare_modes(experiment: Experiment | str | os.PathLike[str], steps: int | 
     dpos = float(np.hypot(*(ha[:, 4:6] - hb[:, 4:6]).T).max(initial=0.0))
     dth = float(np.abs(diffangleunwrap(ha[:, 6], hb[:, 6])).max(initial=0.0)) if k else 0.0
     ea, eb = list(a.map), list(b.map)
-    pt = la = lr = sd = None
+    diffs: dict[str, float] = {}
+    sd = None
     if [e.kind for e in ea] == [e.kind for e in eb]:
-        pts = [float(np.hypot(*(e.x - f.x))) for e, f in zip(ea, eb, strict=True)
-               if issubclass(e.cls, PointFeature)]
-        lines = [(abs(float(diffangleunwrap(e.x[0], f.x[0]))), abs(float(e.x[1] - f.x[1])))
-                 for e, f in zip(ea, eb, strict=True) if issubclass(e.cls, ArLineFeature)]
-        pt = max(pts) if pts else None
-        la = max(v[0] for v in lines) if lines else None
-        lr = max(v[1] for v in lines) if lines else None
+        for e, f in zip(ea, eb, strict=True):
+            for name, v in e.cls.differences(e.x, f.x).items():
+                diffs[name] = max(diffs.get(name, v), v)
         if ea:
             sd = float(np.sqrt(np.diag(b.map.C)[3:] / np.diag(a.map.C)[3:]).max())
     name = getattr(a.experiment, "name", None) or str(experiment)
     return ModeComparison(name, k, len(ea), len(eb), a.n_pairings, b.n_pairings, other,
-                          dpos, dth, pt, la, lr, sd)
+                          dpos, dth, diffs, sd)

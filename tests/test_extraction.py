@@ -10,11 +10,13 @@ import pytest
 
 from navbook.extraction import (
     ExtractionInputError,
+    LineTables,
     available_extractors,
     compactness,
     endpoint,
     extract_beacons,
     extract_beacons_xy,
+    extract_line_tables,
     extract_lines,
     extract_lines_xy,
     find_regions,
@@ -464,9 +466,12 @@ def test_extract_lines_returns_features_and_tables():
     np.testing.assert_array_equal(np.array([f.x for f in feats]), res.x)
     np.testing.assert_array_equal(np.array([f.C for f in feats]), res.C)
     assert all(f.endpoints.shape[1:] == (2, 2) for f in feats)
-    feats2, segs, lines = extract_lines([_Reading(P[:, 0], P[:, 1])], sensor, _params(),
-                                        return_tables=True)
-    assert len(feats2) == len(feats) and segs and lines
+    tables = extract_line_tables([_Reading(P[:, 0], P[:, 1])], sensor, _params())
+    assert isinstance(tables, LineTables)
+    assert [f.id for f in tables.features] == [f.id for f in feats]
+    np.testing.assert_array_equal(np.array([f.x for f in tables.features]), res.x)
+    assert tables.segments and tables.lines
+    assert len([rec for rec in tables.lines if rec.accepted]) == len(feats)
     assert extract_lines([], sensor, _params()) == []
 
 

@@ -69,13 +69,14 @@ def test_extraction_matches_original_every_step(exp_name, data_dir, reference_di
 def test_bakery1_step1_has_no_observations_and_a_cyclic_scan(data_dir):
     import navbook.datasets
     import navbook.io
-    from navbook.extraction import extract_lines
+    from navbook.extraction import extract_line_tables
 
     exp = navbook.datasets.load("bakery1", root=data_dir)
     step = next(iter(navbook.io.iter_steps(exp, start=1, steps=1)))
     readings = step.sensors[2]
     assert len(readings) == 1 and readings[0]["data2"].size == 46
-    feats, segs, lines = extract_lines(readings, exp.sensors[2], exp.params, return_tables=True)
+    res = extract_line_tables(readings, exp.sensors[2], exp.params)
+    feats, lines = res.features, res.lines
     assert feats == []
     assert all(not rec.accepted for rec in lines)  # lines found, all shorter than minlength
 
@@ -84,12 +85,12 @@ def test_line_tables_and_endpoints_on_a_real_scan(data_dir):
     """Tables are consistent with the local map on sjursflat-lines step 10."""
     import navbook.datasets
     import navbook.io
-    from navbook.extraction import extract_lines
+    from navbook.extraction import extract_line_tables
 
     exp = navbook.datasets.load("sjursflat-lines", root=data_dir)
     step = list(navbook.io.iter_steps(exp, start=1, steps=10))[-1]
-    feats, segs, lines = extract_lines(step.sensors[2], exp.sensors[2], exp.params,
-                                       return_tables=True)
+    res = extract_line_tables(step.sensors[2], exp.sensors[2], exp.params)
+    feats, segs, lines = res.features, res.segments, res.lines
     assert feats
     acc = [rec for rec in lines if rec.accepted]
     assert [rec.id for rec in acc] == [f.id for f in feats]

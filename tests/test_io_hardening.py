@@ -219,9 +219,12 @@ def test_excerpt_is_short_and_printable():
 
 def test_long_user_values_are_shortened_in_messages(tmp_path):
     p = _write(tmp_path, f"params.sensor2.extractionfnc = '{'x' * 5000}';\n")
+    exp = read_setup(p)  # an unregistered extractor is a SLAM problem, not a read error
+    from navbook.slam import check_slam
+
     with pytest.raises(SetupFileError) as e:
-        read_setup(p)
-    assert len(str(e.value)) < 400
+        check_slam(exp)
+    assert len(str(e.value)) < 400 and "xxxx" in str(e.value)
     p = _write(tmp_path, f"params.robot.name = [{' '.join(['1'] * 3000)}];\n")
     with pytest.raises(SetupFileError) as e:
         read_setup(p)

@@ -18,6 +18,7 @@ from navbook.io import (
     parse_matlab_setup,
     read_setup,
 )
+from navbook.slam import check_slam, slam_problems
 
 SETUPS = {
     "atrium": "atrium/atriumsetup.m",
@@ -445,8 +446,6 @@ N = MINIMAL.count("\n") + 1  # the line the extra assignment lands on
         ("params.sensor1.kl = -1;", "params.sensor1.kl", ">= 0"),
         ("params.sensor2.xs = [1 2];", "params.sensor2.xs", "length 3"),
         ("params.sensor2.xs = 'abc';", "params.sensor2.xs", "string"),
-        ("params.sensor2.extractionfnc = 'extractcircles';", "params.sensor2.extractionfnc",
-         "unknown extraction function"),
         ("params.sensor2.label = '5';", "params.sensor2.label", "number"),
         ("params.sensor2.indexstr = 3;", "params.sensor2.indexstr", "string"),
         ("params.robot.b = 0;", "params.robot.b", "positive"),
@@ -612,6 +611,8 @@ def test_with_overrides_lines_and_source(tmp_path):
 
 
 # ------------------------------------------------------------------ SLAM prerequisites
+# (checked by navbook.slam.slam_problems/check_slam: reading a setup file knows neither
+# robots nor extractors -- issue 14, item 1)
 
 SLAM_OK = MINIMAL + (
     "params.sensor1.kl = 0.0001;\nparams.sensor1.kr = 0.0001;\n"
@@ -632,9 +633,9 @@ def _slam_case(tmp_path: Path, remove: str = "", extra: str = "") -> Path:
 
 def test_complete_setup_has_no_slam_problems(tmp_path):
     exp = read_setup(_slam_case(tmp_path))
-    assert exp.slam_problems() == []
-    exp.check_slam()
-    read_setup(_slam_case(tmp_path), require_slam=True)
+    assert slam_problems(exp) == []
+    check_slam(exp)
+    check_slam(read_setup(_slam_case(tmp_path)))
 
 
 @pytest.mark.parametrize(
@@ -654,27 +655,54 @@ def test_complete_setup_has_no_slam_problems(tmp_path):
 def test_missing_slam_prerequisites(tmp_path, remove, extra, field, on_line, needle):
     p = _slam_case(tmp_path, remove, extra)
     exp = read_setup(p)  # partial setups still load: import and rawdata can use them
-    assert [e.field for e in exp.slam_problems()] == [field]
+    assert [e.field for e in slam_problems(exp)] == [field]
     with pytest.raises(SetupFileError) as e:
-        exp.check_slam()
+        check_slam(exp)
     err = e.value
     assert err.field == field and err.file == str(p) and needle in str(err)
     assert str(err).startswith(f"setup file {p}")
     assert err.line == (SLAM_OK.replace(remove, "").count("\n") + 1 if on_line else None)
     with pytest.raises(SetupFileError, match=re.escape(field)):
-        read_setup(p, require_slam=True)
+        check_slam(read_setup(p))
+
+
+def test_an_unknown_extraction_function_is_a_slam_problem_not_a_read_error(tmp_path):
+    p = _slam_case(tmp_path, extra="params.sensor2.extractionfnc = 'extractcircles';\n")
+    exp = read_setup(p)   # reading does not depend on what is registered
+    assert exp.sensors[2].extractionfnc == "extractcircles"
+    [err] = slam_problems(exp)
+    assert err.field == "params.sensor2.extractionfnc" and err.file == str(p)
+    assert err.line == SLAM_OK.count("\n") + 1
+    assert "unknown extraction function 'extractcircles'" in str(err)
+    assert "register_extractor" in str(err)
+    with pytest.raises(SetupFileError, match="extractcircles"):
+        check_slam(exp)
+
+
+def test_reading_a_setup_imports_no_robots_or_extractors(tmp_path):
+    import subprocess
+    import sys
+
+    p = _slam_case(tmp_path)
+    code = ("import sys, navbook.io; navbook.io.read_setup(sys.argv[1]); "
+            "print(sorted(m for m in sys.modules if m.startswith('navbook.')))")
+    out = subprocess.run([sys.executable, "-c", code, str(p)], capture_output=True,
+                         text=True, check=True).stdout
+    assert "navbook.io" in out
+    for upper in ("navbook.robots", "navbook.extraction", "navbook.features", "navbook.slam"):
+        assert f"'{upper}'" not in out
 
 
 def test_alpha_is_needed_only_with_an_extraction_function(tmp_path):
     p = _slam_case(tmp_path, "params.alpha = 0.99;\n",
                    "params.sensor2.extractionfnc = '';\n")
-    assert read_setup(p).slam_problems() == []
+    assert slam_problems(read_setup(p)) == []
 
 
 def test_all_slam_problems_are_listed(tmp_path):
     base = MINIMAL.replace("params.alpha = 0.99;\n", "")
     exp = read_setup(_write(tmp_path, "params.sensor1.indexstr = '1,2,3';\n", base=base))
-    fields = [e.field for e in exp.slam_problems()]
+    fields = [e.field for e in slam_problems(exp)]
     # then what extractlines declares it needs and MINIMAL lacks
     assert fields == ["params.sensor1.indexstr", "params.sensor1.kl", "params.sensor1.kr",
                       "params.alpha", "params.threshfidel", "params.fusealpha",
@@ -682,17 +710,17 @@ def test_all_slam_problems_are_listed(tmp_path):
                       "params.cyclic", "params.sensor2.stdrho"]
     with pytest.raises(SetupFileError, match=r"\(also: params.sensor1.kl, params.sensor1.kr, "
                                              r"params.alpha, params.threshfidel, "):
-        exp.check_slam()
+        check_slam(exp)
 
 
 def test_check_slam_after_overrides(tmp_path):
     exp = read_setup(_slam_case(tmp_path))
     bad = exp.with_overrides({"sensor1.indexstr": "1,2,3"})
     with pytest.raises(SetupFileError) as e:
-        bad.check_slam()
+        check_slam(bad)
     assert e.value.field == "params.sensor1.indexstr" and "(with overrides)" in str(e.value)
     with pytest.raises(SetupFileError, match="sensor1.indexstr"):
-        exp.with_overrides({"sensor1.indexstr": "1,2,3"}, require_slam=True)
+        check_slam(exp.with_overrides({"sensor1.indexstr": "1,2,3"}))
 
 
 def test_extractor_requirements(tmp_path, monkeypatch):
@@ -706,17 +734,17 @@ def test_extractor_requirements(tmp_path, monkeypatch):
     monkeypatch.setitem(extraction._REGISTRY, "extractmine", mine)
     p = _slam_case(tmp_path, extra="params.sensor2.extractionfnc = 'extractmine';\n")
     exp = read_setup(p)
-    assert [e.field for e in exp.slam_problems()] == ["params.myparam",
+    assert [e.field for e in slam_problems(exp)] == ["params.myparam",
                                                        "params.sensor2.myrange"]
     with pytest.raises(SetupFileError) as e:
-        exp.check_slam()
+        check_slam(exp)
     assert "'extractmine' of sensor 2 needs it" in str(e.value)
     assert e.value.file == str(p) and e.value.field == "params.myparam"
     ok = exp.with_overrides({"myparam": 1, "sensor2.myrange": 2}, allow_new=True)
-    assert ok.slam_problems() == []
+    assert slam_problems(ok) == []
     # without `requires` nothing is checked
     del mine.requires
-    assert exp.slam_problems() == []
+    assert slam_problems(exp) == []
 
 
 def test_builtin_extractor_requirements_are_looked_up_by_name(tmp_path, monkeypatch):
@@ -728,7 +756,7 @@ def test_builtin_extractor_requirements_are_looked_up_by_name(tmp_path, monkeypa
     case = _slam_case(tmp_path, remove="params.threshfidel = 0.2;\n")
     case.write_text(case.read_text().replace("params.sensor2.stdrho = 0.02;\n", ""))
     exp = read_setup(case)
-    assert [e.field for e in exp.slam_problems()] == ["params.threshfidel",
+    assert [e.field for e in slam_problems(exp)] == ["params.threshfidel",
                                                        "params.sensor2.stdrho"]
 
 
@@ -736,7 +764,7 @@ def test_builtin_extractor_requirements_are_looked_up_by_name(tmp_path, monkeypa
 @pytest.mark.parametrize("name", sorted(SETUPS))
 def test_toolbox_setups_are_complete_for_slam(data_dir, name):
     exp = read_setup(data_dir / SETUPS[name], check_files=False)
-    assert exp.slam_problems() == []
+    assert slam_problems(exp) == []
 
 
 # -------------------------------------------------------------------- unreadable files

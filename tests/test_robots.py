@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from numdiff import central_jacobian, jac  # tests/numdiff.py
 
-from navbook.robots import Compat, DiffDriveRobot, Path, odometry_jacobians, odometry_step
+from navbook.robots import Compat, DiffDriveRobot, Trajectory, odometry_jacobians, odometry_step
 
 TWO_PI = 2 * np.pi
 
@@ -184,7 +184,7 @@ def test_predict_equals_matrix_recursion(name, compat, rng):
     np.testing.assert_allclose(new.x, x, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(new.C, C, rtol=1e-10, atol=1e-15)
     np.testing.assert_allclose(F, Fm, rtol=1e-12, atol=1e-12)
-    assert isinstance(path, Path) and len(path) == len(ang)
+    assert isinstance(path, Trajectory) and len(path) == len(ang)
     assert path.x.shape == (len(ang), 3) and path.C.shape == (len(ang), 3, 3)
     np.testing.assert_array_equal(path.x[0], r.x)
     np.testing.assert_array_equal(path.x[-1], new.x)

@@ -72,18 +72,21 @@ in (0, 1); ``rs``, ``stdrho``, ``anglereso``, ``minlength``, ``beaconthreshdist`
 ``threshfidel``, ``b``, ``rl``, ``rr``, ``tdownsample``, ``sdownsample``, ``minnpoints``
 positive (``ignoredist``, ``compensa``, ``compensr``, ``kl``, ``kr`` >= 0); ``windowsize``
 odd and >= 3; ``x``/``xs`` of length 3; ``C`` 3x3 symmetric PSD, ``Cb`` 2x2 symmetric
-positive definite (beacon extraction inverts it); the
-master sensor exists; sensors numbered 1..n; the extraction function is known; index
-strings parse and map a timestamp; data files exist (resolved relative to the setup file).
+positive definite (beacon extraction inverts it); the master sensor exists; sensors
+numbered 1..n; index strings parse and map a timestamp; data files exist (resolved
+relative to the setup file). Whether an ``extractionfnc`` is registered is not checked
+here (see below).
 
 SLAM prerequisites
 ------------------
 Reading accepts partial setups that ``navbook import`` and ``rawdata`` can still use.
-What SLAM needs on top -- sensor 1 mapping the two wheel angles as scalar fields,
-``sensor1.kl``/``kr``, ``alpha`` when a sensor has an ``extractionfnc``, the parameters
-the extraction function declares in its ``requires`` attribute -- is checked by
-:meth:`Experiment.check_slam` (``read_setup(..., require_slam=True)`` does it on
-reading); :meth:`Experiment.slam_problems` lists the gaps without raising.
+What SLAM needs on top -- what the robot class asks of its odometry sensor (for
+``robotdd``: sensor 1 mapping the two wheel angles as scalar fields,
+``sensor1.kl``/``kr``), ``alpha`` when a sensor has an ``extractionfnc``, a registered
+extraction function and the parameters it declares in its ``requires`` attribute -- is
+checked by :func:`navbook.slam.check_slam`; :func:`navbook.slam.slam_problems` lists the
+gaps without raising. This layer knows neither robots nor extractors: reading a setup
+file never depends on what is registered.
 :meth:`Experiment.with_overrides` refuses a field name that is neither a toolbox field
 nor in the setup (``aplha``: "did you mean 'alpha'?") unless ``allow_new=True``.
 

@@ -35,7 +35,8 @@ __all__ = [
     "KNOWN_EXTRACTORS",
 ]
 
-#: Extraction-function names of the toolbox; ``navbook.extraction`` may register more.
+#: Extraction-function names of the toolbox; ``navbook.extraction`` may register more
+#: (a setup may name any: whether it is registered is checked before SLAM, not here).
 KNOWN_EXTRACTORS = ("extractlines", "extractbeacons")
 
 #: Deepest nesting of structures/lists accepted in settings (dicts, TOML tables, lists).
@@ -388,38 +389,6 @@ def _os_reason(e: OSError) -> str:
     return e.strerror or type(e).__name__
 
 
-def _extractor(name: str) -> Any:
-    """The registered extraction function ``name``, or ``None``."""
-    try:
-        from navbook import extraction
-    except Exception:  # pragma: no cover - extraction layer not available
-        return None
-    getter = getattr(extraction, "get_extractor", None)
-    if getter is None:  # pragma: no cover
-        return None
-    try:
-        return getter(name)
-    except Exception:
-        return None
-
-
-def _known_extractor(name: str) -> bool:
-    if name in KNOWN_EXTRACTORS:
-        return True
-    try:  # extractors registered at run time (navbook.extraction.register_extractor)
-        from navbook import extraction
-    except Exception:  # pragma: no cover - extraction layer not available
-        return False
-    getter = getattr(extraction, "get_extractor", None)
-    if getter is None:
-        return False
-    try:
-        getter(name)
-    except Exception:
-        return False
-    return True
-
-
 def _build(
     raw: dict, lines: dict, source: str | None, base_dir: Path, check_files: bool
 ) -> tuple[dict[int, SensorSettings], RobotSettings, int, AlgorithmParams]:
@@ -628,14 +597,6 @@ def _build_sensor(rd: _Reader, i: int, node: Any, check_files: bool) -> SensorSe
             rd.check(val >= 0, p + key, f"must be >= 0 (1/m), got {val}")
     for key in ("xs", "kl", "kr", "rs", "anglereso", "stdrho", "tdownsample", "sdownsample"):
         _check_range(rd, p + key, "sensor." + key, getattr(s, key))
-    if s.extractionfnc:
-        rd.check(
-            _known_extractor(s.extractionfnc),
-            p + "extractionfnc",
-            f"unknown extraction function {_q(s.extractionfnc)!r} (known: "
-            f"{', '.join(KNOWN_EXTRACTORS)}; register others with "
-            "navbook.extraction.register_extractor)",
-        )
     problem = _file_problem(path) if check_files else None
     if problem is not None:
         from navbook.io.errors import DataFileError
@@ -686,8 +647,8 @@ class Experiment:
     -----
     Reading accepts partial setups that ``navbook import``/``rawdata`` can use (no
     ``alpha``, no ``kl``/``kr``, ...). What SLAM additionally needs is checked by
-    :meth:`check_slam` (or ``require_slam=True`` when reading); :meth:`slam_problems`
-    lists it without raising.
+    :func:`navbook.slam.check_slam`; :func:`navbook.slam.slam_problems` lists it without
+    raising (this layer does not know robots or extractors).
     """
 
     path: Path | None
@@ -712,117 +673,23 @@ class Experiment:
             return self.source
         return str(self.path) if self.path is not None else "<in code>"
 
-    def slam_problems(self) -> list[SetupFileError]:
-        """What SLAM needs that these settings lack, as errors (not raised).
+    def field_error(self, path: str, message: str) -> SetupFileError:
+        """An error about the field ``params.<path>`` of these settings (not raised).
 
-        Checked, in this order, each naming the setup file, the field and (when the field
-        is in the file) its line:
+        Names the setup file (or how the settings were built), the field and, when the
+        field is in the file, its line. The checks of higher layers use it
+        (:meth:`navbook.robots.Robot.setup_problems`,
+        :func:`navbook.extraction.extractor_problems`, :func:`navbook.slam.slam_problems`).
 
-        - ``params.robot.class`` is a registered robot class
-          (:func:`navbook.robots.get_robot_class`; ``'robotdd'`` is the toolbox's);
-        - sensor 1 is the wheel encoders: its index string maps at least two data
-          fields and the first two, ``data1 = φ_l`` and ``data2 = φ_r`` (rad), are scalar
-          (``params.sensor1.indexstr``);
-        - ``params.sensor1.kl`` and ``params.sensor1.kr`` (odometry error growth, 1/m);
-        - ``params.alpha`` (NNSF significance level) when some sensor has an
-          ``extractionfnc``;
-        - the parameters the extraction function of each sensor requires: the optional
-          attribute ``requires`` of the function registered in :mod:`navbook.extraction`,
-          a tuple of names, ``"windowsize"`` for ``params.windowsize`` (or a user field
-          ``params.windowsize``), ``"sensor.stdrho"`` for the sensor's own
-          ``params.sensorN.stdrho``. An extractor without ``requires`` is not checked.
-
-        Returns
-        -------
-        list of SetupFileError
-            Empty when the settings are complete for :func:`navbook.slam.run_slam`.
+        Parameters
+        ----------
+        path : str
+            Dotted field path without ``params.`` (``"sensor1.kl"``).
+        message : str
+            What is wrong.
         """
-        src = self._source()
-        out: list[SetupFileError] = []
-
-        def problem(path: str, message: str) -> None:
-            out.append(SetupFileError(message, file=src, line=self.lines.get(path),
-                                      field=f"params.{path}"))
-
-        from navbook.robots import get_robot_class
-
-        try:
-            get_robot_class(self.robot.cls)
-        except KeyError as exc:
-            msg = str(exc).strip('"')
-            known = msg.split("; known: ", 1)[1] if "; known: " in msg else ""
-            problem("robot.class", f"unknown robot class {_q(self.robot.cls)!r}"
-                    + (f"; known: {excerpt(known, 120)}" if known else ""))
-        enc = self.sensors.get(1)
-        if enc is not None:
-            sf = enc.index.scalar_fields
-            if len(sf) < 2 or not (sf[0] and sf[1]):
-                kinds = ", ".join("scalar" if f else "vector" for f in sf) or "none"
-                problem(
-                    "sensor1.indexstr",
-                    f"SLAM reads sensor 1 as the wheel encoders: its index string must map "
-                    f"two scalar data fields, data1 = phi_l and data2 = phi_r (left and right "
-                    f"wheel angles in rad), e.g. '1,2,4,3'; {_q(enc.indexstr)!r} maps "
-                    f"{len(sf)} data field{'s' if len(sf) != 1 else ''} ({kinds})",
-                )
-            for key, side in (("kl", "left"), ("kr", "right")):
-                if getattr(enc, key) is None:
-                    problem(
-                        f"sensor1.{key}",
-                        f"is missing: SLAM needs the odometry error growth factor of the "
-                        f"{side} wheel in 1/m (sensor 1, the wheel encoders), e.g. "
-                        f"params.sensor1.{key} = 0.00005;",
-                    )
-        users = [(i, s) for i, s in sorted(self.sensors.items()) if s.extractionfnc]
-        if users and self.params.alpha is None:
-            which = ", ".join(f"sensor {i} ({s.extractionfnc})" for i, s in users)
-            problem(
-                "alpha",
-                f"is missing: SLAM matches the observations of {which} with the "
-                "significance level alpha in (0, 1), e.g. params.alpha = 0.99;",
-            )
-        for i, s in users:
-            fn = _extractor(s.extractionfnc)
-            req = getattr(fn, "requires", None) if fn is not None else None
-            if not req:
-                continue
-            for name in req:
-                name = str(name)
-                if name.startswith("sensor."):
-                    key = name[len("sensor."):]
-                    present = getattr(s, key, None) is not None or s.extra.get(key) is not None
-                    path = f"sensor{i}.{key}"
-                else:
-                    key = name
-                    present = (getattr(self.params, key, None) is not None
-                               or self.params.extra.get(key) is not None)
-                    path = key
-                if not present:
-                    problem(
-                        path,
-                        f"is missing: the extraction function {_q(s.extractionfnc)!r} of sensor "
-                        f"{i} needs it",
-                    )
-        return out
-
-    def check_slam(self) -> None:
-        """Raise when the settings lack something SLAM needs (see :meth:`slam_problems`).
-
-        Raises
-        ------
-        SetupFileError
-            The first problem, naming the setup file, the field and its line when known;
-            the message lists the fields of any further problems.
-        """
-        problems = self.slam_problems()
-        if not problems:
-            return
-        first = problems[0]
-        more = [p.field for p in problems[1:]]
-        message = first.reason
-        if more:
-            message += f" (also: {', '.join(more)})"
-        raise SetupFileError(message, file=first.file, line=first.line, field=first.field)
+        return SetupFileError(message, file=self._source(), line=self.lines.get(path),
+                              field=f"params.{path}")
 
     @classmethod
     def from_dict(
@@ -834,7 +701,6 @@ class Experiment:
         source: str | PathLike | None = None,
         lines: dict | None = None,
         check_files: bool = True,
-        require_slam: bool = False,
     ) -> Experiment:
         """Build and validate an experiment from setup fields given in code.
 
@@ -854,8 +720,6 @@ class Experiment:
             Line number of each dotted field path, for error messages.
         check_files : bool
             Raise :class:`DataFileError` at once when a data file does not exist.
-        require_slam : bool
-            Also run :meth:`check_slam`.
 
         Returns
         -------
@@ -880,8 +744,6 @@ class Experiment:
             lines=dict(lines or {}),
             base_dir=base,
         )
-        if require_slam:
-            exp.check_slam()
         return exp
 
     def with_overrides(
@@ -890,7 +752,6 @@ class Experiment:
         *,
         check_files: bool = False,
         allow_new: bool = False,
-        require_slam: bool = False,
     ) -> Experiment:
         """Return a validated copy with some fields replaced.
 
@@ -905,8 +766,6 @@ class Experiment:
             Accept field paths that are neither fields the toolbox knows nor present in
             the settings (new user fields, e.g. a parameter of your own extractor).
             Without it such a path is taken for a typo and rejected.
-        require_slam : bool
-            Also run :meth:`check_slam` on the result.
 
         Returns
         -------
@@ -953,8 +812,6 @@ class Experiment:
             self, sensors=sensors, robot=robot, master=master, params=prm, fields=raw,
             lines=lines, notes=list(self.notes), source=src,
         )
-        if require_slam:
-            exp.check_slam()
         return exp
 
     def summary(self) -> str:
@@ -1181,7 +1038,7 @@ def _read_setup_bytes(p: Path) -> bytes:
 
 
 def read_setup(
-    path: str | PathLike, *, check_files: bool = True, require_slam: bool = False
+    path: str | PathLike, *, check_files: bool = True
 ) -> Experiment:
     """Read a setup file without executing it (toolbox ``openfiles``, first half).
 
@@ -1193,9 +1050,12 @@ def read_setup(
     check_files : bool
         Raise at once when a data file named in the setup file does not exist
         (data files are resolved relative to the setup file's folder).
-    require_slam : bool
-        Also check what SLAM needs beyond importing the data (:meth:`Experiment.check_slam`):
-        without it, partial setups (no ``alpha``, no ``kl``/``kr``) are accepted.
+
+    Notes
+    -----
+    Partial setups (no ``alpha``, no ``kl``/``kr``, an ``extractionfnc`` nothing is
+    registered under) are accepted: what SLAM needs beyond importing the data is checked
+    by :func:`navbook.slam.check_slam`.
 
     Returns
     -------
@@ -1232,5 +1092,5 @@ def read_setup(
         raw, lines = parsed.fields, parsed.lines
     return Experiment.from_dict(
         raw, base_dir=p.absolute().parent, name=p.stem, source=p, lines=lines,
-        check_files=check_files, require_slam=require_slam,
+        check_files=check_files,
     )
