@@ -240,7 +240,7 @@ def test_known_association_pairs_by_labels(beacons_exp):
 
 def test_innovation_is_what_the_update_uses(beacons_exp):
     _, setup = beacons_exp
-    res = run_slam(setup, steps=10)
+    res = run_slam(setup, steps=10, keep="full")  # the local maps are inspected
     for s in res.history:
         inn = s.innovation
         assert inn.dof == sum(inn.dims) == inn.nu.shape[0]
