@@ -500,10 +500,11 @@ class Robot:
         Parameters
         ----------
         readings : ndarray, shape (n, k), or list of navbook.io.Reading
-            The step's readings of sensor 1 (an array of its data fields when they are
-            all scalar, e.g. from :meth:`navbook.io.Step.array`).
+            The step's readings of the odometry sensor (:attr:`odometry_sensor`; an array
+            of its data fields when they are all scalar, from
+            :func:`odometry_readings`).
         sensor : navbook.io.SensorSettings
-            Sensor 1's settings (e.g. the error model's ``kl``, ``kr``).
+            The odometry sensor's settings (e.g. the error model's ``kl``, ``kr``).
         compat : bool or Compat
 
         Returns
@@ -696,8 +697,9 @@ class DiffDriveRobot(Robot):
     # ------------------------------------------------------------------ odometry
     def predict_step(self, readings: Any, sensor: Any, compat: bool | Compat = False
                      ) -> tuple[DiffDriveRobot, NDArray[np.float64], Trajectory]:
-        """:meth:`predict` with sensor 1's settings: ``data1 = φ_l``, ``data2 = φ_r`` and
-        the error growth ``sensor.kl``, ``sensor.kr`` (see :meth:`Robot.predict_step`)."""
+        """:meth:`predict` with the odometry sensor's (sensor 1's) settings:
+        ``data1 = φ_l``, ``data2 = φ_r`` and the error growth ``sensor.kl``, ``sensor.kr``
+        (see :meth:`Robot.predict_step`)."""
         if isinstance(readings, np.ndarray) and readings.ndim == 2:
             readings = readings[:, :2]
         return self.predict(readings, sensor.kl, sensor.kr, compat=compat)
