@@ -188,10 +188,13 @@ def _canonical(name: str) -> str:
     }
     key = aliases.get(key, key)
     if key not in DATASETS:
+        hint = ""
+        if key.startswith("sim-") and not sim_names():
+            hint = (" (the simulated sim-* experiments are known once navbook.sim is "
+                    "imported, as navbook.run_slam and the command line do)")
         raise DatasetNotFoundError(
-            f"unknown experiment {name[:40]!r}; known: {', '.join([*DATASETS, *sim_names()])}",
-            file=None
-        )
+            f"unknown experiment {name[:40]!r}; known: {', '.join([*DATASETS, *sim_names()])}"
+            + hint, file=None)
     return key
 
 

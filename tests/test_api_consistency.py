@@ -43,3 +43,19 @@ def test_extract_lines_has_one_return_type():
 def test_robots_do_not_shadow_pathlib_path():
     assert not hasattr(robots, "Path") and "Path" not in robots.__all__
     assert "Trajectory" in robots.__all__
+
+
+def test_sim_names_resolve_once_navbook_sim_is_imported():
+    """datasets does not import sim (a higher floor): sim registers its experiments, and a
+    fresh process that has not imported it is told how to get them."""
+    import subprocess
+    import sys
+
+    code = ("import navbook.datasets as d\n"
+            "try:\n    d.load('sim-beacons')\nexcept d.DatasetNotFoundError as e:\n"
+            "    print('ERR', e)\n"
+            "import navbook.sim\nprint('OK', d.load('sim-beacons').name)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout
+    assert "ERR" in out and "once navbook.sim is imported" in out
+    assert "OK sim-beacons" in out
