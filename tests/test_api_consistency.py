@@ -45,17 +45,19 @@ def test_robots_do_not_shadow_pathlib_path():
     assert "Trajectory" in robots.__all__
 
 
-def test_sim_names_resolve_once_navbook_sim_is_imported():
+def test_sim_names_resolve_once_navbook_sim_is_imported(tmp_path):
     """datasets does not import sim (a higher floor): sim registers its experiments, and a
     fresh process that has not imported it is told how to get them."""
+    import os
     import subprocess
     import sys
 
+    env = {**os.environ, "NAVBOOK_CACHE": str(tmp_path / "cache")}
     code = ("import navbook.datasets as d\n"
             "try:\n    d.load('sim-beacons')\nexcept d.DatasetNotFoundError as e:\n"
             "    print('ERR', e)\n"
             "import navbook.sim\nprint('OK', d.load('sim-beacons').name)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True).stdout
+                         check=True, env=env).stdout
     assert "ERR" in out and "once navbook.sim is imported" in out
     assert "OK sim-beacons" in out
