@@ -8,7 +8,8 @@ import pickle
 import numpy as np
 import pytest
 
-from navbook.slam import _to_world, merge_segments, run_slam
+from navbook.features import _to_world
+from navbook.slam import merge_segments, run_slam
 
 
 # ------------------------------------------------------------------ merge_segments
