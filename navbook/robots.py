@@ -219,7 +219,8 @@ def _dead_reckon(pose: tuple[float, float, float], cov: Cov6, s_l: Sequence[floa
     b : float
         Wheelbase [m].
     kl, kr : float
-        Error growth coefficients [1/m]: ``U = diag(k_l |s_l|, k_r |s_r|)``.
+        Error growth coefficients [m]: ``U = diag(k_l |s_l|, k_r |s_r|)`` is a variance in m²
+        (the manual's "[1/m]" is an erratum, see the book's errata appendix).
     quirk1 : bool
         :attr:`Compat.abs_displacements`: Jacobians from ``|s_l|``, ``|s_r|``.
     sgn : float
@@ -721,7 +722,7 @@ class DiffDriveRobot(Robot):
             The step's encoder readings: ``data1 = φ_l``, ``data2 = φ_r``, absolute wheel
             angles [rad]. Pairs ``(φ_l, φ_r)`` are accepted too.
         kl, kr : float
-            Error growth coefficients of the left and right wheel [1/m]
+            Error growth coefficients of the left and right wheel [m]
             (``sensor1.kl``, ``sensor1.kr``).
         compat : bool or Compat
             ``True`` reproduces the original's three quirks (:meth:`Compat.original`);
@@ -798,7 +799,7 @@ class DiffDriveRobot(Robot):
           least two data fields and the first two, ``data1 = φ_l`` and ``data2 = φ_r``
           (rad), are scalar (``params.sensor1.indexstr``);
         - unless ``replay``: ``params.sensor1.kl`` and ``params.sensor1.kr`` (odometry
-          error growth, 1/m).
+          error growth, m).
         """
         out: list[Any] = []
         sid = odometry_sensor(experiment)
@@ -820,7 +821,7 @@ class DiffDriveRobot(Robot):
                 out.append(experiment.field_error(
                     f"sensor{sid}.{key}",
                     f"is missing: SLAM needs the odometry error growth factor of the "
-                    f"{side} wheel in 1/m (sensor {sid}, the wheel encoders), e.g. "
+                    f"{side} wheel in m (sensor {sid}, the wheel encoders), e.g. "
                     f"params.sensor{sid}.{key} = 0.00005;",
                 ))
         return out

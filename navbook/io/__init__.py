@@ -67,7 +67,7 @@ zeros, ``C`` zeros, ``rl = rr = 0.08``, ``b = 0.4``; algorithm parameters ``None
 Checked on load, each failure naming the file, line and field (and besides the rules
 below, every number within the sensible range of ``navbook.io.setup.LIMITS``: finite,
 above a tiny floor, below a large ceiling, e.g. ``b`` in [1e-3, 100] m, ``kl`` in
-[0, 10] 1/m, ``C`` entries within 1e8; ``formtype`` exactly 0..5): ``alpha``/``fusealpha``
+[0, 10] m, ``C`` entries within 1e8; ``formtype`` exactly 0..5): ``alpha``/``fusealpha``
 in (0, 1); ``rs``, ``stdrho``, ``anglereso``, ``minlength``, ``beaconthreshdist``,
 ``threshfidel``, ``b``, ``rl``, ``rr``, ``tdownsample``, ``sdownsample``, ``minnpoints``
 positive (``ignoredist``, ``compensa``, ``compensr``, ``kl``, ``kr`` >= 0); ``windowsize``

@@ -53,8 +53,8 @@ LIMITS: dict[str, tuple[float, float, str, bool]] = {
     "robot.x": (-1e6, 1e6, "m, m, rad", False),
     "robot.C": (-1e8, 1e8, "m^2, rad^2", False),
     "sensor.xs": (-1e3, 1e3, "m, m, rad", False),
-    "sensor.kl": (0.0, 10.0, "1/m", False),
-    "sensor.kr": (0.0, 10.0, "1/m", False),
+    "sensor.kl": (0.0, 10.0, "m", False),
+    "sensor.kr": (0.0, 10.0, "m", False),
     "sensor.rs": (1e-3, 1e6, "m", False),
     "sensor.anglereso": (1e-9, 2 * math.pi, "rad", False),
     "sensor.stdrho": (1e-9, 1e3, "m", False),
@@ -117,7 +117,8 @@ class SensorSettings:
     xs : ndarray, shape (3,)
         Robot-to-sensor transform ``(x, y, theta)`` in m, m, rad (default zeros).
     kl, kr : float or None
-        Odometry error growth factors of the left/right wheel in 1/m.
+        Odometry error growth factors of the left/right wheel in m (``k |s|`` is a
+        variance in m²; the manual's "[1/m]" is an erratum).
     rs : float or None
         Maximal perception radius in m.
     anglereso : float or None
@@ -594,7 +595,7 @@ def _build_sensor(rd: _Reader, i: int, node: Any, check_files: bool) -> SensorSe
     for key in ("kl", "kr"):
         val = getattr(s, key)
         if val is not None:
-            rd.check(val >= 0, p + key, f"must be >= 0 (1/m), got {val}")
+            rd.check(val >= 0, p + key, f"must be >= 0 (m), got {val}")
     for key in ("xs", "kl", "kr", "rs", "anglereso", "stdrho", "tdownsample", "sdownsample"):
         _check_range(rd, p + key, "sensor." + key, getattr(s, key))
     problem = _file_problem(path) if check_files else None
