@@ -20,7 +20,6 @@ into ``[−π, π)``) and covariance ``P_k``:
 
 from __future__ import annotations
 
-import csv
 import math
 import os
 import tempfile
@@ -34,6 +33,7 @@ import scipy.stats
 from numpy.typing import ArrayLike, NDArray
 
 from navbook.io.errors import NavbookInputError
+from navbook.io.files import read_numeric_csv
 
 __all__ = [
     "HistoryFileError",
@@ -157,33 +157,7 @@ def read_history(path: str | os.PathLike[str]) -> History:
     """
     from navbook.slam import HISTORY_HEADER
 
-    p = Path(path)
-    try:
-        with open(p, newline="", encoding="utf-8") as f:
-            rows = list(csv.reader(f))
-    except OSError as e:
-        raise HistoryFileError(f"cannot be read ({e.strerror or type(e).__name__})",
-                               file=str(p)) from None
-    except (UnicodeDecodeError, csv.Error) as e:
-        raise HistoryFileError(f"is not a CSV text file ({type(e).__name__})",
-                               file=str(p)) from None
-    if not rows or tuple(c.strip() for c in rows[0]) != HISTORY_HEADER:
-        got = ",".join(rows[0])[:60] if rows else "an empty file"
-        raise HistoryFileError(f"expected the header {','.join(HISTORY_HEADER)[:60]}..., "
-                               f"got {got!r}", file=str(p), line=1, field="header")
-    a = np.zeros((len(rows) - 1, 13))
-    for i, r in enumerate(rows[1:]):
-        try:
-            v = [float(c) for c in r]
-            if len(v) != 13 or not all(map(math.isfinite, v)):
-                raise ValueError
-        except ValueError:
-            raise HistoryFileError(f"expected 13 finite numbers, got {','.join(r)[:60]!r}",
-                                   file=str(p), line=i + 2, field="row") from None
-        a[i] = v
-    if len(a) > 1 and (np.diff(a[:, 0]) <= 0).any():
-        i = int(np.flatnonzero(np.diff(a[:, 0]) <= 0)[0]) + 3
-        raise HistoryFileError("steps must increase", file=str(p), line=i, field="step")
+    a = read_numeric_csv(path, HISTORY_HEADER, HistoryFileError)
     C = a[:, [7, 8, 9, 8, 10, 11, 9, 11, 12]].reshape(-1, 3, 3)
     return History(a[:, 0].astype(np.int64), a[:, 4:7].copy(), C)
 

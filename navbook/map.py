@@ -40,6 +40,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from navbook.features import Feature, get_feature_class
 from navbook.io.errors import NavbookInputError
+from navbook.io.files import read_text
 from navbook.robots import DiffDriveRobot, Robot, get_robot_class  # noqa: F401
 
 __all__ = ["StochasticMap", "MapEntry", "MapFileError"]
@@ -656,9 +657,9 @@ class StochasticMap:
             JSON path, e.g. ``entities[2].index``).
         """
         name = os.fspath(path)
+        text = read_text(path, MapFileError)
         try:
-            with open(path, encoding="utf-8") as fh:
-                d = json.load(fh)
+            d = json.loads(text)
         except json.JSONDecodeError as exc:
             raise MapFileError(f"not valid JSON (column {exc.colno}): {exc.msg}",
                                file=name, line=exc.lineno) from None

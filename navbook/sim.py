@@ -56,6 +56,7 @@ from navbook.datasets import register_simulated
 from navbook.features import ArLineFeature, PointFeature
 from navbook.geometry import compound, wrap_angle
 from navbook.io.errors import NavbookInputError
+from navbook.io.files import read_csv_rows, read_numeric_csv, read_text
 from navbook.map import StochasticMap
 from navbook.robots import DiffDriveRobot, odometry_step
 from navbook.slam import register_association
@@ -241,13 +242,7 @@ def read_world(path: str | os.PathLike[str]) -> World:
         Unreadable file, invalid JSON (with line), or an invalid field.
     """
     src = os.fspath(path)
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except OSError as e:
-        raise WorldFileError(f"cannot be read ({e.strerror or type(e).__name__})",
-                             file=src) from None
-    except UnicodeDecodeError:
-        raise WorldFileError("is not UTF-8 text", file=src) from None
+    text = read_text(path, WorldFileError)
     try:
         d = json.loads(text)
     except json.JSONDecodeError as e:
@@ -731,23 +726,6 @@ def write_experiment(sim: Simulation, folder: str | os.PathLike[str],
     return folder / f"{name}setup.m"
 
 
-def _csv_rows(path: Path, header: Sequence[str], what: type[NavbookInputError]
-              ) -> list[list[str]]:
-    try:
-        with open(path, newline="", encoding="utf-8") as f:
-            rows = list(csv.reader(f))
-    except OSError as e:
-        raise what(f"cannot be read ({e.strerror or type(e).__name__})",
-                   file=str(path)) from None
-    except (UnicodeDecodeError, csv.Error) as e:
-        raise what(f"is not a CSV text file ({type(e).__name__})", file=str(path)) from None
-    if not rows or [c.strip() for c in rows[0]] != list(header):
-        got = ",".join(rows[0])[:60] if rows else "an empty file"
-        raise what(f"expected the header {','.join(header)}, got {got!r}", file=str(path),
-                   line=1, field="header")
-    return rows[1:]
-
-
 class TruthFileError(NavbookInputError):
     """A ``truth.csv`` (or ``labels.csv``) is malformed."""
 
@@ -762,28 +740,13 @@ def read_truth(path: str | os.PathLike[str]) -> NDArray[np.float64]:
     TruthFileError
         Wrong header, a row that is not five finite numbers, steps not increasing.
     """
-    p = Path(path)
-    rows = _csv_rows(p, TRUTH_HEADER, TruthFileError)
-    out = np.zeros((len(rows), 5))
-    for i, r in enumerate(rows):
-        try:
-            vals = [float(c) for c in r]
-            if len(vals) != 5 or not all(map(math.isfinite, vals)):
-                raise ValueError
-        except ValueError:
-            raise TruthFileError(f"expected five finite numbers, got {','.join(r)[:60]!r}",
-                                 file=str(p), line=i + 2, field="row") from None
-        out[i] = vals
-    if len(out) > 1 and (np.diff(out[:, 0]) <= 0).any():
-        i = int(np.flatnonzero(np.diff(out[:, 0]) <= 0)[0]) + 3
-        raise TruthFileError("steps must increase", file=str(p), line=i, field="step")
-    return out
+    return read_numeric_csv(path, TRUTH_HEADER, TruthFileError)
 
 
 def read_labels(path: str | os.PathLike[str]) -> dict[tuple[int, int], NDArray[np.int64]]:
     """Read ``labels.csv``: ``{(step, sensor): feature ids of the points (k,)}``."""
     p = Path(path)
-    rows = _csv_rows(p, ("step", "sensor", "features"), TruthFileError)
+    rows = read_csv_rows(p, ("step", "sensor", "features"), TruthFileError)
     out: dict[tuple[int, int], NDArray[np.int64]] = {}
     for i, r in enumerate(rows):
         try:

@@ -12,7 +12,6 @@ import difflib
 import math
 import os
 import re
-import stat
 import tomllib
 from dataclasses import dataclass, field, replace
 from os import PathLike
@@ -23,6 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from navbook.io.errors import IndexStringError, NavbookInputError, SetupFileError, excerpt
+from navbook.io.files import file_problem
 from navbook.io.indexstr import IndexString
 from navbook.io.matlab import parse_matlab_setup
 
@@ -363,26 +363,7 @@ def _q(v: Any, limit: int = 40) -> str:
     return excerpt(v if isinstance(v, str) else str(v), limit)
 
 
-def _file_problem(path: str | PathLike) -> str | None:
-    """Why ``path`` cannot be read as a data or setup file, or ``None`` when it can.
-
-    Returns ``"not found"`` for a missing file, ``"is a folder, not a file"``, ``"is not a
-    regular file"`` (a FIFO or device), ``"cannot be read (<OS reason>)"`` for permissions
-    and other operating-system errors (``stat`` or ``open`` failing).
-    """
-    try:
-        st = os.stat(path)
-    except FileNotFoundError:
-        return "not found"
-    except OSError as e:
-        return f"cannot be read ({e.strerror or e})"
-    if stat.S_ISDIR(st.st_mode):
-        return "is a folder, not a file"
-    if not stat.S_ISREG(st.st_mode):
-        return "is not a regular file"
-    if not os.access(path, os.R_OK):
-        return "cannot be read (Permission denied)"
-    return None
+_file_problem = file_problem  # the one check of files.py, under its old name here
 
 
 def _os_reason(e: OSError) -> str:
