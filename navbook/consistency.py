@@ -11,6 +11,16 @@ into ``[−π, π)``) and covariance ``P_k``:
 - **NIS** ``ν_kᵀ S_k⁻¹ ν_k`` of the stacked innovation (``p_k`` rows) is χ²(p_k); no
   truth is needed (:func:`nis`, from :attr:`navbook.slam.StepResult.innovation`).
 
+Verdicts. The errors of one run are correlated from step to step, so the time average of
+one run's NEES has no χ² distribution and no bounds: a verdict on NEES uses the
+**95 %-of-steps rule** (:func:`steps_verdict`): the number of steps outside their
+per-step 95 % bounds may not exceed what a consistent filter produces (a binomial
+quantile). Over ``N`` independent runs the same rule is applied to the per-step average
+``ε̄_k`` with its ``N``-run bounds, and each run is also tested on its own. The
+innovations of a consistent filter are *white* (uncorrelated in time), so the **time
+average of one run's NIS** is valid: the sum of all NIS is χ²(Σ p_k)
+(:func:`nis_test`), and :func:`whiteness` tests that assumption on the innovations.
+
 :func:`check` compares a history CSV (``navbook slam --history``) with ``truth.csv``
 (:mod:`navbook.sim`); :func:`monte_carlo` runs a simulated world for many seeds;
 :func:`mode_table` does that in default and in compatibility mode (the book's table);
@@ -41,6 +51,12 @@ __all__ = [
     "nis",
     "pose_errors",
     "chi2_bounds",
+    "allowed_outside",
+    "steps_verdict",
+    "NisReport",
+    "nis_test",
+    "Whiteness",
+    "whiteness",
     "read_history",
     "History",
     "ConsistencyReport",
@@ -137,6 +153,231 @@ def chi2_bounds(dof: int | ArrayLike, runs: int = 1, p: float = 0.95
     return lo, hi
 
 
+def allowed_outside(n: int, p: float = 0.95, level: float = 0.05) -> int:
+    """Most of ``n`` steps a consistent filter leaves outside its two-sided ``p`` bounds.
+
+    The ``1 − level`` quantile of Binomial(``n``, ``1 − p``): with ``n = 200`` steps
+    and 95 % bounds, 15 steps outside (7.5 %) is still consistent, 16 is not.
+    """
+    if n <= 0:
+        return 0
+    return int(scipy.stats.binom.ppf(1 - level, n, 1 - p))
+
+
+def steps_verdict(values: ArrayLike, lo: float | ArrayLike, hi: float | ArrayLike, *,
+                  p: float = 0.95, level: float = 0.05) -> str:
+    """The 95 %-of-steps rule: ``"consistent"``, ``"optimistic"`` or ``"pessimistic"``.
+
+    Parameters
+    ----------
+    values : array_like, shape (n,)
+        A NEES or NIS (or their average over runs) per step.
+    lo, hi : float or array_like of shape (n,)
+        Each step's two-sided ``p`` bounds (:func:`chi2_bounds`).
+    p : float
+        Coverage of the bounds.
+    level : float
+        The test's false-alarm probability for independent steps.
+
+    Returns
+    -------
+    str
+        ``"consistent"`` when at most :func:`allowed_outside` steps lie outside; else
+        ``"optimistic"`` when more steps lie above ``hi`` than below ``lo`` (errors
+        larger than the covariance says), ``"pessimistic"`` otherwise. A non-finite
+        value counts as above.
+
+    Notes
+    -----
+    Unlike the mean of one run's NEES, this rule needs no independence between steps to
+    be meaningful; with correlated steps the count outside spreads more than the
+    binomial says, so read a borderline verdict with care.
+    """
+    v = np.asarray(values, dtype=float).reshape(-1)
+    above = int(np.sum(~(v <= hi)))
+    below = int(np.sum(v < lo))
+    if above + below <= allowed_outside(v.size, p, level):
+        return "consistent"
+    return "optimistic" if above >= below else "pessimistic"
+
+
+def _verdict(value: float, lo: float, hi: float) -> str:
+    if not math.isfinite(value) or value > hi:
+        return "optimistic"
+    if value < lo:
+        return "pessimistic"
+    return "consistent"
+
+
+# ---------------------------------------------------------------------------- NIS, whiteness
+def _innovation_steps(history: Iterable[Any]) -> list[tuple[int, Any]]:
+    out = []
+    for i, s in enumerate(history):
+        inn = getattr(s, "innovation", None)
+        if inn is not None and inn.dof > 0:
+            out.append((int(getattr(s, "k", i + 1)), inn))
+    return out
+
+
+@dataclass(frozen=True)
+class Whiteness:
+    """Normalised autocorrelation of the whitened innovations at one lag.
+
+    Attributes
+    ----------
+    lag : int
+        Steps between the two innovations compared.
+    rho : float
+        ``Σ w_kᵀ w_{k+lag} / sqrt(Σ |w_k|² Σ |w_{k+lag}|²)`` over every map feature paired
+        at both steps, ``w = L⁻¹ ν`` with ``L Lᵀ`` the feature's block of ``S``.
+    pairs : int
+        Scalar products in the sum (components × feature pairs).
+    bound : float
+        ``z_{(1+p)/2} / sqrt(pairs)``: white innovations give ``|rho| ≤ bound`` with
+        probability ``p`` (``rho`` is about N(0, 1/pairs)).
+    white : bool
+        ``|rho| <= bound`` (``True`` when no pair exists: nothing to test).
+    """
+
+    lag: int
+    rho: float
+    pairs: int
+    bound: float
+    white: bool
+
+
+def whiteness(history: Iterable[Any], lags: Sequence[int] = (1,), p: float = 0.95
+              ) -> list[Whiteness]:
+    """Test that the innovations of a run are white (Bar-Shalom et al. 2001, 5.4.2).
+
+    A consistent filter's innovations are uncorrelated in time. Each pairing's
+    innovation is whitened by the Cholesky factor of its own block of ``S``, and the
+    whitened innovations of the same map feature ``lag`` steps apart are correlated
+    (the map feature's id identifies the measurement channel).
+
+    Parameters
+    ----------
+    history : iterable of StepResult or LocalizationStep
+        Steps with an ``innovation`` (``keep="summary"`` keeps it).
+    lags : sequence of int
+        Lags to test (``>= 1``).
+    p : float
+        Coverage of the acceptance bound.
+
+    Returns
+    -------
+    list of Whiteness
+        One per lag.
+    """
+    import scipy.linalg
+
+    channels: dict[int, dict[int, NDArray[np.float64]]] = {}
+    for k, inn in _innovation_steps(history):
+        out: dict[int, NDArray[np.float64]] = {}
+        start = 0
+        for pr, d in zip(inn.pairings, inn.dims, strict=True):
+            sl = slice(start, start + d)
+            start += d
+            L = scipy.linalg.cholesky(inn.S[sl, sl], lower=True)
+            out[int(pr.feature_id)] = scipy.linalg.solve_triangular(L, inn.nu[sl], lower=True)
+        channels[k] = out
+    z = float(scipy.stats.norm.ppf((1 + p) / 2))
+    result = []
+    for lag in lags:
+        if int(lag) < 1:
+            raise ValueError(f"lags must be >= 1, got {lag}")
+        num = a2 = b2 = 0.0
+        n = 0
+        for k, now in channels.items():
+            later = channels.get(k + int(lag))
+            if not later:
+                continue
+            for fid, w in now.items():
+                v = later.get(fid)
+                if v is None or v.shape != w.shape:
+                    continue
+                num += float(w @ v)
+                a2 += float(w @ w)
+                b2 += float(v @ v)
+                n += w.size
+        rho = num / math.sqrt(a2 * b2) if n and a2 > 0 and b2 > 0 else 0.0
+        bound = z / math.sqrt(n) if n else math.inf
+        result.append(Whiteness(int(lag), rho, n, bound, bool(abs(rho) <= bound)))
+    return result
+
+
+@dataclass(frozen=True)
+class NisReport:
+    """NIS of one run (no truth needed).
+
+    Attributes
+    ----------
+    steps : ndarray of int, shape (m,)
+        Steps with at least one pairing.
+    nis : ndarray, shape (m,)
+    dof : ndarray of int, shape (m,)
+    nis_per_dof : float
+        ``Σ NIS / Σ p_k`` (1 expected).
+    bounds : tuple of float
+        Two-sided 95 % bounds of ``nis_per_dof``: the sum of white innovations' NIS is
+        χ²(Σ p_k), so this time average of one run is valid (unlike the NEES's).
+    verdict : str
+        ``nis_per_dof`` against ``bounds``.
+    fraction_inside : float
+        Fraction of steps with NIS inside their own χ²(p_k) 95 % bounds.
+    whiteness : list of Whiteness
+        The test of the assumption that makes ``bounds`` valid.
+    """
+
+    steps: NDArray[np.int64]
+    nis: NDArray[np.float64]
+    dof: NDArray[np.int64]
+    nis_per_dof: float
+    bounds: tuple[float, float]
+    verdict: str
+    fraction_inside: float
+    whiteness: list[Whiteness]
+
+    @property
+    def white(self) -> bool:
+        return all(w.white for w in self.whiteness)
+
+    def summary(self) -> str:
+        lo, hi = self.bounds
+        wt = "; ".join(f"lag {w.lag}: rho {w.rho:+.3f} (|rho| <= {w.bound:.3f} if white)"
+                       for w in self.whiteness)
+        return (f"{len(self.steps)} updates, {int(self.dof.sum())} dof: NIS per dof "
+                f"{self.nis_per_dof:.3f} (95 % bounds {lo:.3f}..{hi:.3f}): {self.verdict}; "
+                f"{100 * self.fraction_inside:.1f} % of the updates inside their own 95 % "
+                f"bounds; whiteness {wt}: {'white' if self.white else 'NOT white'}")
+
+
+def nis_test(history: Iterable[Any], p: float = 0.95, lags: Sequence[int] = (1,)
+             ) -> NisReport:
+    """The single-run NIS test: the time-average NIS against its χ² bounds, the steps
+    inside their own bounds, and the whiteness of the innovations (:func:`whiteness`).
+
+    Raises
+    ------
+    NavbookInputError
+        No step of the history has a pairing.
+    """
+    hist = list(history)
+    items = _innovation_steps(hist)
+    if not items:
+        raise NavbookInputError("no step with a pairing: no NIS to test")
+    steps = np.array([k for k, _ in items], dtype=np.int64)
+    vals = np.array([inn.nis() for _, inn in items])
+    dof = np.array([inn.dof for _, inn in items], dtype=np.int64)
+    total = int(dof.sum())
+    per = float(vals.sum() / total)
+    b = chi2_bounds(1, runs=total, p=p)
+    lo, hi = chi2_bounds(dof, p=p)
+    inside = float(np.mean((vals >= lo) & (vals <= hi)))
+    return NisReport(steps, vals, dof, per, b, _verdict(per, *b), inside,
+                     whiteness(hist, lags, p))
+
+
 # ---------------------------------------------------------------------------- files
 @dataclass
 class History:
@@ -172,16 +413,17 @@ class ConsistencyReport:
     steps : ndarray of int, shape (n,)
     nees : ndarray, shape (n,)
     mean_nees : float
+        Descriptive only: one run's steps are correlated, so this mean has no χ²
+        bounds.
     bounds : tuple of float
         Per-step two-sided 95 % bounds for 3 degrees of freedom.
     fraction_inside : float
         Fraction of steps with NEES inside ``bounds`` (0.95 expected).
-    mean_bounds : tuple of float
-        Two-sided 95 % bounds of the mean over the ``n`` steps as if independent (a
-        single run's steps are correlated, so this is only indicative).
+    allowed_outside : int
+        Most steps outside ``bounds`` that the 95 %-of-steps rule accepts.
     verdict : str
         ``"consistent"``, ``"optimistic"`` (errors larger than the covariance says) or
-        ``"pessimistic"`` (smaller), from ``mean_nees`` against ``mean_bounds``.
+        ``"pessimistic"`` (smaller), by the 95 %-of-steps rule (:func:`steps_verdict`).
     """
 
     steps: NDArray[np.int64]
@@ -189,24 +431,17 @@ class ConsistencyReport:
     mean_nees: float
     bounds: tuple[float, float]
     fraction_inside: float
-    mean_bounds: tuple[float, float]
+    allowed_outside: int
     verdict: str
 
     def summary(self) -> str:
         lo, hi = self.bounds
-        mlo, mhi = self.mean_bounds
-        return (f"{len(self.steps)} steps: mean NEES {self.mean_nees:.3f} (3 dof; 95 % "
-                f"bounds of the mean {mlo:.3f}..{mhi:.3f}); {100 * self.fraction_inside:.1f} % "
-                f"of the steps inside the per-step 95 % bounds {lo:.3f}..{hi:.3f}; "
-                f"verdict: {self.verdict}")
-
-
-def _verdict(mean: float, lo: float, hi: float) -> str:
-    if not math.isfinite(mean) or mean > hi:
-        return "optimistic"
-    if mean < lo:
-        return "pessimistic"
-    return "consistent"
+        n = len(self.steps)
+        outside = n - int(round(self.fraction_inside * n))
+        return (f"{n} steps: {100 * self.fraction_inside:.1f} % inside the per-step 95 % "
+                f"bounds {lo:.3f}..{hi:.3f} of the NEES (3 dof), {outside} outside "
+                f"(a consistent filter: at most {self.allowed_outside}); mean NEES "
+                f"{self.mean_nees:.3f}; verdict: {self.verdict}")
 
 
 def check_arrays(steps: ArrayLike, x_est: ArrayLike, C_est: ArrayLike,
@@ -217,11 +452,10 @@ def check_arrays(steps: ArrayLike, x_est: ArrayLike, C_est: ArrayLike,
     if n == 0:
         raise NavbookInputError("no steps to compare")
     b = chi2_bounds(3)
-    mb = chi2_bounds(3, runs=n)
     inside = float(np.mean((e >= b[0]) & (e <= b[1])))
-    mean = float(np.mean(e))
-    return ConsistencyReport(np.asarray(steps, dtype=np.int64).reshape(-1), e, mean, b,
-                             inside, mb, _verdict(mean, *mb))
+    return ConsistencyReport(np.asarray(steps, dtype=np.int64).reshape(-1), e,
+                             float(np.mean(e)), b, inside, allowed_outside(n),
+                             steps_verdict(e, *b))
 
 
 def check(history: str | os.PathLike[str] | History,
@@ -276,7 +510,7 @@ def error_bands(steps: ArrayLike, x_est: ArrayLike, C_est: ArrayLike,
 # ---------------------------------------------------------------------------- Monte Carlo
 @dataclass(frozen=True)
 class MonteCarloResult:
-    """NEES of ``runs`` simulated runs.
+    """NEES and NIS of ``runs`` simulated runs.
 
     Attributes
     ----------
@@ -287,18 +521,21 @@ class MonteCarloResult:
     anees : ndarray, shape (steps,)
         Average NEES over the runs, per step.
     mean_anees : float
-        Its mean over the steps.
+        Its mean over the steps (descriptive: the steps are correlated).
     bounds : tuple of float
-        Two-sided 95 % bounds of the per-step average over ``runs`` runs.
+        Two-sided 95 % bounds of the per-step average over ``runs`` independent runs.
     fraction_inside : float
         Fraction of steps whose ANEES lies inside ``bounds``.
-    mean_bounds : tuple of float
-        Two-sided 95 % bounds of ``mean_anees`` as if all ``runs × steps`` NEES values
-        were independent (indicative; steps of one run are correlated).
+    verdict : str
+        The 95 %-of-steps rule on the ANEES (:func:`steps_verdict`).
+    run_verdicts : tuple of str
+        The same rule on each run's own NEES with the single-run bounds.
     mean_nis : float
-        Average NIS per degree of freedom (1 expected).
-    consistent : bool
-        ``bounds[0] <= mean_anees <= bounds[1]``.
+        Average NIS per degree of freedom over all runs and steps (1 expected).
+    nis_bounds : tuple of float
+        Its two-sided 95 % bounds (white innovations: the sum of all NIS is χ²).
+    nis_verdict : str
+        ``mean_nis`` against ``nis_bounds``.
     """
 
     world: str
@@ -309,9 +546,21 @@ class MonteCarloResult:
     mean_anees: float
     bounds: tuple[float, float]
     fraction_inside: float
-    mean_bounds: tuple[float, float]
+    verdict: str
+    run_verdicts: tuple[str, ...]
     mean_nis: float
-    consistent: bool
+    nis_bounds: tuple[float, float]
+    nis_verdict: str
+
+    @property
+    def consistent(self) -> bool:
+        """The ANEES passes the 95 %-of-steps rule (``verdict == "consistent"``)."""
+        return self.verdict == "consistent"
+
+    @property
+    def runs_consistent(self) -> int:
+        """How many runs pass the rule on their own."""
+        return sum(v == "consistent" for v in self.run_verdicts)
 
 
 def monte_carlo(world: str = "beacons", seeds: Sequence[int] = tuple(range(20)),
@@ -364,12 +613,15 @@ def monte_carlo(world: str = "beacons", seeds: Sequence[int] = tuple(range(20)),
     anees = E.mean(axis=0)
     n = len(seeds)
     b = chi2_bounds(3, runs=n)
-    mb = chi2_bounds(3, runs=n * k)
-    mean = float(anees.mean())
     inside = float(np.mean((anees >= b[0]) & (anees <= b[1])))
-    mnis = float(np.sum(nis_vals) / max(np.sum(nis_dofs), 1))
-    return MonteCarloResult(w.name, "compat" if compat else "default", n, k, anees, mean,
-                            b, inside, mb, mnis, bool(b[0] <= mean <= b[1]))
+    b1 = chi2_bounds(3)
+    per_run = tuple(steps_verdict(e, *b1) for e in E)
+    total = int(np.sum(nis_dofs))
+    mnis = float(np.sum(nis_vals) / total) if total else math.nan
+    nb = chi2_bounds(1, runs=total) if total else (math.nan, math.nan)
+    return MonteCarloResult(w.name, "compat" if compat else "default", n, k, anees,
+                            float(anees.mean()), b, inside, steps_verdict(anees, *b),
+                            per_run, mnis, nb, _verdict(mnis, *nb) if total else "no NIS")
 
 
 def mode_table(world: str = "beacons", seeds: Sequence[int] = tuple(range(20)),
@@ -382,10 +634,11 @@ def mode_table(world: str = "beacons", seeds: Sequence[int] = tuple(range(20)),
 def format_table(results: Sequence[MonteCarloResult]) -> str:
     """A plain-text table of Monte-Carlo results, one row each."""
     head = ("world", "mode", "runs", "steps", "mean ANEES", "95 % bounds (N runs)",
-            "steps inside", "NIS/dof")
+            "steps inside", "NEES verdict", "runs passing", "NIS/dof", "NIS verdict")
     rows = [(r.world, r.mode, str(r.runs), str(r.steps), f"{r.mean_anees:.3f}",
              f"{r.bounds[0]:.3f}..{r.bounds[1]:.3f}", f"{100 * r.fraction_inside:.0f} %",
-             f"{r.mean_nis:.3f}") for r in results]
+             r.verdict, f"{r.runs_consistent}/{r.runs}", f"{r.mean_nis:.3f}",
+             r.nis_verdict) for r in results]
     widths = [max(len(x[i]) for x in (head, *rows)) for i in range(len(head))]
     fmt = "  ".join(f"{{:<{w}}}" for w in widths)
     return "\n".join([fmt.format(*head), fmt.format(*("-" * w for w in widths)),
