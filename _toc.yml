@@ -39,6 +39,7 @@ parts:
           - file: exercises/ex09_line_model
           - file: exercises/ex10_nees
           - file: exercises/ex11_tuning
+      - file: chapters/projects
       - file: chapters/instructors
   - caption: Appendices
     chapters:

@@ -590,6 +590,49 @@ def _add_grade(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(handler=run)
 
 
+@subcommand
+def _add_project(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "project", help="measure a part-end project (navbook.grading.projects)",
+        description="The measured part of a part-end project: p1_building (a folder "
+        "with building.json and an optional project.toml) or p2_tuning (a folder with "
+        "tuning.toml). Only data is read; the rest of the rubric is an instructor's.",
+    )
+    p.add_argument("project", nargs="?", metavar="PROJECT",
+                   help="p1_building or p2_tuning (--list shows them)")
+    p.add_argument("folder", nargs="?", type=Path, metavar="FOLDER")
+    p.add_argument("-o", "--output", type=Path, metavar="RESULTS.json",
+                   help="also write a Gradescope-style results file")
+    p.add_argument("--list", action="store_true", help="list the measured projects")
+    p.add_argument("--root", help="data folder of the real datasets (p2_tuning)")
+    p.set_defaults(handler=_cmd_project)
+
+
+def _cmd_project(args: argparse.Namespace) -> int:
+    from navbook.grading.projects import PROJECTS, check_project
+
+    if args.list or args.project is None:
+        for name, (title, _) in PROJECTS.items():
+            print(f"{name:12s} {title}")
+        return 0 if args.list else 2
+    if args.folder is None:
+        raise NavbookInputError("give the submission's FOLDER after the project's name")
+    if not args.folder.is_dir():
+        raise NavbookInputError(f"{args.folder}: is not a folder")
+    _Outputs.check("--output", args.output)
+    kw = {"root": args.root} if args.project == "p2_tuning" else {}
+    rep = check_project(args.project, args.folder, **kw)
+    print(rep.table())
+    if args.output:
+        out = _Outputs()
+        out.add("--output", args.output,
+                lambda tmp: tmp.write_text(json.dumps(rep.to_json(), indent=1) + "\n",
+                                           encoding="utf-8"))
+        out.commit()
+        print(f"wrote {args.output}")
+    return 0
+
+
 # ----------------------------------------------------- simulate, localize, consistency
 
 

@@ -28,7 +28,7 @@ FLOORS: list[tuple[str, ...]] = [
     ("geometry", "stats", "registry"),
     ("io",),
     ("datasets", "fetch", "robots", "features"),
-    ("map", "extraction"),
+    ("map", "extraction", "conformance"),
     ("slam", "localization", "sim", "consistency"),
     ("plotting", "widgets", "gallery", "cli", "grading", "__main__", ""),
 ]
