@@ -10,6 +10,7 @@ parts:
   - caption: The book
     numbered: true
     chapters:
+      - file: chapters/00b_bayes_filter
       - file: chapters/01a_kalman_to_ekf
       - file: chapters/01_spatial_relationships
       - file: chapters/02_odometry
