@@ -6,7 +6,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: book test lint unit notebooks browser chromium bubblewrap benchmarks clean help data lab
+.PHONY: book book-instructors test lint unit notebooks browser chromium bubblewrap benchmarks clean help data lab
 
 help:
 	@echo "make book   - build the rendered book into _build/html (creates .venv if needed)"
@@ -15,6 +15,7 @@ help:
 	@echo "make notebooks - check the chapters' committed outputs against the library (nbval)"
 	@echo "make browser - open every built page in headless Chromium (after make book)"
 	@echo "make data   - fetch the CAS datasets when NAVBOOK_DATA is unset and data/cas/ is absent"
+	@echo "make book-instructors - the book with worked solutions (never published)"
 	@echo "make lab    - JupyterLab on the chapters and exercises, live sliders (installs the lab extra)"
 
 $(BIN)/python:
@@ -69,6 +70,14 @@ $(NPM_STAMP): package.json package-lock.json
 notebooks: $(STAMP) data
 	$(VENV_PATH) NAVBOOK_STATIC=1 $(BIN)/python -m pytest -p no:cacheprovider --nbval --nbval-current-env \
 	  --nbval-sanitize-with chapters/nbval_sanitize.cfg --nbval-cell-timeout=600 $(CHAPTERS)
+
+# The instructors' edition: the book plus worked solutions of every exercise and project,
+# into _build/instructors/ (never published; the chapters' committed outputs are shown).
+book-instructors: $(STAMP) $(NPM_STAMP)
+	$(BIN)/python chapters/_tools/instructors_edition.py
+	$(VENV_PATH) NAVBOOK_STATIC=1 $(BIN)/jupyter-book build . --toc _instructors/_toc.yml \
+	  --config _instructors/_config.yml --path-output _build/instructors -W -n --keep-going
+	@echo "The instructors' edition is at $(CURDIR)/_build/instructors/_build/html/index.html"
 
 # A clean build that executes every notebook; any warning fails it.
 book: $(STAMP) data $(NPM_STAMP)
