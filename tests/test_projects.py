@@ -95,14 +95,16 @@ def test_tuning_files_are_checked_before_anything_runs(tmp_path, body, match):
 @pytest.mark.data
 def test_tuning_measures_nis_pairings_and_map(data_dir, tmp_path):
     """Beacons far less noisy than the setup file says: the NIS per dof rises from 0.48
-    to about 1, but the tighter gates lose pairings and fragment the map."""
+    to about 1 and most pairings stay, but the tighter gates fragment the map (65
+    features for 20)."""
     folder = _tuning(tmp_path, 'dataset = "sjursflat-beacons"\n'
                      "[set]\nCb = [[0.0002, 0.0], [0.0, 0.0002]]\n")
     r = check_project("p2_tuning", folder, root=str(data_dir))
-    nis, pairs, frag, write = r.criteria
-    assert nis.score == 4 and "untuned 0.476" in nis.message
-    assert pairs.score == 0 and frag.score == 0 and write.score is None
-    assert r.score == 4 and r.max_score == 11
+    doubled, near_one, pairs, frag, write = r.criteria
+    assert doubled.score == 2 and "untuned 0.476, tuned 0.974" in doubled.message
+    assert near_one.score == 2 and pairs.score == 2 and "516 pairings, untuned 595" in pairs.message
+    assert frag.score == 0 and "65 features, untuned 20" in frag.message
+    assert write.score is None and r.score == 6 and r.max_score == 11
 
 
 def test_cli_project(tmp_path, capsys):

@@ -295,22 +295,25 @@ def check_tuning(folder: str | os.PathLike[str], *, root: str | None = None
     base = run_slam(exp)
     tuned = run_slam(tuned_exp)
     b, t = nis_test(base.history), nis_test(tuned.history)
-    ok, half = 0.8 <= t.nis_per_dof <= 1.25, 0.5 <= t.nis_per_dof <= 2.0
+    measured = (f"untuned {b.nis_per_dof:.3f}, tuned {t.nis_per_dof:.3f} over "
+                f"{int(t.dof.sum())} dof (95 % bounds if the innovations were white: "
+                f"{t.bounds[0]:.3f}..{t.bounds[1]:.3f}); lag-1 autocorrelation "
+                f"{t.whiteness[0].rho:+.2f}")
     rep.criteria.append(Criterion(
-        "NIS per degree of freedom in 0.8..1.25 (half credit in 0.5..2)", 4,
-        4.0 if ok else (2.0 if half else 0.0),
-        f"untuned {b.nis_per_dof:.3f}, tuned {t.nis_per_dof:.3f} over {int(t.dof.sum())} "
-        f"dof (95 % bounds if the innovations were white: {t.bounds[0]:.3f}.."
-        f"{t.bounds[1]:.3f}); lag-1 autocorrelation {t.whiteness[0].rho:+.2f}"))
-    keep = tuned.n_pairings >= 0.9 * base.n_pairings
+        "NIS per degree of freedom at least twice the untuned run's, and at most 1.25", 2,
+        2.0 if 2 * b.nis_per_dof <= t.nis_per_dof <= 1.25 else 0.0, measured))
     rep.criteria.append(Criterion(
-        "the tuned filter still pairs at least 90 % as many observations", 2,
+        "NIS per degree of freedom in 0.8..1.25", 2,
+        2.0 if 0.8 <= t.nis_per_dof <= 1.25 else 0.0, f"tuned {t.nis_per_dof:.3f}"))
+    keep = tuned.n_pairings >= 0.75 * base.n_pairings
+    rep.criteria.append(Criterion(
+        "the tuned filter still pairs at least 75 % as many observations", 2,
         2.0 if keep else 0.0,
         f"{tuned.n_pairings} pairings, untuned {base.n_pairings}"))
     nb, nt = len(base.map), len(tuned.map)
     rep.criteria.append(Criterion(
-        "the map does not fragment: at most 10 % more features", 1,
-        1.0 if nt <= 1.1 * nb else 0.0, f"{nt} features, untuned {nb}"))
+        "the map does not fragment: at most 25 % more features", 1,
+        1.0 if nt <= 1.25 * nb else 0.0, f"{nt} features, untuned {nb}"))
     rep.criteria.append(Criterion(
         "the write-up: which parameters, why, and what the whiteness test says about "
         "the remaining error", 4, None, "see the rubric on the project page"))
