@@ -40,8 +40,11 @@ The NIS per degree of freedom is far below 1 because the setup files' noise is
 conservative: the compensation terms `compensa`, `compensr` of the line extraction and
 the odometry's `kl`, `kr` dominate `S`. Shrinking the sensor noise alone tightens the
 gates, loses pairings and fragments the map (the checker's second and third criteria);
-a full-marks tuning lowers the odometry noise and the compensation terms together and
-keeps the pairings. The write-up should show one feature's innovations over time: they
+the better tunings lower the odometry noise, the laser's range noise and the
+compensation terms together. Measured on bakery3 over 36 settings: the NIS per degree
+of freedom reaches 0.8 only at the cost of about 40 % of the pairings, so 5 of the 7
+measured points (the reference below: 0.10 to 0.60, 77 % of the pairings) is a good
+result there, and the write-up should say why the last step costs the map. The write-up should show one feature's innovations over time: they
 are strongly correlated from step to step (the whiteness test's lag-1 ρ is 0.5 to 0.95
 on the four runs), because a line's extraction error persists while the robot sees the
 same wall from nearly the same place — so the NIS time average is not the χ² its bounds
