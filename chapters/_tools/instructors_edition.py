@@ -34,7 +34,9 @@ parallel walls leaves the filter blind along them, which shows as an error outsi
 Duplicates appear where a wall is first seen at a grazing angle or after a long
 unobserved stretch; the write-up should find the step (the history's `n_new` column)
 and name the gate that rejected the pairing. Good reports compare NNSF with the
-known-association run (`associate="labels"`).""",
+known-association run (`associate="labels"`). The reference building below scores 7 of
+the 8 measured points (600 steps, seed 1): the short stub wall 11, seen only at grazing
+angles, is mapped twice — exactly the kind of duplicate a write-up should explain.""",
     "p2_tuning": """\
 The NIS per degree of freedom is far below 1 because the setup files' noise is
 conservative: the compensation terms `compensa`, `compensr` of the line extraction and
