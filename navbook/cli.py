@@ -361,6 +361,11 @@ class _Outputs:
         parent = path.parent if str(path.parent) else Path(".")
         if path.is_dir():
             raise NavbookInputError(f"{option} {path}: is a folder, not a file")
+        if path.exists() and not path.is_file():
+            # outputs are written to a temporary file and renamed into place: over a
+            # device such as /dev/null (as root) that rename would replace the device
+            raise NavbookInputError(f"{option} {path}: is not a regular file (a device or a "
+                                    "FIFO); give the name of a file to write")
         if not parent.is_dir():
             raise NavbookInputError(f"{option} {path}: folder {parent} does not exist")
         if not os.access(parent, os.W_OK):

@@ -117,3 +117,17 @@ def test_cli_project(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.startswith("navbook: error:") and "Traceback" not in err
     assert "tuning.toml" in err
+
+
+def test_an_output_over_a_device_is_refused_not_replaced(tmp_path, capsys):
+    """The outputs are renamed into place; as root, renaming over /dev/null replaced the
+    device with a regular file (seen on a shared machine). A FIFO stands in here."""
+    import os
+    import stat
+
+    fifo = tmp_path / "out.fifo"
+    os.mkfifo(fifo)
+    folder = _tuning(tmp_path, 'dataset = "bakery1"\n[set]\nalpha = 0.5\n')
+    assert main(["project", "p2_tuning", str(folder), "-o", str(fifo)]) == 2
+    assert "not a regular file" in capsys.readouterr().err
+    assert stat.S_ISFIFO(os.stat(fifo).st_mode)
