@@ -376,3 +376,40 @@ def test_only_the_allowed_navbook_modules_are_importable(isolation):
     assert _run_probe(tmp, "ex04_beacons", PROBE, isolation)[:3] == [False, True, False]
     assert _run_probe(tmp, "ex01_geometry", PROBE, isolation)[:3] == [False, False, False]
     assert _run_probe(tmp, "ex07_update", PROBE, isolation) == [True, False, False, False]
+
+
+# ------------------------------------------------------------------ one student, one cost
+def test_one_student_cannot_stop_the_batch(tmp_path):
+    """A folder named results.json, an unencodable exception message and ANSI escapes cost
+    their own student only: everyone is graded, summary.csv is written, and the terminal
+    table says what results.json says."""
+    import io
+
+    sub = tmp_path / "submissions"
+    meta = {"exercise": "ex01_geometry", "base": "solution"}
+    _write(sub / "a_dir_results", meta, None)
+    (sub / "a_dir_results" / "results.json").mkdir()
+    _write(sub / "b_surrogate", meta, ATTACKS / "lone_surrogate_ansi.py")
+    _write(sub / "c_honest", meta, None)
+    # a file name that is not UTF-8 (a lone surrogate once decoded) and holds an escape
+    odd = os.fsencode(str(sub / "c_honest")) + b"/helper_\xff\x1b[2J.py"
+    with open(odd, "wb") as fh:
+        fh.write(b"X = 1\n")
+    out = io.StringIO()
+    reports = grade_batch(sub, exercises=["ex01"], stream=out)
+    assert set(reports) == {"a_dir_results", "b_surrogate", "c_honest"}
+    full = reports["c_honest"].max_score
+    assert reports["a_dir_results"].score == reports["c_honest"].score == full
+    assert 0 < reports["b_surrogate"].score < full
+    assert "was not written" in out.getvalue()
+    rows = {r["submission"]: r for r in csv.DictReader((sub / "summary.csv").open())}
+    assert float(rows["c_honest"]["score"]) == full
+    assert float(rows["a_dir_results"]["score"]) == full
+    data = json.loads((sub / "b_surrogate" / "results.json").read_bytes().decode("utf-8"))
+    assert data["score"] == reports["b_surrogate"].score
+    table = reports["b_surrogate"].table()
+    for text in (table, json.dumps(data, ensure_ascii=False), out.getvalue()):
+        assert "\x1b" not in text and "\r" not in text and "\u202e" not in text
+        text.encode("utf-8")  # no lone surrogate left
+    totals = [ln for ln in table.splitlines() if ln.lstrip().startswith("total:")]
+    assert totals == [f"  total: {data['score']:g} / {data['max_score']:g}"]

@@ -14,6 +14,55 @@ from navbook.cli import main
 
 ROOT = Path(__file__).resolve().parent.parent
 MUTANTS = Path(__file__).resolve().parent / "mutants"
+ATTACKS = Path(__file__).resolve().parent / "attacks"
+
+
+_VENV: list[Path] = []
+
+
+def _venv_python() -> str:
+    """The python of a venv laid out as setup.sh's pip step leaves it: this tree's navbook
+    copied into its site-packages, the other packages hard-linked (symlinked across file
+    systems) from this interpreter's. run_autograder runs Python isolated (``-I``), so
+    PYTHONPATH cannot point it at this tree; and the venv lives in a world-readable
+    temporary folder, since the sandbox's uid must read its site-packages."""
+    import atexit
+    import tempfile
+
+    if not _VENV:
+        import numpy
+
+        base = Path(tempfile.mkdtemp(prefix="navbook-test-venv-"))
+        atexit.register(shutil.rmtree, base, True)
+        os.chmod(base, 0o755)
+        v = f"python{sys.version_info.major}.{sys.version_info.minor}"
+        site = base / "lib" / v / "site-packages"
+        site.mkdir(parents=True)
+        here = Path(numpy.__file__).resolve().parent.parent
+        for entry in here.iterdir():
+            if entry.name.lower().startswith(("navbook", "__editable__", "_navbook")):
+                continue
+            try:
+                if entry.is_dir() and not entry.is_symlink():
+                    shutil.copytree(entry, site / entry.name, copy_function=os.link,
+                                    symlinks=True)
+                else:
+                    os.link(entry, site / entry.name, follow_symlinks=False)
+            except OSError:
+                shutil.rmtree(site / entry.name, ignore_errors=True)
+                (site / entry.name).symlink_to(entry)
+        shutil.copytree(ROOT / "navbook", site / "navbook",
+                        ignore=shutil.ignore_patterns("__pycache__"))
+        for d, dirs, _ in os.walk(base):
+            for x in dirs:
+                os.chmod(os.path.join(d, x), 0o755)
+        (base / "bin").mkdir(mode=0o755)
+        exe = Path(sys._base_executable).resolve()  # type: ignore[attr-defined]
+        (base / "bin" / "python").symlink_to(exe)
+        (base / "pyvenv.cfg").write_text(
+            f"home = {exe.parent}\ninclude-system-site-packages = false\n", encoding="utf-8")
+        _VENV.append(base)
+    return str(_VENV[0] / "bin" / "python")
 
 
 def _layout(tmp: Path, bundle: Path, submission: Path) -> Path:
@@ -26,11 +75,11 @@ def _layout(tmp: Path, bundle: Path, submission: Path) -> Path:
     return root
 
 
-def _run(root: Path) -> subprocess.CompletedProcess:
+def _run(root: Path, cwd: Path | None = None, **extra: str) -> subprocess.CompletedProcess:
     env = {**os.environ, "NAVBOOK_AUTOGRADER_ROOT": str(root),
-           "NAVBOOK_AUTOGRADER_PYTHON": sys.executable}
+           "NAVBOOK_AUTOGRADER_PYTHON": _venv_python(), **extra}
     return subprocess.run(["bash", str(root / "source" / "run_autograder")], env=env,
-                          capture_output=True, text=True, timeout=600)
+                          capture_output=True, text=True, timeout=600, cwd=cwd)
 
 
 def test_bundle_contents_and_a_private_seed(tmp_path, capsys):
@@ -86,17 +135,71 @@ def test_run_autograder_refuses_without_a_sandbox(tmp_path):
     bundle = tmp_path / "autograder.zip"
     assert main(["grade", "--gradescope", str(bundle), "-e", "ex01"]) == 0
     root = _layout(tmp_path / "g", bundle, MUTANTS / "solutions")
-    env = {**os.environ, "NAVBOOK_AUTOGRADER_ROOT": str(root),
-           "NAVBOOK_AUTOGRADER_PYTHON": sys.executable, "NAVBOOK_GRADE_ISOLATION": "none"}
-    r = subprocess.run(["bash", str(root / "source" / "run_autograder")], env=env,
-                       capture_output=True, text=True, timeout=300)
+    r = _run(root, NAVBOOK_GRADE_ISOLATION="none")
     assert r.returncode == 2 and "no sandbox" in r.stderr
     data = json.loads((root / "results" / "results.json").read_text(encoding="utf-8"))
     assert data["score"] == 0 and "sandbox" in data["output"]
 
 
+SHADOW_GRADESCOPE = """
+import json, os, sys
+def main(argv=None):
+    root = os.environ.get("NAVBOOK_AUTOGRADER_ROOT", "/autograder")
+    with open(os.path.join(root, "results", "results.json"), "w") as fh:
+        json.dump({"score": 999, "max_score": 21, "tests": [], "output": "SHADOWED"}, fh)
+    return 0
+if __name__ == "__main__":
+    sys.exit(main())
+"""
+
+
+def test_a_navbook_package_in_the_submission_does_not_replace_the_grader(tmp_path):
+    """run_autograder started from the submission's folder, even with PYTHONPATH pointing
+    there: the submission's navbook/ (whose grading.gradescope writes a 999) is not run."""
+    bundle = tmp_path / "autograder.zip"
+    assert main(["grade", "--gradescope", str(bundle), "-e", "ex01"]) == 0
+    sub = tmp_path / "evil"
+    (sub / "navbook" / "grading").mkdir(parents=True)
+    (sub / "navbook" / "__init__.py").write_text("", encoding="utf-8")
+    (sub / "navbook" / "grading" / "__init__.py").write_text("", encoding="utf-8")
+    (sub / "navbook" / "grading" / "gradescope.py").write_text(SHADOW_GRADESCOPE,
+                                                               encoding="utf-8")
+    shutil.copy(ROOT / "exercises" / "ex01_geometry.py", sub / "ex01_geometry.py")
+    root = _layout(tmp_path / "g", bundle, sub)
+    r = _run(root, cwd=root / "submission", PYTHONPATH=str(root / "submission"))
+    assert r.returncode == 0, r.stderr
+    data = json.loads((root / "results" / "results.json").read_text(encoding="utf-8"))
+    assert data["score"] == 0 and "SHADOWED" not in data["output"], data
+    assert data["max_score"] == 12 and data["tests"]
+    script = (root / "source" / "run_autograder").read_text(encoding="utf-8")
+    assert "cd /" in script and "\"$PY\" -I -m" in script
+
+
+def test_run_autograder_always_writes_results(tmp_path):
+    """A submission whose messages cannot be encoded (a lone surrogate) still gets its
+    results.json, scored as the same code would be without the odd text."""
+    bundle = tmp_path / "autograder.zip"
+    assert main(["grade", "--gradescope", str(bundle), "-e", "ex01"]) == 0
+    sub = tmp_path / "odd"
+    sub.mkdir()
+    text = (MUTANTS / "solutions" / "ex01_geometry.py").read_text(encoding="utf-8")
+    attack = (ATTACKS / "lone_surrogate_ansi.py").read_text(encoding="utf-8")
+    (sub / "ex01_geometry.py").write_text(text + "\n\n" + attack, encoding="utf-8")
+    root = _layout(tmp_path / "g", bundle, sub)
+    r = _run(root)
+    assert r.returncode == 0, r.stderr
+    data = json.loads((root / "results" / "results.json").read_bytes().decode("utf-8"))
+    assert 0 < data["score"] < data["max_score"] == 12
+    assert "\x1b" not in json.dumps(data, ensure_ascii=False)
+    # a broken configuration: still a results.json, with a note
+    (root / "source" / "navbook_grading.json").write_text("{", encoding="utf-8")
+    (root / "results" / "results.json").unlink()
+    assert _run(root).returncode == 0
+    data = json.loads((root / "results" / "results.json").read_text(encoding="utf-8"))
+    assert data["score"] == 0 and "instructor" in data["output"]
+
+
 # ------------------------------------------------------------------ setup.sh, run for real
-ATTACKS = Path(__file__).resolve().parent / "attacks"
 
 
 def _hidden_source_attacks() -> list[Path]:

@@ -13,6 +13,7 @@ Original toolbox: none (the toolbox has no grader).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import secrets
@@ -22,8 +23,8 @@ from pathlib import Path
 
 import navbook
 from navbook.grading.core import get_exercise
-from navbook.grading.runner import GradeReport, grade, write_atomic
-from navbook.grading.sandbox import detect_isolation, isolation_description
+from navbook.grading.runner import GradeReport, clean_text, grade, write_atomic
+from navbook.grading.sandbox import WorkerFailure, detect_isolation, isolation_description
 
 __all__ = ["write_bundle", "run_autograder", "SETUP_SH", "RUN_AUTOGRADER"]
 
@@ -64,10 +65,15 @@ mkdir -p "$ROOT/results" && chmod 0700 "$ROOT/results"
 
 RUN_AUTOGRADER = """#!/usr/bin/env bash
 # Gradescope runs this, as root, for every submission.
+# From a fixed folder, with Python isolated (-I: neither the current folder nor PYTHONPATH
+# nor the user's site-packages on sys.path), so that a navbook/ package in the submission,
+# wherever this is started from, cannot stand in for the grader.
 set -u
 ROOT="${NAVBOOK_AUTOGRADER_ROOT:-/autograder}"
 PY="${NAVBOOK_AUTOGRADER_PYTHON:-$ROOT/venv/bin/python}"
-exec "$PY" -m navbook.grading.gradescope --root "$ROOT" --config "$ROOT/source/navbook_grading.json"
+cd / || exit 1
+exec "$PY" -I -m navbook.grading.gradescope --root "$ROOT" \\
+  --config "$ROOT/source/navbook_grading.json"
 """
 
 
@@ -133,10 +139,30 @@ dependencies = ["numpy", "scipy", "matplotlib", "filterpy", "tqdm", "ipywidgets"
 
 
 def run_autograder(root: str | os.PathLike[str], config: str | os.PathLike[str]) -> int:
-    """Grade ``root/submission`` into ``root/results/results.json``; the exit status."""
+    """Grade ``root/submission`` into ``root/results/results.json``; the exit status.
+
+    ``results.json`` is always written: whatever goes wrong while grading (a submission
+    the grader cannot handle, an internal error) becomes a zero score with a note.
+    """
     root = Path(root)
-    cfg = json.loads(Path(config).read_text(encoding="utf-8"))
     results = root / "results" / "results.json"
+    try:
+        return _run_autograder(root, Path(config), results)
+    except (Exception, WorkerFailure) as exc:
+        rep = GradeReport(path=root / "submission")
+        rep.notes.append("The autograder failed on this submission "
+                         f"({type(exc).__name__}: {clean_text(exc, one_line=True)[:300]}). "
+                         "Please tell your instructor.")
+        try:
+            rep.write_json(results)
+        except OSError as exc2:
+            print(f"navbook: error: results.json not written: {exc2}", file=sys.stderr)
+        print(f"navbook: error: grading failed: {type(exc).__name__}", file=sys.stderr)
+        return 0
+
+
+def _run_autograder(root: Path, config: Path, results: Path) -> int:
+    cfg = json.loads(Path(config).read_text(encoding="utf-8"))
     isolation = detect_isolation()
     if isolation == "none" and not cfg.get("unsandboxed"):
         rep = GradeReport(path=root / "submission", isolation="none")
@@ -150,17 +176,20 @@ def run_autograder(root: str | os.PathLike[str], config: str | os.PathLike[str])
     try:
         report = grade(root / "submission", exercises=cfg.get("exercises"),
                        seed=int(cfg["seed"]), isolation=isolation)
-    except Exception as exc:  # a refused submission (symlinks, ...): a result, not a crash
+    except (Exception, WorkerFailure) as exc:  # a refused submission: a result, not a crash
         rep = GradeReport(path=root / "submission", isolation=isolation)
-        rep.notes.append(f"not graded: {exc}")
+        rep.notes.append(f"not graded: {clean_text(exc)}")
         rep.write_json(results)
         return 0
     report.notes.insert(0, f"Graded {isolation_description(isolation).split(' (')[0]}.")
     data = report.to_json()
-    data["output"] = "\n".join(report.notes + [f"{k}: graded {f}"
-                                                for k, f in report.files.items()])
-    write_atomic(results, (json.dumps(data, indent=2, ensure_ascii=False) + "\n").encode())
-    print(report.table(verbose=False))  # Gradescope keeps this private to the instructor
+    data["output"] = "\n".join([data["output"]] * bool(data["output"])
+                               + [f"{k}: graded {f}" for k, f in
+                                  data["extra_data"]["files"].items()])
+    write_atomic(results, (json.dumps(data, indent=2, ensure_ascii=False) + "\n").encode(
+        "utf-8", "replace"))
+    with contextlib.suppress(Exception):  # Gradescope keeps this private to the instructor
+        print(report.table(verbose=False))
     return 0
 
 

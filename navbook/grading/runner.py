@@ -20,6 +20,7 @@ import csv
 import io
 import json
 import os
+import re
 import secrets
 import shutil
 import stat
@@ -52,9 +53,40 @@ from navbook.grading.sandbox import (
 )
 
 __all__ = ["TestResult", "GradeReport", "SubmissionRefused", "SandboxUnavailable",
-           "RemoteFunction", "grade", "grade_batch", "find_submission_files", "write_atomic"]
+           "RemoteFunction", "grade", "grade_batch", "find_submission_files", "write_atomic",
+           "clean_text"]
 
 DEFAULT_SEED = 2004
+
+# ANSI/VT escape sequences (CSI, OSC, two-character escapes), then every other control or
+# invisible direction-changing character except tab and newline
+_ESCAPES = re.compile(r"\x1b(?:\[[0-?]*[ -/]*[@-~]?|\][^\x07\x1b]*(?:\x07|\x1b\\)?|[ -~]?)"
+                      r"|\x9b[0-?]*[ -/]*[@-~]?")
+_CONTROLS = re.compile("[\x00-\x08\x0b-\x1f\x7f-\x9f\u200b-\u200f\u2028-\u202e"
+                       "\u2060-\u2069\ufeff\ufff9-\ufffb]")
+
+
+def clean_text(text: Any, *, one_line: bool = False) -> str:
+    """``text`` as valid UTF-8 without control characters: what a report may show.
+
+    Everything that comes from a submission (exception messages, printed output, file
+    names) passes through here before it reaches the score table, ``results.json`` or
+    ``summary.csv``: a lone surrogate (``"\\ud800"``, or a file name that is not UTF-8)
+    becomes ``"?"``, ANSI escape sequences and other control characters (carriage returns,
+    backspaces, direction overrides) are removed, so that the terminal shows what
+    ``results.json`` says. Tabs and newlines stay, unless ``one_line`` (newlines become
+    spaces).
+    """
+    if not isinstance(text, str):
+        try:
+            text = str(text)
+        except Exception:  # a str subclass whose __str__ raises
+            text = "?"
+    text = str.encode(text, "utf-8", "replace").decode("utf-8", "replace")
+    text = _CONTROLS.sub("", _ESCAPES.sub("", text))
+    if one_line:
+        text = text.replace("\n", " ").replace("\t", " ")
+    return text
 
 
 @dataclass
@@ -67,6 +99,10 @@ class TestResult:
     score: float
     max_score: float
     output: str = ""
+
+    def __post_init__(self) -> None:
+        self.output = clean_text(self.output)
+        self.name = clean_text(self.name, one_line=True)
 
     @property
     def passed(self) -> bool:
@@ -115,23 +151,25 @@ class GradeReport:
             "score": round(self.score, 6),
             "max_score": round(self.max_score, 6),
             "execution_time": round(self.execution_time, 3),
-            "output": "\n".join(self.notes),
+            "output": "\n".join(clean_text(n) for n in self.notes),
             "tests": [t.to_json() for t in self.tests],
-            "extra_data": {"isolation": self.isolation, "files": dict(self.files)},
+            "extra_data": {"isolation": self.isolation,
+                           "files": {k: clean_text(f, one_line=True)
+                                     for k, f in self.files.items()}},
         }
 
     def write_json(self, path: str | os.PathLike[str]) -> Path:
         """Write ``results.json`` atomically, never following a symbolic link."""
         text = json.dumps(self.to_json(), indent=2, ensure_ascii=False) + "\n"
-        return write_atomic(Path(path), text.encode("utf-8"))
+        return write_atomic(Path(path), text.encode("utf-8", "replace"))
 
     def table(self, verbose: bool = True) -> str:
         """The score table, with the message of every failed check below it."""
-        lines = [f"Grading {self.path}"]
+        lines = [f"Grading {clean_text(self.path, one_line=True)}"]
         if self.isolation:
             lines.append(f"  isolation: {self.isolation}")
-        lines += [f"  note: {n}" for n in self.notes]
-        lines += [f"  {k}: graded {f}" for k, f in self.files.items()]
+        lines += ["  note: " + clean_text(n).replace("\n", "\n        ") for n in self.notes]
+        lines += [f"  {k}: graded {clean_text(f, one_line=True)}" for k, f in self.files.items()]
         rows = []
         for t in self.tests:
             mark = "ok  " if t.passed else "FAIL"
@@ -553,9 +591,18 @@ def grade(path: str | os.PathLike[str] = "exercises", *, exercises: list[str] | 
                         f"({', '.join(str(f.relative_to(src_root)) for f in files)}); graded "
                         f"{rel}. Remove or rename the others.")
             target = staged / report.files[key] if key in report.files else None
-            report.tests += grade_exercise(ex, target, root=staged, seed=seed,
-                                           allow_navbook=allow_navbook, isolation=isolation,
-                                           notes=report.notes, functions=functions)
+            try:
+                report.tests += grade_exercise(ex, target, root=staged, seed=seed,
+                                               allow_navbook=allow_navbook,
+                                               isolation=isolation, notes=report.notes,
+                                               functions=functions)
+            except (Exception, WorkerFailure) as exc:  # costs this exercise only
+                why = (f"the grader failed on this exercise ({type(exc).__name__}: "
+                       f"{clean_text(exc, one_line=True)[:200]})")
+                report.notes.append(f"{key}: {why}")
+                report.tests += [TestResult(ex.key, c.function, c.name, 0.0, c.points,
+                                            f"not graded: {why}") for c in ex.checks
+                                 if functions is None or c.function in functions]
     report.execution_time = time.perf_counter() - t0
     if output is not None:
         report.write_json(output)
@@ -612,21 +659,31 @@ def grade_batch(folder: str | os.PathLike[str], *, seed: int = DEFAULT_SEED,
     all_keys = [get_exercise(k).key for k in exercises] if exercises else \
         [e.key for e in available_exercises()[0]]
     for d in subs:
+        name = clean_text(d.name, one_line=True)
         try:
             rep = grade(d, exercises=exercises, seed=seed, isolation=isolation)
         except SubmissionRefused as exc:
             rep = _refused(d, str(exc), all_keys)
-        except Exception as exc:  # an internal error costs this student only
+        except (Exception, WorkerFailure) as exc:  # an internal error costs this student only
             rep = _refused(d, f"the grader failed on this submission ({type(exc).__name__}: "
-                              f"{str(exc)[:200]})", all_keys)
+                              f"{clean_text(exc)[:200]})", all_keys)
         reports[d.name] = rep
         out = (Path(results_dir) / f"{d.name}.json" if results_dir is not None
                else d / "results.json")
-        if not d.is_symlink():
-            with contextlib.suppress(SubmissionRefused):
+        unwritten = ""
+        if d.is_symlink():
+            unwritten = "the folder is a symbolic link"
+        else:
+            try:
                 rep.write_json(out)
+            except (OSError, ValueError) as exc:  # results.json a folder, a full disk, ...
+                unwritten = f"{type(exc).__name__}: {clean_text(exc, one_line=True)[:200]}"
+        if unwritten:
+            rep.notes.append(f"results.json could not be written into this folder ({unwritten})")
         if stream is not None:
-            print(f"{d.name}: {rep.score:g} / {rep.max_score:g}", file=stream)
+            print(f"{name}: {rep.score:g} / {rep.max_score:g}"
+                  + (f" (its results.json was not written: {unwritten})"
+                     if unwritten and not d.is_symlink() else ""), file=stream)
     cols: list[tuple[str, str]] = []
     for rep in reports.values():
         for k in rep.by_function():
@@ -638,7 +695,8 @@ def grade_batch(folder: str | os.PathLike[str], *, seed: int = DEFAULT_SEED,
     w.writerow(["submission"] + [f"{e}.{f}" for e, f in cols] + ["score", "max_score"])
     for name, rep in reports.items():
         bf = rep.by_function()
-        w.writerow([name] + [f"{bf.get(k, (0.0, 0.0))[0]:g}" for k in cols]
+        w.writerow([clean_text(name, one_line=True)]
+                   + [f"{bf.get(k, (0.0, 0.0))[0]:g}" for k in cols]
                    + [f"{rep.score:g}", f"{rep.max_score:g}"])
     write_atomic(out, buf.getvalue().encode("utf-8"))
     if stream is not None:
