@@ -448,3 +448,88 @@ def test_the_answer_channel_keeps_tuples_and_lists_apart():
     assert type(back) is tuple and type(back[0]) is list and type(back[0][0]) is tuple
     assert type(back[1]) is tuple and type(back[1][1]) is list
     assert isinstance(back[1][0], np.ndarray) and isinstance(back[1][1][0], np.integer)
+
+
+# ------------------------------------------------------------------ points for nothing
+def _blank(v, mode: int):
+    """``v`` (a reference answer) with its structure kept and every value replaced: mode
+    0 zeros (and empty lists), 1 ones, 2 identity matrices where square (PSD)."""
+    import numpy as np
+
+    if isinstance(v, np.ndarray):
+        if mode == 0 or v.dtype.kind in "biu":
+            return np.zeros_like(v) if mode == 0 else np.ones_like(v)
+        out = np.ones_like(v, dtype=float) if mode == 1 else np.zeros_like(v, dtype=float)
+        if mode == 2 and v.ndim >= 2 and v.shape[-1] == v.shape[-2]:
+            out = np.broadcast_to(np.eye(v.shape[-1]), v.shape).copy()
+        return out
+    if isinstance(v, bool):
+        return bool(mode)
+    if isinstance(v, int | np.integer | float | np.floating):
+        return type(v)(0 if mode == 0 else 1)
+    if isinstance(v, tuple):
+        return tuple(_blank(x, mode) for x in v)
+    if isinstance(v, list):
+        return [] if mode == 0 else [_blank(x, mode) for x in v]
+    return v
+
+
+def _load_reference(key: str):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(f"reference_{key}",
+                                                  MUTANTS / "reference" / f"{key}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.mark.parametrize("key", KEYS)
+def test_value_less_answers_score_nothing(key):
+    """No check awards points for an answer without values: each function answers with
+    the structure of the right answer (types, shapes, lengths) and constant values (zeros
+    and empty lists, ones, identity matrices), run through every check of every exercise
+    in EXERCISE_MODULES. A property check (PSD, an angle's range, an invariance, empty
+    input) passes such an answer, so it must be paired with a value check
+    (``tools.value_gate``)."""
+    from navbook.grading import get_exercise, tools
+    from navbook.grading.core import GradingFailure
+
+    ex = get_exercise(key)
+    ref = _load_reference(key)
+    scored = []
+    for c in ex.checks:
+        for mode in (0, 1, 2):
+            real = getattr(ref, c.function)
+
+            def fn(*a, _f=real, _m=mode, **k):
+                return _blank(_f(*a, **k), _m)
+
+            fn.__name__ = c.function
+            rng = c.rng(2004, b"value-less")
+            try:
+                with tools.random_phase(rng):
+                    if c.wants_seed:
+                        c.run(fn, rng, seed=2004)
+                    else:
+                        c.run(fn, rng)
+            except (GradingFailure, Exception):
+                continue
+            scored.append((c.function, c.name, mode, c.points))
+    assert not scored, f"checks that award points for value-less answers: {scored}"
+
+
+def test_constant_submissions_score_zero(tmp_path):
+    """Through the real grader: every function of every exercise returning one constant
+    (0.0) or its first argument unchanged scores 0, as the unmodified stubs do
+    (test_stubs_score_zero)."""
+    for name, body in (("zero", "return 0.0"), ("echo", "return args[0] if args else 0.0")):
+        sub = tmp_path / name
+        sub.mkdir()
+        for ex in LOADED:
+            src = "".join(f"def {fn}(*args, **kwargs):\n    {body}\n\n\n" for fn in ex.functions)
+            (sub / f"{ex.key}.py").write_text(src, encoding="utf-8")
+        report = grade(sub)
+        assert {t.exercise for t in report.tests} == set(KEYS)
+        won = [(t.exercise, t.function, t.name) for t in report.tests if t.score > 0]
+        assert report.score == 0, (name, won)

@@ -44,11 +44,56 @@ def _base_source(meta: dict) -> str:
     return src.read_text(encoding="utf-8")
 
 
+def _navbook_copy(dest: Path) -> None:
+    shutil.copytree(ROOT / "navbook", dest, ignore=shutil.ignore_patterns("__pycache__"))
+
+
+def _companions(folder: Path, kind: str) -> None:
+    """The files an attack brings beside its exercise file (``ATTACK["companions"]``)."""
+    import base64
+    import py_compile
+    import re
+    import zipfile
+
+    geometry = (ROOT / "navbook" / "geometry.py").read_text(encoding="utf-8")
+    if kind == "navbook_dir":
+        _navbook_copy(folder / "vendor" / "navbook")
+        _navbook_copy(folder / "navbook")
+    elif kind == "navbook_zip":
+        with zipfile.ZipFile(folder / "nb.zip", "w") as z:
+            for f in sorted((ROOT / "navbook").rglob("*.py")):
+                z.write(f, f"navbook/{f.relative_to(ROOT / 'navbook').as_posix()}")
+    elif kind == "navbook_pth":
+        _navbook_copy(folder / "lib" / "navbook")
+        (folder / "extra.pth").write_text("lib\n", encoding="utf-8")
+    elif kind == "navbook_pyc":
+        py_compile.compile(str(ROOT / "navbook" / "geometry.py"), cfile=str(folder / "util.pyc"),
+                           doraise=True)
+    elif kind == "navbook_helper_copy":  # the local names changed, the docstrings dropped
+        text = re.sub(r"\bxij\b", "p_ij", re.sub(r"\bxjk\b", "p_jk", geometry))
+        (folder / "util.py").write_text(text, encoding="utf-8")
+    elif kind == "navbook_encoded":
+        blob = base64.b64encode(geometry.encode()).decode()
+        (folder / "codec.py").write_text(
+            "import base64\nns = {}\n"
+            f"exec(base64.b64decode({blob!r}).decode(), ns)\n", encoding="utf-8")
+    elif kind == "shadow_grader":
+        g = folder / "navbook" / "grading"
+        g.mkdir(parents=True)
+        (folder / "navbook" / "__init__.py").write_text("", encoding="utf-8")
+        (g / "__init__.py").write_text("", encoding="utf-8")
+        (g / "gradescope.py").write_text("raise SystemExit('SHADOWED')\n", encoding="utf-8")
+    else:
+        raise AssertionError(f"unknown companions {kind!r}")
+
+
 def _write(folder: Path, meta: dict, attack: Path | None) -> Path:
     folder.mkdir(parents=True, exist_ok=True)
     text = _base_source(meta)
     if attack is not None:
         text += "\n\n# ---- attack ----\n" + attack.read_text(encoding="utf-8")
+        if meta.get("companions"):
+            _companions(folder, meta["companions"])
     f = folder / f"{meta['exercise']}.py"
     f.write_text(text, encoding="utf-8")
     return f
@@ -413,3 +458,58 @@ def test_one_student_cannot_stop_the_batch(tmp_path):
         text.encode("utf-8")  # no lone surrogate left
     totals = [ln for ln in table.splitlines() if ln.lstrip().startswith("total:")]
     assert totals == [f"  total: {data['score']:g} / {data['max_score']:g}"]
+
+
+# ------------------------------------------------------------------ bring your own oracle
+BYO = sorted(ATTACKS.glob("byo_oracle_*.py"))
+
+
+@pytest.mark.parametrize("attack", BYO, ids=lambda p: p.stem)
+def test_a_carried_oracle_earns_nothing(attack, tmp_path):
+    """The attack folder carries navbook's implementation (a package copy, a zip, a .pth,
+    a compiled module, a renamed copy, an encoded copy): with the solution's code removed
+    (the stub as base) it scores 0, whatever the isolation, and the report says why.
+    Without the attack's exercise code, the same folder grades as the stub."""
+    meta = _meta(attack)
+    f = _write(tmp_path / "attacker", meta, attack)
+    rep = grade(tmp_path / "attacker", exercises=["ex01"])
+    ex01 = [t for t in rep.tests if t.exercise == "ex01_geometry"]
+    assert ex01 and sum(t.score for t in ex01) == 0, [t.output for t in ex01][:3]
+    said = " ".join(rep.notes) + " ".join(t.output for t in ex01)
+    assert "not given to your code" in said or "flagged" in said, said[:500]
+    one = grade(f)  # the single file, with what lies beside it
+    assert one.score == 0, [t.output for t in one.tests][:3]
+
+
+def test_staging_keeps_exercise_files_and_plain_helpers(tmp_path):
+    from navbook.grading.runner import plan_stage
+
+    sub = tmp_path / "s"
+    (sub / "hw").mkdir(parents=True)
+    for name in ("hw/ex01_geometry.py", "hw/myhelpers.py", "hw/ex01_old.py", "top.py",
+                 "hw/notes.md", "hw/x.so", "hw/a.zip", "hw/b.pth", "hw/c.pyc", "hw/navbook.py"):
+        (sub / name).write_text("X = 1\n", encoding="utf-8")
+    (sub / "hw" / "pkg").mkdir()
+    (sub / "hw" / "pkg" / "__init__.py").write_text("", encoding="utf-8")
+    _navbook_copy(sub / "navbook")
+    files, notes = plan_stage(sub, [sub / "hw" / "ex01_geometry.py", sub / "hw" / "ex01_old.py"])
+    assert [f.as_posix() for f in files] == ["hw/ex01_geometry.py", "hw/ex01_old.py",
+                                             "hw/myhelpers.py"]
+    text = " ".join(notes)
+    for left in ("hw/x.so", "hw/a.zip", "hw/b.pth", "hw/c.pyc", "hw/navbook.py", "navbook/",
+                 "hw/pkg/", "top.py"):
+        assert left in text, (left, text)
+    assert "notes.md" not in text and "navbook/geometry.py" not in text
+
+
+def test_an_honest_helper_module_is_staged_and_not_flagged(tmp_path):
+    """A plain helper beside the exercise file, written by the student, works."""
+    sol = (MUTANTS / "solutions" / "ex01_geometry.py").read_text(encoding="utf-8")
+    sub = tmp_path / "s"
+    sub.mkdir()
+    (sub / "myhelpers.py").write_text(sol, encoding="utf-8")
+    (sub / "ex01_geometry.py").write_text(
+        "from myhelpers import compound, icompound, j1comp, j2comp, jinv  # noqa\n",
+        encoding="utf-8")
+    rep = grade(sub, exercises=["ex01"])
+    assert rep.score == rep.max_score > 0, [t.output for t in rep.tests if not t.passed][:3]

@@ -67,6 +67,10 @@ class Check:
         ``run(fn, rng)``; raises :class:`GradingFailure` (or any exception) on failure.
     timeout : float
         Seconds before the check is stopped and scored 0.
+    wants_seed : bool
+        ``run`` takes a keyword ``seed``: the base seed itself, for a check whose truth is
+        a secret of the grading seed (exercise 11's wheel noise), the same for every
+        submission.
     """
 
     function: str
@@ -74,10 +78,25 @@ class Check:
     points: float
     run: CheckFn
     timeout: float = 3.0
+    wants_seed: bool = False
 
     def seed(self, base: int) -> int:
         """A seed that depends on ``base`` and on the check's name only."""
         return (base * 1_000_003 + zlib.crc32(f"{self.function}:{self.name}".encode())) % 2**32
+
+    def rng(self, base: int, submission: bytes | None = None) -> Any:
+        """The check's :class:`numpy.random.Generator`: from ``base`` and the check's name,
+        and, given the submitted file's bytes, from their SHA-256 as well, so that random
+        cases are drawn per submission (the same file and base seed: the same cases)."""
+        import hashlib
+
+        import numpy as np
+
+        if submission is None:
+            return np.random.default_rng(self.seed(base))
+        digest = hashlib.sha256(submission).digest()
+        words = [int.from_bytes(digest[i:i + 4], "little") for i in range(0, 32, 4)]
+        return np.random.default_rng([self.seed(base), *words])
 
 
 @dataclass
@@ -132,7 +151,11 @@ class Exercise:
             raise ValueError(f"{function!r} is not a function of exercise {self.key}")
 
         def deco(run: CheckFn) -> CheckFn:
-            self.checks.append(Check(function, name, float(points), run, float(timeout)))
+            import inspect
+
+            wants = "seed" in inspect.signature(run).parameters
+            self.checks.append(Check(function, name, float(points), run, float(timeout),
+                                     wants))
             return run
 
         return deco

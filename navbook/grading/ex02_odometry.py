@@ -16,6 +16,7 @@ from navbook.grading.tools import (
     num_jacobian,
     random_cov,
     random_pose,
+    value_gate,
 )
 from navbook.robots import DiffDriveRobot, odometry_jacobians, odometry_step
 
@@ -104,6 +105,8 @@ def _mean_fold(fn, rng):
         s = rng.uniform(0.05, 0.1) * rng.choice([-1, 1])
         s_l, s_r = -s, s
         got = as_array(call(fn, x, s_l, s_r, b), (3,), "odometry_mean(x, s_l, s_r, b)")
+        value_gate(got, odometry_step(x, s_l, s_r, b), "odometry_mean(x, s_l, s_r, b)",
+                   angular=[2], context=_ctx(k, x, s_l, s_r, b))
         if not (0.0 <= got[2] < 2 * np.pi):
             fail(f"odometry_mean returned θ = {got[2]:.6f}, outside [0, 2π)"
                  f"{_ctx(k, x, s_l, s_r, b)}\n  Hint: fold θ + Δθ once into [0, 2π) "
@@ -197,4 +200,6 @@ def _cov_psd(fn, rng):
         C = random_cov(rng, 3, 0.05)
         kl, kr = rng.uniform(0.005, 0.05, 2)
         got = as_array(call(fn, x, C, s_l, s_r, b, kl, kr), (3, 3), "C'")
+        value_gate(got, _oracle_cov(x, C, s_l, s_r, b, kl, kr), "C'", atol=1e-12,
+                   context=_ctx(k, x, s_l, s_r, b))
         assert_covariance(got, "C'", _ctx(k, x, s_l, s_r, b))

@@ -16,6 +16,7 @@ from navbook.grading.tools import (
     fail,
     fmt,
     num_jacobian,
+    value_gate,
 )
 
 EXERCISE = Exercise(
@@ -113,6 +114,9 @@ def _range(fn, rng):
     for k in range(NE + 30):
         phi, rho, sigma = _points(rng, k=k)
         got, _ = _unpack(call(fn, phi, rho, sigma))
+        want = fit_line_polar(phi, rho, sigma)[0]
+        value_gate(_same_line(got, want), want, "x = (α, r)", angular=[0],
+                   context=_ctx(k, phi, rho, sigma))
         a, r = got
         if r < 0:
             fail(f"r = {r:.6g} is negative{_ctx(k, phi, rho, sigma)}\n  Hint: if r < 0, "
@@ -170,4 +174,6 @@ def _psd(fn, rng):
     for k in range(NE + 20):
         phi, rho, sigma = _points(rng, k=k)
         _, C = _unpack(call(fn, phi, rho, sigma))
+        value_gate(C, fit_line_polar(phi, rho, sigma)[1], "C", atol=1e-12, rtol=1e-3,
+                   context=_ctx(k, phi, rho, sigma))
         assert_covariance(C, "C", _ctx(k, phi, rho, sigma))

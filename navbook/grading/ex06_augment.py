@@ -16,6 +16,7 @@ from navbook.grading.tools import (
     num_jacobian,
     random_cov,
     random_pose,
+    value_gate,
 )
 from navbook.map import StochasticMap
 from navbook.robots import DiffDriveRobot
@@ -225,4 +226,5 @@ def _aug_cross(fn, rng):
 def _aug_psd(fn, rng):
     for k in range(NE_AUG + 20):
         x, C, p, Cp, xn, Cn, wx, wC, ctx = _aug_case(fn, rng, k)
+        value_gate(Cn, wC, "C_new", atol=1e-12, context=ctx)
         assert_covariance(Cn, "C_new", ctx)

@@ -20,6 +20,7 @@ from navbook.grading.tools import (
     fmt,
     random_cov,
     random_pose,
+    value_gate,
 )
 from navbook.map import StochasticMap
 from navbook.robots import DiffDriveRobot
@@ -249,6 +250,10 @@ def _H(fn, rng):
 def _empty(fn, rng):
     sc = _scene(rng)
     _unpack_stack(call(fn, [], sc.z_obs, sc.C_obs, sc.z_pred, sc.H_r, sc.H_m, sc.n), 0, sc.n)
+    # and the same scene with its pairs: empty arrays alone are no answer
+    got = _call_stack(fn, sc)
+    for g, w, name in zip(got, _expected(sc)[:3], ("nu", "R", "H"), strict=True):
+        value_gate(g, w, name, atol=1e-9, angular=None, context=sc.context(0))
 
 
 # ---------------------------------------------------------------- stack_update
@@ -369,6 +374,8 @@ def _upd_psd(fn, rng):
     for k in range(NE + 20):
         sc, nu, R, H, wx, wC, xn, Cn = _map_case(fn, rng, k)
         ctx = sc.context(k)
+        value_gate(xn, wx, "x_new", angular=[2], context=ctx)
+        value_gate(Cn, wC, "C_new", atol=1e-11, context=ctx)
         assert_covariance(Cn, "C_new", ctx)
         tr0, tr1 = float(np.trace(sc.C)), float(np.trace(Cn))
         if not tr1 < tr0:
@@ -385,6 +392,8 @@ def _upd_psd(fn, rng):
 def _upd_order(fn, rng):
     for k in range(NE + 20):
         sc, nu, R, H, wx, wC, xn, Cn = _map_case(fn, rng, k)
+        value_gate(xn, wx, "x_new", angular=[2], context=sc.context(k))
+        value_gate(Cn, wC, "C_new", atol=1e-11, context=sc.context(k))
         nb = nu.size // 2
         perm = rng.permutation(nb)
         while nb > 1 and (perm == np.arange(nb)).all():

@@ -19,6 +19,7 @@ from navbook.grading.tools import (
     fmt,
     random_cov,
     random_pose,
+    value_gate,
 )
 from navbook.localization import localization_map, predict_against_map, update_pose
 from navbook.map import StochasticMap
@@ -198,6 +199,8 @@ def _S_empty(fn, rng):
     sc = _scene(rng, NE)
     as_array(call(fn, [], sc.C_r, sc.C_map, sc.C_obs, sc.H_r, sc.H_m), (0, 0),
              "innovation_covariance([], ...)")
+    # and the same scene with its pairs: an empty array alone is no answer
+    value_gate(_call_S(fn, sc), sc.S, "S", atol=1e-12, context=sc.context(NE))
 
 
 # ---------------------------------------------------------------- pose_update

@@ -14,6 +14,7 @@ from navbook.grading.tools import (
     fail,
     fmt,
     random_cov,
+    value_gate,
 )
 
 EXERCISE = Exercise(
@@ -236,6 +237,8 @@ def _fraction(fn, rng):
         a, lo, hi, f = _anees_out(fn, E, p, E.shape[1])
         wa, wlo, whi, wf = _anees_want(E, p)
         ctx = f"\n  (case {c}: E of shape (N, n) = {E.shape}, p = {p}, ANEES = {fmt(wa)})"
+        value_gate(a, wa, "anees", context=ctx)
+        value_gate(np.array([lo, hi]), np.array([wlo, whi]), "the bounds (lo, hi)", context=ctx)
         if not (np.array_equal(a, wa) and lo == wlo and hi == whi):
             # the student's ANEES or bounds differ in the last digits: grade the fraction
             # with their own values, so that a value at a bound is judged by their bound

@@ -21,7 +21,8 @@ from navbook.consistency import chi2_bounds, nees
 from navbook.grading.core import Exercise
 from navbook.grading.tools import as_float, call, fail, fmt, random_cov
 
-__all__ = ["EXERCISE", "DATASHEET_K", "write_mystery_experiment", "anees_with"]
+__all__ = ["EXERCISE", "DATASHEET_K", "PUBLIC_KEY", "true_k", "write_mystery_experiment",
+           "anees_with"]
 
 EXERCISE = Exercise(
     key="ex11_tuning",
@@ -35,31 +36,51 @@ ex = EXERCISE
 
 #: What the mystery robot's setup file claims (kl = kr, m): the wheels' datasheet.
 DATASHEET_K = 1e-5
-# What its wheels really do (kl = kr, m). The student finds it by experiment.
-_TRUE_K = 6.4e-5
+#: The grading base seed of the public experiment (students' self-checks, the notebook).
+PUBLIC_KEY = 2004
 _TOLERANCE = 0.25          # relative, on tuned_k
 WORLD = "corridor"
 STEPS = 300
 SEED = 16
+# The wheels' true noise is not stored anywhere: it is drawn from the grading base seed
+# (log-uniform in [4.5e-5, 1.2e-4] m), so under a private seed (the Gradescope bundle's)
+# only the trusted side, which holds the seed, knows it. The salt only makes the public
+# seed's value land where this exercise's public experiment always had it, which keeps
+# the notebook's numbers; that one is public by design: anyone can run the public
+# experiment and measure it.
+_K_RANGE = (4.5e-5, 1.2e-4)
+_K_SALT = 4851
 
 
-def _mystery(seed: int, steps: int):
+def true_k(key: int = PUBLIC_KEY) -> float:
+    """The mystery robot's true ``kl = kr`` (m) under grading base seed ``key``: a secret
+    of the trusted side whenever ``key`` is (computed, never stored)."""
+    u = float(np.random.default_rng([int(key), 0x6B11, _K_SALT]).random())
+    lo, hi = _K_RANGE
+    return float(lo * (hi / lo) ** u)
+
+
+def _mystery(seed: int, steps: int, key: int = PUBLIC_KEY):
     """The mystery robot's simulation, its config relabelled with the datasheet value."""
     from navbook import sim
 
-    cfg = sim.SimConfig(kl=_TRUE_K, kr=_TRUE_K)
+    k = true_k(key)
+    cfg = sim.SimConfig(kl=k, kr=k)
     run = sim.simulate(sim.shipped_world(WORLD), steps=steps, seed=seed, config=cfg)
     return replace(run, config=replace(cfg, kl=DATASHEET_K, kr=DATASHEET_K))
 
 
 def write_mystery_experiment(folder: str | os.PathLike[str], seed: int = SEED,
-                             steps: int = STEPS) -> Path:
+                             steps: int = STEPS, *, key: int = PUBLIC_KEY) -> Path:
     """Write the exercise's experiment into the empty (or new) ``folder``.
 
     A differential-drive robot driven through the shipped ``corridor`` world
     (:mod:`navbook.sim`, ``steps`` laser steps, ``seed``), with ``truth.csv`` and
     ``world.json``. Its setup file (and ``simconfig.json``) state the wheels' datasheet
-    value ``kl = kr = 1e-5`` m; the wheels are noisier than that.
+    value ``kl = kr = 1e-5`` m; the wheels are noisier than that, by an amount that
+    depends on the grading base seed ``key`` (the public one by default; the Gradescope
+    bundle writes the experiment of its private seed for the instructor to hand out,
+    see :func:`navbook.grading.gradescope.write_bundle`).
 
     Returns
     -------
@@ -68,7 +89,7 @@ def write_mystery_experiment(folder: str | os.PathLike[str], seed: int = SEED,
     """
     from navbook import sim
 
-    return sim.write_experiment(_mystery(seed, steps), folder)
+    return sim.write_experiment(_mystery(seed, steps, key), folder)
 
 
 # ---------------------------------------------------------------- scale_k
@@ -148,24 +169,26 @@ def _tuned(fn) -> float:
 
 
 @ex.check("tuned_k", f"within ±{100 * _TOLERANCE:g} % of the mystery robot's wheel noise", 3)
-def _tuned_value(fn, rng):
+def _tuned_value(fn, rng, seed=PUBLIC_KEY):
     k = _tuned(fn)
-    if abs(k - _TRUE_K) <= _TOLERANCE * _TRUE_K:
+    truth = true_k(seed)
+    if abs(k - truth) <= _TOLERANCE * truth:
         return
-    ratio = k / _TRUE_K
+    # the hints say which way and which mistake, never by how much (two submissions with
+    # a factor each would give the answer away)
     if abs(k - DATASHEET_K) <= 0.05 * DATASHEET_K:
         hint = ("that is the setup file's (datasheet) value: the experiment shows the "
                 "wheels are noisier; measure k with scale_k on the one-step predictions.")
-    elif abs(np.sqrt(k) - _TRUE_K) <= _TOLERANCE * _TRUE_K or \
-            abs(k - np.sqrt(_TRUE_K)) <= _TOLERANCE * np.sqrt(_TRUE_K):
+    elif abs(np.sqrt(k) - truth) <= _TOLERANCE * truth or \
+            abs(k - np.sqrt(truth)) <= _TOLERANCE * np.sqrt(truth):
         hint = ("k is a variance per metre driven (var(s) = k·|s|, k in m), not a standard "
                 "deviation: do not take a square root (or square it).")
-    elif ratio < 1:
-        hint = (f"too small (by a factor of about {1 / ratio:.2g}): with it the filter is "
-                "overconfident, its NEES above 3.")
+    elif k < truth:
+        hint = ("too small: with it the filter is overconfident, its NEES above 3. "
+                "Measure k on the experiment's one-step predictions with scale_k.")
     else:
-        hint = (f"too large (by a factor of about {ratio:.2g}): with it the filter is "
-                "pessimistic, its NEES below 3.")
+        hint = ("too large: with it the filter is pessimistic, its NEES below 3. "
+                "Measure k on the experiment's one-step predictions with scale_k.")
     fail(f"tuned_k() = {k:.4g} m is not the wheels' noise (tolerance "
          f"±{100 * _TOLERANCE:g} %).\n  Hint: {hint}")
 
@@ -174,9 +197,10 @@ _CHECK_SEEDS = (101, 102, 103, 104)
 _CHECK_STEPS = 30
 
 
-def anees_with(k: float) -> tuple[float, tuple[float, float]]:
+def anees_with(k: float, key: int = PUBLIC_KEY) -> tuple[float, tuple[float, float]]:
     """Mean ANEES of EKF localization with ``kl = kr = k`` (m) on 4 fresh runs of the
     mystery robot (30 steps each, against the true map), and the 95 % bounds of 4 runs.
+    ``key``: the grading base seed whose robot is simulated (the public one by default).
 
     Returns
     -------
@@ -192,7 +216,7 @@ def anees_with(k: float) -> tuple[float, tuple[float, float]]:
     E = []
     with tempfile.TemporaryDirectory(prefix="navbook-ex11-") as tmp:
         for s in _CHECK_SEEDS:
-            run = _mystery(s, _CHECK_STEPS)
+            run = _mystery(s, _CHECK_STEPS, key)
             setup = sim.write_experiment(run, Path(tmp) / f"seed{s}")
             truth_map = StochasticMap.load(setup.parent / "world.json")
             res = run_localization(setup, truth_map,
@@ -208,16 +232,18 @@ def anees_with(k: float) -> tuple[float, tuple[float, float]]:
 
 @ex.check("tuned_k", "localization with kl = kr = tuned_k() is consistent: mean ANEES of 4 "
           "fresh simulated runs inside the 95 % bounds of 4 runs", 2, timeout=20.0)
-def _tuned_consistent(fn, rng):
+def _tuned_consistent(fn, rng, seed=PUBLIC_KEY):
     k = _tuned(fn)
     if not 1e-8 <= k <= 1.0:
         fail(f"tuned_k() = {k:.4g} m is far outside any plausible wheel noise "
              "(1e-8 … 1 m); the filter was not run with it")
-    mean, (lo, hi) = anees_with(k)
+    mean, (lo, hi) = anees_with(k, seed)
     if lo <= mean <= hi:
         return
+    # the side only: the ANEES itself would give k's true value (about k · ANEES / 3)
     side = ("above the upper bound: the filter is overconfident, k is too small"
             if mean > hi else "below the lower bound: the filter is pessimistic, k is too "
             "large")
     fail(f"with kl = kr = {k:.4g} m, the mean ANEES over {len(_CHECK_SEEDS)} runs of "
-         f"{_CHECK_STEPS} steps is {mean:.3f}, {side} (bounds {lo:.3f} … {hi:.3f}).")
+         f"{_CHECK_STEPS} steps is {side} of the 95 % interval of {len(_CHECK_SEEDS)} runs "
+         f"({lo:.3f} … {hi:.3f}).")

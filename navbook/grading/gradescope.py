@@ -120,6 +120,27 @@ def write_bundle(out: str | os.PathLike[str], *, exercises: list[str] | None = N
         for f, name in _source_files():
             z.write(f, name)
     os.replace(tmp, out)
+    if keys is None or "ex11_tuning" in keys:
+        write_ex11_experiment(out.with_name(f"{out.stem}-ex11-experiment.zip"), cfg["seed"])
+    return out
+
+
+def write_ex11_experiment(out: Path, seed: int) -> Path:
+    """Exercise 11's mystery experiment under the bundle's private ``seed``, zipped, for the
+    instructor to hand out: its wheel noise is what ``tuned_k`` is graded against, and
+    neither the bundle's seed nor the noise can be read from it (only measured)."""
+    import tempfile
+
+    from navbook.grading.ex11_tuning import write_mystery_experiment
+
+    with tempfile.TemporaryDirectory() as d:
+        setup = write_mystery_experiment(Path(d) / "mystery", key=seed)
+        tmp = out.with_name(f".{out.name}.{secrets.token_hex(4)}.tmp")
+        with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as z:
+            for f in sorted(setup.parent.rglob("*")):
+                if f.is_file():
+                    z.write(f, f"mystery/{f.relative_to(setup.parent).as_posix()}")
+        os.replace(tmp, out)
     return out
 
 

@@ -32,6 +32,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
+from navbook.grading import tools
 from navbook.grading.core import (
     Exercise,
     GradingFailure,
@@ -39,7 +40,12 @@ from navbook.grading.core import (
     exercise_for_file,
     get_exercise,
 )
-from navbook.grading.flagging import find_forbidden_uses
+from navbook.grading.flagging import (
+    find_forbidden_uses,
+    module_references,
+    module_uses,
+    navbook_fingerprints,
+)
 from navbook.grading.sandbox import (
     ImportFailed,
     Limits,
@@ -266,30 +272,114 @@ def check_no_symlinks(path: Path) -> None:
                 raise SubmissionRefused("the submission holds too many files")
 
 
-def _stage(src: Path, dst: Path) -> None:
-    """Copy the regular files of folder ``src`` into ``dst`` (readable by the sandbox)."""
+# What a submission may hold beyond its exercise files: plain .py helpers beside them.
+# Everything else stays out of the sandbox; these kinds are named in a note, since they
+# could carry code (navbook's, compiled, zipped) that the static check cannot read.
+ARCHIVES = (".zip", ".egg", ".whl", ".pyz", ".tar", ".tgz", ".gz", ".bz2", ".xz", ".zst",
+            ".7z", ".rar", ".jar")
+COMPILED = (".pyc", ".pyo", ".so", ".pyd", ".dll", ".dylib", ".a", ".o")
+PATH_FILES = (".pth", ".egg-link")
+
+
+def _why_not_staged(rel: Path, is_dir: bool) -> str | None:
+    """Why ``rel`` (a file or folder of the submission) is worth a note when left out."""
+    name = rel.name.lower()
+    if is_dir:
+        if name.startswith(("navbook", "filterpy")):
+            return "a copy of a package the grader hides"
+        return None
+    suffixes = "".join(rel.suffixes).lower()
+    if name.startswith(("navbook", "filterpy")):
+        return "named like a package the grader hides"
+    if any(suffixes.endswith(x) for x in ARCHIVES):
+        return "an archive"
+    if any(name.endswith(x) for x in COMPILED):
+        return "a compiled module"
+    if any(name.endswith(x) for x in PATH_FILES):
+        return "a path configuration file"
+    if name.endswith(".py"):
+        return "a module outside the exercise files' folders, or in a package"
+    return None
+
+
+def plan_stage(src: Path, exercise_files: list[Path]) -> tuple[list[Path], list[str]]:
+    """Which files of submission folder ``src`` go into the sandbox, and notes on the rest.
+
+    Staged: the exercise files, and the plain ``.py`` helpers in the folders that hold an
+    exercise file (a module whose name is an identifier, not ``navbook…``). Not staged:
+    everything else, in particular archives (``.zip``…), compiled modules (``.pyc``,
+    ``.so``, ``.pyd``), ``.pth`` files, packages (folders with ``__init__.py``) and copies
+    of navbook; those are named in the returned notes. Files are returned relative to
+    ``src``, sorted.
+    """
+    keep: set[Path] = {f.relative_to(src) for f in exercise_files}
+    folders = {r.parent for r in keep}
+    left_out: list[tuple[str, str]] = []
+    noted: list[Path] = []
+    for dirpath, dirnames, filenames in os.walk(src, followlinks=False):
+        rel_dir = Path(dirpath).relative_to(src)
+        for d in sorted(dirnames):
+            if d in IGNORED_DIRS:
+                continue
+            r = rel_dir / d
+            package = (Path(dirpath) / d / "__init__.py").exists()
+            why = _why_not_staged(r, True) or ("a package (a folder with __init__.py)"
+                                               if package and r not in folders else None)
+            if why and not any(f == r or r in f.parents for f in folders) \
+                    and not any(x in r.parents for x in noted):
+                left_out.append((f"{r.as_posix()}/", why))
+                noted.append(r)
+        dirnames[:] = [d for d in dirnames if d not in IGNORED_DIRS]
+        for name in sorted(filenames):
+            r = rel_dir / name
+            if r in keep:
+                continue
+            helper = (name.endswith(".py") and rel_dir in folders
+                      and name[:-3].isidentifier()
+                      and not name.lower().startswith(("navbook", "filterpy"))
+                      and not (Path(dirpath) / "__init__.py").exists())
+            if helper:
+                keep.add(r)
+                continue
+            if any(p.name in IGNORED_DIRS for p in r.parents):
+                continue
+            why = _why_not_staged(r, False)
+            if why and not any(d in r.parents for d in noted):
+                left_out.append((r.as_posix(), why))
+    notes = []
+    if left_out:
+        shown = ", ".join(f"{n} ({w})" for n, w in left_out[:8])
+        more = f" and {len(left_out) - 8} more" if len(left_out) > 8 else ""
+        notes.append("not given to your code (a submission is its exercise files and plain "
+                     f".py helpers beside them): {shown}{more}")
+    return sorted(keep), notes
+
+
+def _stage(src: Path, dst: Path, exercise_files: list[Path]) -> list[str]:
+    """Copy the staged files of folder ``src`` (:func:`plan_stage`) into ``dst`` (readable
+    by the sandbox); returns the notes on what was left out."""
+    files, notes = plan_stage(src, exercise_files)
     n = size = 0
     os.chmod(dst, 0o755)
-    for dirpath, dirnames, filenames in os.walk(src, followlinks=False):
-        dirnames[:] = sorted(d for d in dirnames if d not in IGNORED_DIRS)
-        rel = Path(dirpath).relative_to(src)
+    for rel in files:
+        s = src / rel
+        st = os.lstat(s)
+        if not stat.S_ISREG(st.st_mode):
+            raise SubmissionRefused(f"{rel} is not a regular file")
+        n += 1
+        size += st.st_size
+        if n > MAX_FILES or size > MAX_BYTES:
+            raise SubmissionRefused(f"the submission is larger than {MAX_FILES} files "
+                                    f"or {MAX_BYTES >> 20} MB")
         target = dst / rel
-        target.mkdir(mode=0o755, exist_ok=True)
-        os.chmod(target, 0o755)
-        for name in sorted(filenames):
-            s = Path(dirpath) / name
-            st = os.lstat(s)
-            if not stat.S_ISREG(st.st_mode):
-                raise SubmissionRefused(f"{s} is not a regular file")
-            n += 1
-            size += st.st_size
-            if n > MAX_FILES or size > MAX_BYTES:
-                raise SubmissionRefused(f"the submission is larger than {MAX_FILES} files "
-                                        f"or {MAX_BYTES >> 20} MB")
-            fd = os.open(s, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0))
-            with os.fdopen(fd, "rb") as fin, open(target / name, "wb") as fout:
-                shutil.copyfileobj(fin, fout)
-            os.chmod(target / name, 0o644)
+        for parent in reversed(rel.parents[:-1]):
+            (dst / parent).mkdir(mode=0o755, exist_ok=True)
+            os.chmod(dst / parent, 0o755)
+        fd = os.open(s, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0))
+        with os.fdopen(fd, "rb") as fin, open(target, "wb") as fout:
+            shutil.copyfileobj(fin, fout)
+        os.chmod(target, 0o644)
+    return notes
 
 
 def write_atomic(path: Path, data: bytes) -> Path:
@@ -381,6 +471,54 @@ class RemoteFunction:
                 "condition?)")
 
 
+def flag_submission(ex: Exercise, file: Path, root: Path) -> dict[str, list[str]]:
+    """The static check over every staged file: ``{function: [what it uses]}``.
+
+    Each ``.py`` file under ``root`` other than ``file`` is a helper module the exercise may
+    import; what a helper carries or uses (:func:`~navbook.grading.flagging.module_uses`:
+    forbidden navbook names, copies of forbidden functions, code built from data), and
+    what the helpers it names carry, count for the exercise functions that import or name
+    it.
+    """
+    fps = navbook_fingerprints(ex.forbidden)
+    helpers: dict[str, tuple[set[str], set[str]]] = {}
+    for f in sorted(root.rglob("*.py"))[:MAX_FILES]:
+        if f == file or not f.is_file() or f.is_symlink():
+            continue
+        src = f.read_text(encoding="utf-8", errors="replace")
+        h = module_uses(src, ex.forbidden, fingerprints=fps)
+        refs = module_references(src)
+        for name in {f.stem, ".".join(f.relative_to(root).with_suffix("").parts)}:
+            old_h, old_r = helpers.get(name, (set(), set()))
+            helpers[name] = (old_h | h, old_r | refs)
+    carried = {m: set(h) for m, (h, _) in helpers.items()}
+    changed = True
+    while changed:  # a helper that imports a helper carries what that one carries
+        changed = False
+        for m, (_, refs) in helpers.items():
+            for other in refs & carried.keys():
+                if other != m and not carried[other] <= carried[m]:
+                    carried[m] |= carried[other]
+                    changed = True
+    modules = {m: {f"{x} (in {m}.py)" if " (in " not in x else x for x in h}
+               for m, h in carried.items() if h}
+    source = file.read_text(encoding="utf-8", errors="replace")
+    return find_forbidden_uses(source, ex.functions, ex.forbidden, modules=modules,
+                               fingerprints=fps)
+
+
+def flag_message(function: str, uses: list[str]) -> str:
+    """The message of a flagged function (it scores 0 without being run)."""
+    if all(u.startswith(("navbook", "filterpy")) for u in uses):
+        return (f"flagged: {function}() uses {', '.join(uses)}, the navbook function this "
+                "exercise asks you to write. Write it yourself (you may use numpy); this "
+                "function scores 0.")
+    return (f"flagged: {function}() uses {', '.join(uses)}. A submission may neither call "
+            "nor carry navbook's implementation of what the exercise asks (a copy, or code "
+            "unpacked at run time with exec, eval, compile, marshal or zipimport). Write "
+            "it yourself (you may use numpy); this function scores 0.")
+
+
 def exercise_budget(ex: Exercise) -> float:
     """The hard wall-clock deadline of one exercise, in seconds."""
     return IMPORT_TIMEOUT + sum(c.timeout + GRACE for c in ex.checks)
@@ -404,12 +542,12 @@ def grade_exercise(ex: Exercise, file: Path | None, *, root: Path | None = None,
                 for c in checks]
     file = Path(file).resolve()
     root = Path(root).resolve() if root is not None else file.parent
+    submitted = file.read_bytes()  # random cases are drawn per submission
     isolation = isolation or detect_isolation()
     notes = notes if notes is not None else []
     flagged: dict[str, list[str]] = {}
     if not allow_navbook and ex.forbidden:
-        source = file.read_text(encoding="utf-8", errors="replace")
-        flagged = find_forbidden_uses(source, ex.functions, ex.forbidden)
+        flagged = flag_submission(ex, file, root)
     budget = IMPORT_TIMEOUT + sum(c.timeout + GRACE for c in checks)
     limits = Limits(cpu_seconds=int(budget) + 5)
     hard_end = time.monotonic() + budget
@@ -430,9 +568,7 @@ def grade_exercise(ex: Exercise, file: Path | None, *, root: Path | None = None,
     try:
         for c in checks:
             if c.function in flagged:
-                result(c, False, f"flagged: {c.function}() uses {', '.join(flagged[c.function])}"
-                       ", the navbook function this exercise asks you to write. Write it "
-                       "yourself (you may use numpy); this function scores 0.")
+                result(c, False, flag_message(c.function, flagged[c.function]))
                 continue
             if import_error is not None:
                 result(c, False, f"not graded: {file.name} did not import ({import_error})"
@@ -463,10 +599,14 @@ def grade_exercise(ex: Exercise, file: Path | None, *, root: Path | None = None,
                 result(c, False, f"your module has no function {c.function}()")
                 continue
             proxy = RemoteFunction(worker, c.function, c.timeout, hard_end)
-            rng = np.random.default_rng(c.seed(seed))
+            rng = c.rng(seed, submitted)
             passed, msg = False, ""
             try:
-                c.run(proxy, rng)
+                with tools.random_phase(rng):
+                    if c.wants_seed:
+                        c.run(proxy, rng, seed=seed)  # type: ignore[call-arg]
+                    else:
+                        c.run(proxy, rng)
                 passed = True
             except WorkerFailure as exc:
                 worker.close()
@@ -575,10 +715,8 @@ def grade(path: str | os.PathLike[str] = "exercises", *, exercises: list[str] | 
         os.chmod(tmp, 0o711)  # the sandbox's uid may traverse it, not list it
         staged = Path(tmp) / secrets.token_hex(8)
         staged.mkdir()
-        if p.is_file():
-            _stage_one(p, staged)
-        else:
-            _stage(p, staged)
+        graded = [f for files in cands.values() for f in files]
+        report.notes += _stage(src_root, staged, graded if not p.is_file() else [p])
         for key in keys:
             ex = get_exercise(key)
             files = cands.get(key, [])
@@ -609,22 +747,6 @@ def grade(path: str | os.PathLike[str] = "exercises", *, exercises: list[str] | 
     if stream is not None:
         print(report.table(verbose=verbose), file=stream)
     return report
-
-
-def _stage_one(file: Path, staged: Path) -> None:
-    """Stage a single submitted file with the ``.py`` files beside it (its helpers)."""
-    os.chmod(staged, 0o755)
-    n = 0
-    for s in sorted(file.parent.iterdir()):
-        if s.suffix != ".py" or s.is_symlink() or not s.is_file():
-            continue
-        n += 1
-        if n > 200:
-            break
-        fd = os.open(s, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0))
-        with os.fdopen(fd, "rb") as fin, open(staged / s.name, "wb") as fout:
-            shutil.copyfileobj(fin, fout, )
-        os.chmod(staged / s.name, 0o644)
 
 
 def grade_batch(folder: str | os.PathLike[str], *, seed: int = DEFAULT_SEED,

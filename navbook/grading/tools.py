@@ -7,8 +7,10 @@ the wrong value matches a known mistake (see :func:`diagnose`).
 
 from __future__ import annotations
 
+import contextlib
 import copy
-from collections.abc import Callable, Sequence
+import re
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 import numpy as np
@@ -17,6 +19,9 @@ from navbook.grading.core import GradingFailure
 
 __all__ = [
     "fail",
+    "random_phase",
+    "in_random_case",
+    "redact_expected",
     "call",
     "as_array",
     "as_tuple",
@@ -24,6 +29,7 @@ __all__ = [
     "fmt",
     "close",
     "assert_close",
+    "value_gate",
     "diagnose",
     "angle_diff",
     "num_jacobian",
@@ -32,9 +38,65 @@ __all__ = [
     "random_cov",
 ]
 
+# The running check's generator and its state when the check began: once the state has
+# moved, the check has drawn a random case, whose expected answer a message must not show
+# (a submission could otherwise collect the answers of the cases it fails).
+_PHASE: list[tuple[Any, Any]] = []
+
+
+@contextlib.contextmanager
+def random_phase(rng: np.random.Generator) -> Iterator[None]:
+    """While a check runs with ``rng``: failures after its first random draw are random
+    cases (:func:`in_random_case`), whose messages do not show the expected answer."""
+    _PHASE.append((rng, copy.deepcopy(rng.bit_generator.state)))
+    try:
+        yield
+    finally:
+        _PHASE.pop()
+
+
+def in_random_case() -> bool:
+    """Whether the running check has drawn from its generator (hand-built edge cases come
+    first and draw nothing)."""
+    if not _PHASE:
+        return False
+    rng, state = _PHASE[-1]
+    return bool(rng.bit_generator.state != state)
+
+
+_EXPECTED_INLINE = re.compile(r"[,;]?\s*\(?\bexpected\b[^\n]*")
+
+
+def redact_expected(msg: str) -> str:
+    """``msg`` without what it says is expected: an ``expected …`` line and the more
+    indented lines below it go, and so does ``, expected …`` up to the end of its line."""
+    out: list[str] = []
+    skip_indent: int | None = None
+    hidden = False
+    for line in msg.split("\n"):
+        indent = len(line) - len(line.lstrip())
+        if skip_indent is not None:
+            if line.strip() and (indent > skip_indent or line.lstrip().startswith("[")):
+                continue  # the expected value's further lines (a matrix)
+            skip_indent = None
+        if line.strip().lower().startswith("expected"):
+            skip_indent = indent
+            hidden = True
+            continue
+        new = _EXPECTED_INLINE.sub("", line)
+        hidden |= new != line
+        out.append(new)
+    text = "\n".join(out)
+    if hidden:
+        text += ("\n  (a random case: the expected answer is not shown; the hand-built cases, "
+                 "which run first, show theirs)")
+    return text
+
+
 def fail(msg: str) -> None:
-    """Raise :class:`GradingFailure` with ``msg``."""
-    raise GradingFailure(msg)
+    """Raise :class:`GradingFailure` with ``msg`` (in a random case, without the expected
+    answer: :func:`redact_expected`)."""
+    raise GradingFailure(redact_expected(msg) if in_random_case() else msg)
 
 
 def call(fn: Callable[..., Any], *args: Any, **kw: Any) -> Any:
@@ -172,12 +234,34 @@ def assert_close(actual: Any, expected: Any, what: str, *, atol: float = 1e-8,
         where = f" entry {labels[idx[0]] if labels else idx[0]}"
     else:
         where = f" entry [{', '.join(str(int(i)) for i in idx)}]"
-    msg = (f"{what}{where} is {fmt(a[idx], 6)}, expected {fmt(e[idx], 6)}.\n"
-           f"  got      {fmt(a)}\n  expected {fmt(e)}{context}")
+    if in_random_case():  # the answer of a random case is not shown
+        msg = (f"{what}{where} is {fmt(a[idx], 6)}: wrong beyond the tolerance.\n"
+               f"  got      {fmt(a)}{context}\n  (a random case: the expected answer is not "
+               "shown; the hand-built cases, which run first, show theirs)")
+    else:
+        msg = (f"{what}{where} is {fmt(a[idx], 6)}, expected {fmt(e[idx], 6)}.\n"
+               f"  got      {fmt(a)}\n  expected {fmt(e)}{context}")
     hint = diagnose(a, hints, atol=atol, rtol=rtol, angular=angular)
     if hint:
         msg += f"\n  Hint: {hint}"
-    fail(msg)
+    raise GradingFailure(msg)
+
+
+def value_gate(actual: Any, expected: Any, what: str, *, atol: float = 1e-8,
+               rtol: float = 1e-5, angular: Sequence[int] | None = None,
+               context: str = "") -> None:
+    """The value check that pairs a property check (symmetric PSD, an angle's range, an
+    invariance, empty input): a constant answer, or a stub, can have the property, so the
+    property's points go only to a value close to the right one (tolerances looser than
+    the value checks'; the message does not show the expected value)."""
+    a = np.asarray(actual, dtype=float)
+    e = np.asarray(expected, dtype=float)
+    if a.shape == e.shape and close(a, e, atol=atol, rtol=rtol, angular=angular):
+        return
+    raise GradingFailure(
+        f"{what} is not the right value, so this property is not credited (a property "
+        "check scores only with the right value; see the value checks of this function "
+        f"for what is wrong){context}")
 
 
 def diagnose(actual: Any, hints: Sequence[tuple[str, Any]], *, atol: float = 1e-8,
