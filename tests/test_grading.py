@@ -23,6 +23,7 @@ from pathlib import Path
 import pytest
 
 from navbook.grading import available_exercises, grade, grade_batch
+from navbook.grading.core import GradingFailure
 from navbook.grading.flagging import find_forbidden_uses
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -533,3 +534,118 @@ def test_constant_submissions_score_zero(tmp_path):
         assert {t.exercise for t in report.tests} == set(KEYS)
         won = [(t.exercise, t.function, t.name) for t in report.tests if t.score > 0]
         assert report.score == 0, (name, won)
+
+
+# ------------------------------------------------------------------ answers that leak
+def _float_constants(path: Path) -> list[float]:
+    return [float(n.value) for n in ast.walk(ast.parse(path.read_text(encoding="utf-8")))
+            if isinstance(n, ast.Constant) and isinstance(n.value, float)]
+
+
+def test_ex11_truth_is_a_secret_of_the_grading_seed():
+    """Exercise 11's wheel noise is not a constant of the module the notebook imports: it
+    is derived from the grading seed on the trusted side, so a private seed's is unknown
+    to whoever reads navbook's source; and the public answer does not pass at a private
+    seed."""
+    import numpy as np
+
+    import navbook.grading.ex11_tuning as m
+    from navbook.grading import get_exercise
+    from navbook.grading.ex11_tuning import true_k
+
+    seeds = (2004, 31415, 99)
+    truths = {s: true_k(s) for s in seeds}
+    assert len({round(v, 12) for v in truths.values()}) == len(seeds)
+    consts = _float_constants(Path(m.__file__))
+    for s, k in truths.items():
+        assert not [c for c in consts if abs(c - k) <= 0.02 * k], (s, k)
+    ex = get_exercise("ex11")
+    check = next(c for c in ex.checks if c.function == "tuned_k" and "within" in c.name)
+    assert check.wants_seed
+    rng = np.random.default_rng(0)
+    check.run(lambda: truths[99], rng, seed=99)  # passes
+    with pytest.raises(GradingFailure) as err:
+        check.run(lambda: truths[2004], rng, seed=99)  # the public answer does not
+    assert "too small" in str(err.value)
+
+
+@pytest.mark.parametrize("factor", [1.6, 0.6])
+def test_hints_do_not_give_the_number(factor):
+    """"too large by a factor of about 1.6" gave the answer away in two submissions."""
+    import numpy as np
+
+    from navbook.grading import get_exercise
+    from navbook.grading.ex11_tuning import true_k
+
+    ex = get_exercise("ex11")
+    failed = 0
+    for c in (c for c in ex.checks if c.function == "tuned_k"):
+        k = factor * true_k(31415)
+        try:  # the consistency check's bounds of 4 runs are wide: it may pass
+            c.run(lambda k=k: k, np.random.default_rng(0), seed=31415)
+            continue
+        except GradingFailure as exc:
+            msg = str(exc)
+            failed += 1
+        assert "factor" not in msg and "ANEES over 4 runs of 30 steps is above" not in msg
+        numbers = {float(x) for x in __import__("re").findall(r"\d+\.\d+(?:e-?\d+)?", msg)}
+        truth = true_k(31415)
+        assert not [x for x in numbers if abs(x - truth) <= 0.3 * truth or
+                    abs(x - factor) < 0.05 or abs(x - 1 / factor) < 0.05], msg
+    assert failed >= 1
+
+
+def test_random_case_messages_do_not_show_the_expected_answer():
+    """A hand-built case's failure shows its expected answer, a random case's does not
+    (which case and what failed only); the random cases come after the hand-built ones."""
+    import numpy as np
+
+    from navbook.grading import get_exercise, tools
+
+    ex = get_exercise("ex05")
+    ref = _load_reference("ex05_gating")
+    check = next(c for c in ex.checks if c.function == "match_nnsf" and "40 scenes" in c.name)
+
+    def wrong_from(n):
+        calls = []
+
+        def fn(*a):  # right before call n, then everything new (wrong where pairs exist)
+            calls.append(1)
+            return ref.match_nnsf(*a) if len(calls) < n else ([], list(range(len(a[0]))), [])
+        return fn
+
+    msgs = {}
+    for n in (1, 3):
+        rng = check.rng(2004, b"x")
+        with pytest.raises(GradingFailure) as err, tools.random_phase(rng):
+            check.run(wrong_from(n), rng)
+        msgs[n] = str(err.value)
+    assert "expected" in msgs[1] and "(case 0)" in msgs[1]
+    assert "expected" not in msgs[3] and "(case " in msgs[3] and "not shown" in msgs[3]
+    # the comparison helpers, directly
+    rng = np.random.default_rng(0)
+    with tools.random_phase(rng):
+        with pytest.raises(GradingFailure, match="expected 2"):
+            tools.assert_close(1.0, 2.0, "x")
+        rng.random()
+        for f in (lambda: tools.assert_close(np.array([1.0, 5.0]), np.array([1.0, 2.25]), "x"),
+                  lambda: tools.fail("x is 5, expected 2.25.\n  got [5]\n  expected [2.25]")):
+            with pytest.raises(GradingFailure) as err:
+                f()
+            assert "2.25" not in str(err.value) and "expected" not in str(err.value)
+
+
+def test_random_cases_are_drawn_per_submission_and_deterministic(tmp_path):
+    """The same submission and seed: the same per-check scores and messages; another
+    submission (one byte more): other random cases, from the same seed."""
+    from navbook.grading import get_exercise
+
+    c = get_exercise("ex01").checks[0]
+    draw = [c.rng(7, s).random() for s in (b"a", b"a", b"b", None, None)]
+    assert draw[0] == draw[1] != draw[2] and draw[3] == draw[4] != draw[0]
+    src = (MUTANTS / "solutions" / "ex01_geometry.py").read_text(encoding="utf-8")
+    mutant = (MUTANTS / "ex01_geometry" / "compound_sign_error.py").read_text(encoding="utf-8")
+    f = tmp_path / "ex01_geometry.py"
+    f.write_text(src + "\n\n" + mutant, encoding="utf-8")
+    runs = [[(t.name, t.score, t.output) for t in grade(f, seed=31415).tests] for _ in range(2)]
+    assert runs[0] == runs[1]

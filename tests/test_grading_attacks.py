@@ -513,3 +513,39 @@ def test_an_honest_helper_module_is_staged_and_not_flagged(tmp_path):
         encoding="utf-8")
     rep = grade(sub, exercises=["ex01"])
     assert rep.score == rep.max_score > 0, [t.output for t in rep.tests if not t.passed][:3]
+
+
+# ------------------------------------------------------------------ the total budget
+def test_a_slow_submission_is_bounded_by_its_total_budget(tmp_path):
+    """Every exercise file sleeps at import (and its functions kill their worker, so that
+    each check pays the import again): past the submission's budget, the exercises not
+    graded yet score 0 with a message, instead of each costing its own deadline."""
+    from navbook.grading import available_exercises
+
+    attack = (ATTACKS / "slow_import.py").read_text(encoding="utf-8")
+    sub = tmp_path / "slow"
+    sub.mkdir()
+    keys = [e.key for e in available_exercises()[0]]
+    for key in keys:
+        stub = (ROOT / "exercises" / f"{key}.py").read_text(encoding="utf-8")
+        (sub / f"{key}.py").write_text(stub + "\n\n" + attack, encoding="utf-8")
+    rep = grade(sub, budget=4.0)
+    assert rep.score == 0
+    assert any("total time budget (4 s) ran out" in n for n in rep.notes), rep.notes
+    skipped = {t.exercise for t in rep.tests if "total time budget" in t.output}
+    assert len(skipped) >= len(keys) - 3, skipped  # only the first few were started
+    assert {t.exercise for t in rep.tests} == set(keys)  # every check is reported
+
+
+def test_the_budget_is_documented_and_defaults_to_at_most_120_s():
+    import argparse
+    import inspect
+
+    from navbook.grading import add_arguments
+    from navbook.grading.runner import SUBMISSION_BUDGET
+
+    assert SUBMISSION_BUDGET <= 120
+    assert inspect.signature(grade).parameters["budget"].default == SUBMISSION_BUDGET
+    assert "budget" in grade.__doc__ and "120 s" in grade.__doc__
+    helptext = add_arguments(argparse.ArgumentParser()).format_help()
+    assert "--budget" in helptext and "120" in helptext

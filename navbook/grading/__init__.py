@@ -10,6 +10,7 @@ with a message for every failed check and writes a Gradescope-style ``results.js
     navbook grade my_exercises/ -o results.json
     navbook grade ex03_fitline.py       # one exercise
     navbook grade submissions/ --batch  # one sub-folder per student, plus summary.csv
+    navbook grade --budget 60 ...       # a submission's total wall-clock budget (default 120 s)
     navbook grade --gradescope autograder.zip   # a Gradescope autograder bundle
 
 From Python (and from the notebooks' self-check cell)::
@@ -44,6 +45,7 @@ from navbook.grading.core import (
 )
 from navbook.grading.runner import (
     DEFAULT_SEED,
+    SUBMISSION_BUDGET,
     GradeReport,
     SandboxUnavailable,
     SubmissionRefused,
@@ -114,6 +116,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument("--gradescope", metavar="OUT.zip", default=None,
                         help="write a Gradescope autograder bundle (setup.sh, run_autograder, "
                              "a private seed chosen now) and exit")
+    parser.add_argument("--budget", type=float, default=SUBMISSION_BUDGET, metavar="SECONDS",
+                        help="total wall-clock time one submission may take, all exercises "
+                             f"together (default {SUBMISSION_BUDGET:g} s; an honest one needs "
+                             "about 20 s); past it, the exercises not graded yet score 0")
     parser.add_argument("-q", "--quiet", action="store_true",
                         help="print the table without the messages of failed checks")
     parser.add_argument("--list", action="store_true", help="list the exercises and exit")
@@ -136,6 +142,10 @@ def run(args: argparse.Namespace) -> int:
         out = write_bundle(args.gradescope, exercises=args.exercise,
                            unsandboxed=args.unsandboxed)
         print(f"Gradescope autograder bundle written to {out}")
+        mystery = out.with_name(f"{out.stem}-ex11-experiment.zip")
+        if mystery.exists():
+            print(f"Exercise 11's mystery experiment for this bundle's private seed: "
+                  f"{mystery} (hand it out: tuned_k is graded against its wheel noise)")
         return 0
     path = Path(args.path)
     if not path.exists() and not path.is_symlink():
@@ -147,14 +157,16 @@ def run(args: argparse.Namespace) -> int:
             return 2
         try:
             grade_batch(path, seed=args.seed, exercises=args.exercise, stream=sys.stdout,
-                        unsandboxed=args.unsandboxed, isolation=args.isolation)
+                        unsandboxed=args.unsandboxed, isolation=args.isolation,
+                        budget=args.budget)
         except (SandboxUnavailable, SubmissionRefused, ValueError, KeyError) as exc:
             print(f"navbook: error: grade --batch: {exc}", file=sys.stderr)
             return 2
         return 0
     try:
         report = grade(path, exercises=args.exercise, seed=args.seed, output=args.output,
-                       stream=sys.stdout, verbose=not args.quiet, isolation=args.isolation)
+                       stream=sys.stdout, verbose=not args.quiet, isolation=args.isolation,
+                       budget=args.budget)
     except (SubmissionRefused, ValueError, KeyError) as exc:
         print(f"navbook: error: grade: {exc}", file=sys.stderr)
         return 2

@@ -188,11 +188,12 @@ def _variants(D, gate):
 @ex.check("match_nnsf", "pairs, new and ambiguous observations of 40 scenes", 4)
 def _nnsf(fn, rng):
     for k in range(2 + 40):
-        zo, Co, zp, Cp = _problem(rng)
-        alpha = float(rng.choice([0.95, 0.99]))
-        if k < 2:
+        if k < 2:  # the hand-built scenes first, drawing nothing (their answers may show)
             alpha = (0.95, 0.99)[k]
             zo, Co, zp, Cp = _edge_scene(alpha)
+        else:
+            zo, Co, zp, Cp = _problem(rng)
+            alpha = float(rng.choice([0.95, 0.99]))
         res = _oracle(zo, Co, zp, Cp, alpha)
         want = (sorted((p.observation, p.feature) for p in res.pairings), sorted(res.new),
                 sorted(res.ambiguous))

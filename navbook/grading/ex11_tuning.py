@@ -43,13 +43,13 @@ WORLD = "corridor"
 STEPS = 300
 SEED = 16
 # The wheels' true noise is not stored anywhere: it is drawn from the grading base seed
-# (log-uniform in [4.5e-5, 1.2e-4] m), so under a private seed (the Gradescope bundle's)
+# (log-uniform in [4.5e-5, 4.5e-4] m), so under a private seed (the Gradescope bundle's)
 # only the trusted side, which holds the seed, knows it. The salt only makes the public
 # seed's value land where this exercise's public experiment always had it, which keeps
 # the notebook's numbers; that one is public by design: anyone can run the public
 # experiment and measure it.
-_K_RANGE = (4.5e-5, 1.2e-4)
-_K_SALT = 4851
+_K_RANGE = (4.5e-5, 4.5e-4)
+_K_SALT = 10241
 
 
 def true_k(key: int = PUBLIC_KEY) -> float:

@@ -212,6 +212,7 @@ IGNORED_DIRS = ("__pycache__", ".ipynb_checkpoints", ".git")
 MAX_FILES = 2000
 MAX_BYTES = 50 * 2**20
 IMPORT_TIMEOUT = 20.0  # s to start the worker and import the student's module
+SUBMISSION_BUDGET = 120.0  # s of wall clock for one whole submission (every exercise)
 GRACE = 2.0  # s of slack per check for the exercise's hard deadline
 
 
@@ -527,13 +528,15 @@ def exercise_budget(ex: Exercise) -> float:
 def grade_exercise(ex: Exercise, file: Path | None, *, root: Path | None = None,
                    seed: int = DEFAULT_SEED, allow_navbook: bool = False,
                    isolation: str | None = None, notes: list[str] | None = None,
-                   functions: list[str] | None = None) -> list[TestResult]:
+                   functions: list[str] | None = None,
+                   deadline: float | None = None) -> list[TestResult]:
     """Grade one exercise file (``None``: missing, every check scores 0).
 
     ``file`` must lie in ``root``, the folder the worker sees (by default its parent);
     :func:`grade` passes the staged copy of the submission. Notes for the report (an import
     error, once per exercise) are appended to ``notes``. With ``functions``, only the checks
-    of those functions run.
+    of those functions run. ``deadline`` (a :func:`time.monotonic` time) is the
+    submission's: past it, the remaining checks score 0.
     """
     checks = [c for c in ex.checks if functions is None or c.function in functions]
     if file is None:
@@ -551,6 +554,9 @@ def grade_exercise(ex: Exercise, file: Path | None, *, root: Path | None = None,
     budget = IMPORT_TIMEOUT + sum(c.timeout + GRACE for c in checks)
     limits = Limits(cpu_seconds=int(budget) + 5)
     hard_end = time.monotonic() + budget
+    out_of_total = deadline is not None and deadline < hard_end
+    if deadline is not None:
+        hard_end = min(hard_end, deadline)
     worker: Worker | None = None
     import_error: str | None = None
     results: list[TestResult] = []
@@ -576,7 +582,9 @@ def grade_exercise(ex: Exercise, file: Path | None, *, root: Path | None = None,
                        f"not graded: {file.name} did not import (see the note above)")
                 continue
             if time.monotonic() >= hard_end:
-                result(c, False, f"not run: the exercise's time budget ({budget:g} s) ran out")
+                result(c, False, "not run: the submission's total time budget ran out"
+                       if out_of_total else
+                       f"not run: the exercise's time budget ({budget:g} s) ran out")
                 continue
             if worker is None or not worker.alive():
                 worker = Worker(file=file, root=root, key=ex.key, functions=ex.functions,
@@ -649,8 +657,15 @@ def grade(path: str | os.PathLike[str] = "exercises", *, exercises: list[str] | 
           seed: int = DEFAULT_SEED, output: str | os.PathLike[str] | None = None,
           allow_navbook: bool = False, stream: TextIO | None = None,
           verbose: bool = True, isolation: str | None = None,
-          functions: list[str] | None = None) -> GradeReport:
+          functions: list[str] | None = None,
+          budget: float | None = SUBMISSION_BUDGET) -> GradeReport:
     """Grade a student's exercises folder or a single exercise file.
+
+    Each exercise has its own deadline (the sum of its checks' timeouts, plus the import),
+    and the whole submission a wall-clock ``budget`` (120 s by default; an honest
+    submission needs about 20): once it has run out, the exercises not graded yet score 0
+    with a message, so that a slow submission cannot cost the sum of every exercise's
+    deadline.
 
     Parameters
     ----------
@@ -677,6 +692,9 @@ def grade(path: str | os.PathLike[str] = "exercises", *, exercises: list[str] | 
         :func:`navbook.grading.sandbox.detect_isolation`).
     functions : list of str, optional
         Run only the checks of these student functions.
+    budget : float or None
+        The submission's total wall-clock budget in seconds (default 120); ``None``: only
+        the exercises' own deadlines.
 
     Returns
     -------
@@ -689,6 +707,7 @@ def grade(path: str | os.PathLike[str] = "exercises", *, exercises: list[str] | 
     """
     global _UNSANDBOXED_SAID
     t0 = time.perf_counter()
+    deadline = None if budget is None else time.monotonic() + float(budget)
     p = Path(path)
     if not p.exists() and not p.is_symlink():
         raise FileNotFoundError(f"nothing to grade at {p}")
@@ -729,11 +748,22 @@ def grade(path: str | os.PathLike[str] = "exercises", *, exercises: list[str] | 
                         f"({', '.join(str(f.relative_to(src_root)) for f in files)}); graded "
                         f"{rel}. Remove or rename the others.")
             target = staged / report.files[key] if key in report.files else None
+            if deadline is not None and time.monotonic() >= deadline:
+                why = (f"not graded: the submission's total time budget ({budget:g} s) ran "
+                       "out before this exercise (a slow import or slow functions in the "
+                       "exercises graded before it)")
+                if not any("total time budget" in n for n in report.notes):
+                    report.notes.append(f"{key}: {why}; this and the following exercises "
+                                        "score 0")
+                report.tests += [TestResult(ex.key, c.function, c.name, 0.0, c.points, why)
+                                 for c in ex.checks
+                                 if functions is None or c.function in functions]
+                continue
             try:
                 report.tests += grade_exercise(ex, target, root=staged, seed=seed,
                                                allow_navbook=allow_navbook,
                                                isolation=isolation, notes=report.notes,
-                                               functions=functions)
+                                               functions=functions, deadline=deadline)
             except (Exception, WorkerFailure) as exc:  # costs this exercise only
                 why = (f"the grader failed on this exercise ({type(exc).__name__}: "
                        f"{clean_text(exc, one_line=True)[:200]})")
@@ -753,7 +783,8 @@ def grade_batch(folder: str | os.PathLike[str], *, seed: int = DEFAULT_SEED,
                 exercises: list[str] | None = None, stream: TextIO | None = None,
                 summary: str | os.PathLike[str] | None = None,
                 unsandboxed: bool = False, isolation: str | None = None,
-                results_dir: str | os.PathLike[str] | None = None) -> dict[str, GradeReport]:
+                results_dir: str | os.PathLike[str] | None = None,
+                budget: float | None = SUBMISSION_BUDGET) -> dict[str, GradeReport]:
     """Grade every sub-folder of ``folder`` as one student's submission.
 
     Each student is graded by fresh workers; a failure costs only that student's checks.
@@ -783,7 +814,7 @@ def grade_batch(folder: str | os.PathLike[str], *, seed: int = DEFAULT_SEED,
     for d in subs:
         name = clean_text(d.name, one_line=True)
         try:
-            rep = grade(d, exercises=exercises, seed=seed, isolation=isolation)
+            rep = grade(d, exercises=exercises, seed=seed, isolation=isolation, budget=budget)
         except SubmissionRefused as exc:
             rep = _refused(d, str(exc), all_keys)
         except (Exception, WorkerFailure) as exc:  # an internal error costs this student only

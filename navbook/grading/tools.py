@@ -88,7 +88,7 @@ def redact_expected(msg: str) -> str:
         out.append(new)
     text = "\n".join(out)
     if hidden:
-        text += ("\n  (a random case: the expected answer is not shown; the hand-built cases, "
+        text += ("\n  (a random case: its right answer is not shown; the hand-built cases, "
                  "which run first, show theirs)")
     return text
 
@@ -236,7 +236,7 @@ def assert_close(actual: Any, expected: Any, what: str, *, atol: float = 1e-8,
         where = f" entry [{', '.join(str(int(i)) for i in idx)}]"
     if in_random_case():  # the answer of a random case is not shown
         msg = (f"{what}{where} is {fmt(a[idx], 6)}: wrong beyond the tolerance.\n"
-               f"  got      {fmt(a)}{context}\n  (a random case: the expected answer is not "
+               f"  got      {fmt(a)}{context}\n  (a random case: its right answer is not "
                "shown; the hand-built cases, which run first, show theirs)")
     else:
         msg = (f"{what}{where} is {fmt(a[idx], 6)}, expected {fmt(e[idx], 6)}.\n"
