@@ -358,3 +358,23 @@ def test_setup_sh_permissions_stop_the_hidden_source_attacks_under_the_uid_fallb
                                                 [t["output"] for t in data["tests"]][:3])
     assert snapshot() == before
     assert not [p for p in root.rglob("*") if p.lstat().st_uid == uid]
+
+
+def test_the_bundle_comes_with_the_private_ex11_experiment(tmp_path):
+    """Exercise 11 graded under the bundle's private seed: the bundle's sibling zip holds
+    that seed's mystery robot (to hand out), whose files state the datasheet value only."""
+    from navbook.grading.ex11_tuning import true_k
+    from navbook.grading.gradescope import write_bundle
+
+    out = write_bundle(tmp_path / "ag.zip", exercises=["ex11"], seed=99)
+    mystery = tmp_path / "ag-ex11-experiment.zip"
+    assert mystery.is_file()
+    with zipfile.ZipFile(mystery) as z:
+        names = z.namelist()
+        text = b"".join(z.read(n) for n in names)
+    assert "mystery/simcorridorsetup.m" in names and "mystery/truth.csv" in names
+    k = true_k(99)
+    assert f"{k:.6g}".encode() not in text and repr(k).encode() not in text
+    with zipfile.ZipFile(out) as z:
+        assert json.loads(z.read("navbook_grading.json"))["seed"] == 99
+    assert not (tmp_path / "ex01-ex11-experiment.zip").exists()
