@@ -303,7 +303,8 @@ def _why_not_staged(rel: Path, is_dir: bool) -> str | None:
     return None
 
 
-def plan_stage(src: Path, exercise_files: list[Path]) -> tuple[list[Path], list[str]]:
+def plan_stage(src: Path, exercise_files: list[Path],
+               recursive: bool = True) -> tuple[list[Path], list[str]]:
     """Which files of submission folder ``src`` go into the sandbox, and notes on the rest.
 
     Staged: the exercise files, and the plain ``.py`` helpers in the folders that hold an
@@ -311,7 +312,8 @@ def plan_stage(src: Path, exercise_files: list[Path]) -> tuple[list[Path], list[
     everything else, in particular archives (``.zip``…), compiled modules (``.pyc``,
     ``.so``, ``.pyd``), ``.pth`` files, packages (folders with ``__init__.py``) and copies
     of navbook; those are named in the returned notes. Files are returned relative to
-    ``src``, sorted.
+    ``src``, sorted. Not ``recursive`` (one file graded on its own): only the files
+    directly in ``src`` are looked at, and symbolic links among them are skipped.
     """
     keep: set[Path] = {f.relative_to(src) for f in exercise_files}
     folders = {r.parent for r in keep}
@@ -319,6 +321,9 @@ def plan_stage(src: Path, exercise_files: list[Path]) -> tuple[list[Path], list[
     noted: list[Path] = []
     for dirpath, dirnames, filenames in os.walk(src, followlinks=False):
         rel_dir = Path(dirpath).relative_to(src)
+        if not recursive:
+            dirnames[:] = []
+            filenames = [f for f in filenames if not os.path.islink(os.path.join(dirpath, f))]
         for d in sorted(dirnames):
             if d in IGNORED_DIRS:
                 continue
@@ -356,10 +361,11 @@ def plan_stage(src: Path, exercise_files: list[Path]) -> tuple[list[Path], list[
     return sorted(keep), notes
 
 
-def _stage(src: Path, dst: Path, exercise_files: list[Path]) -> list[str]:
+def _stage(src: Path, dst: Path, exercise_files: list[Path],
+           recursive: bool = True) -> list[str]:
     """Copy the staged files of folder ``src`` (:func:`plan_stage`) into ``dst`` (readable
     by the sandbox); returns the notes on what was left out."""
-    files, notes = plan_stage(src, exercise_files)
+    files, notes = plan_stage(src, exercise_files, recursive)
     n = size = 0
     os.chmod(dst, 0o755)
     for rel in files:
@@ -735,7 +741,8 @@ def grade(path: str | os.PathLike[str] = "exercises", *, exercises: list[str] | 
         staged = Path(tmp) / secrets.token_hex(8)
         staged.mkdir()
         graded = [f for files in cands.values() for f in files]
-        report.notes += _stage(src_root, staged, graded if not p.is_file() else [p])
+        report.notes += _stage(src_root, staged, graded if not p.is_file() else [p],
+                               recursive=not p.is_file())
         for key in keys:
             ex = get_exercise(key)
             files = cands.get(key, [])
