@@ -491,15 +491,19 @@ def test_staging_keeps_exercise_files_and_plain_helpers(tmp_path):
         (sub / name).write_text("X = 1\n", encoding="utf-8")
     (sub / "hw" / "pkg").mkdir()
     (sub / "hw" / "pkg" / "__init__.py").write_text("", encoding="utf-8")
+    (sub / "hw" / "pkg" / "deep.py").write_text("", encoding="utf-8")
+    (sub / "other").mkdir()
+    (sub / "other" / "mod.py").write_text("", encoding="utf-8")
     _navbook_copy(sub / "navbook")
     files, notes = plan_stage(sub, [sub / "hw" / "ex01_geometry.py", sub / "hw" / "ex01_old.py"])
     assert [f.as_posix() for f in files] == ["hw/ex01_geometry.py", "hw/ex01_old.py",
-                                             "hw/myhelpers.py"]
+                                             "hw/myhelpers.py", "top.py"]
     text = " ".join(notes)
     for left in ("hw/x.so", "hw/a.zip", "hw/b.pth", "hw/c.pyc", "hw/navbook.py", "navbook/",
-                 "hw/pkg/", "top.py"):
+                 "hw/pkg/"):
         assert left in text, (left, text)
     assert "notes.md" not in text and "navbook/geometry.py" not in text
+    assert "other/mod.py" in text
 
 
 def test_an_honest_helper_module_is_staged_and_not_flagged(tmp_path):

@@ -307,8 +307,9 @@ def plan_stage(src: Path, exercise_files: list[Path],
                recursive: bool = True) -> tuple[list[Path], list[str]]:
     """Which files of submission folder ``src`` go into the sandbox, and notes on the rest.
 
-    Staged: the exercise files, and the plain ``.py`` helpers in the folders that hold an
-    exercise file (a module whose name is an identifier, not ``navbook…``). Not staged:
+    Staged: the exercise files, and the plain ``.py`` helpers at the top of ``src`` and in
+    the folders that hold an exercise file (a module whose name is an identifier, not
+    ``navbook…``). Not staged:
     everything else, in particular archives (``.zip``…), compiled modules (``.pyc``,
     ``.so``, ``.pyd``), ``.pth`` files, packages (folders with ``__init__.py``) and copies
     of navbook; those are named in the returned notes. Files are returned relative to
@@ -316,7 +317,8 @@ def plan_stage(src: Path, exercise_files: list[Path],
     directly in ``src`` are looked at, and symbolic links among them are skipped.
     """
     keep: set[Path] = {f.relative_to(src) for f in exercise_files}
-    folders = {r.parent for r in keep}
+    # the exercise files' folders, and the top, which is on the sandbox's sys.path
+    folders = {r.parent for r in keep} | {Path(".")}
     left_out: list[tuple[str, str]] = []
     noted: list[Path] = []
     for dirpath, dirnames, filenames in os.walk(src, followlinks=False):
