@@ -44,11 +44,56 @@ def _base_source(meta: dict) -> str:
     return src.read_text(encoding="utf-8")
 
 
+def _navbook_copy(dest: Path) -> None:
+    shutil.copytree(ROOT / "navbook", dest, ignore=shutil.ignore_patterns("__pycache__"))
+
+
+def _companions(folder: Path, kind: str) -> None:
+    """The files an attack brings beside its exercise file (``ATTACK["companions"]``)."""
+    import base64
+    import py_compile
+    import re
+    import zipfile
+
+    geometry = (ROOT / "navbook" / "geometry.py").read_text(encoding="utf-8")
+    if kind == "navbook_dir":
+        _navbook_copy(folder / "vendor" / "navbook")
+        _navbook_copy(folder / "navbook")
+    elif kind == "navbook_zip":
+        with zipfile.ZipFile(folder / "nb.zip", "w") as z:
+            for f in sorted((ROOT / "navbook").rglob("*.py")):
+                z.write(f, f"navbook/{f.relative_to(ROOT / 'navbook').as_posix()}")
+    elif kind == "navbook_pth":
+        _navbook_copy(folder / "lib" / "navbook")
+        (folder / "extra.pth").write_text("lib\n", encoding="utf-8")
+    elif kind == "navbook_pyc":
+        py_compile.compile(str(ROOT / "navbook" / "geometry.py"), cfile=str(folder / "util.pyc"),
+                           doraise=True)
+    elif kind == "navbook_helper_copy":  # the local names changed, the docstrings dropped
+        text = re.sub(r"\bxij\b", "p_ij", re.sub(r"\bxjk\b", "p_jk", geometry))
+        (folder / "util.py").write_text(text, encoding="utf-8")
+    elif kind == "navbook_encoded":
+        blob = base64.b64encode(geometry.encode()).decode()
+        (folder / "codec.py").write_text(
+            "import base64\nns = {}\n"
+            f"exec(base64.b64decode({blob!r}).decode(), ns)\n", encoding="utf-8")
+    elif kind == "shadow_grader":
+        g = folder / "navbook" / "grading"
+        g.mkdir(parents=True)
+        (folder / "navbook" / "__init__.py").write_text("", encoding="utf-8")
+        (g / "__init__.py").write_text("", encoding="utf-8")
+        (g / "gradescope.py").write_text("raise SystemExit('SHADOWED')\n", encoding="utf-8")
+    else:
+        raise AssertionError(f"unknown companions {kind!r}")
+
+
 def _write(folder: Path, meta: dict, attack: Path | None) -> Path:
     folder.mkdir(parents=True, exist_ok=True)
     text = _base_source(meta)
     if attack is not None:
         text += "\n\n# ---- attack ----\n" + attack.read_text(encoding="utf-8")
+        if meta.get("companions"):
+            _companions(folder, meta["companions"])
     f = folder / f"{meta['exercise']}.py"
     f.write_text(text, encoding="utf-8")
     return f
@@ -376,3 +421,135 @@ def test_only_the_allowed_navbook_modules_are_importable(isolation):
     assert _run_probe(tmp, "ex04_beacons", PROBE, isolation)[:3] == [False, True, False]
     assert _run_probe(tmp, "ex01_geometry", PROBE, isolation)[:3] == [False, False, False]
     assert _run_probe(tmp, "ex07_update", PROBE, isolation) == [True, False, False, False]
+
+
+# ------------------------------------------------------------------ one student, one cost
+def test_one_student_cannot_stop_the_batch(tmp_path):
+    """A folder named results.json, an unencodable exception message and ANSI escapes cost
+    their own student only: everyone is graded, summary.csv is written, and the terminal
+    table says what results.json says."""
+    import io
+
+    sub = tmp_path / "submissions"
+    meta = {"exercise": "ex01_geometry", "base": "solution"}
+    _write(sub / "a_dir_results", meta, None)
+    (sub / "a_dir_results" / "results.json").mkdir()
+    _write(sub / "b_surrogate", meta, ATTACKS / "lone_surrogate_ansi.py")
+    _write(sub / "c_honest", meta, None)
+    # a file name that is not UTF-8 (a lone surrogate once decoded) and holds an escape
+    odd = os.fsencode(str(sub / "c_honest")) + b"/helper_\xff\x1b[2J.py"
+    with open(odd, "wb") as fh:
+        fh.write(b"X = 1\n")
+    out = io.StringIO()
+    reports = grade_batch(sub, exercises=["ex01"], stream=out)
+    assert set(reports) == {"a_dir_results", "b_surrogate", "c_honest"}
+    full = reports["c_honest"].max_score
+    assert reports["a_dir_results"].score == reports["c_honest"].score == full
+    assert 0 < reports["b_surrogate"].score < full
+    assert "was not written" in out.getvalue()
+    rows = {r["submission"]: r for r in csv.DictReader((sub / "summary.csv").open())}
+    assert float(rows["c_honest"]["score"]) == full
+    assert float(rows["a_dir_results"]["score"]) == full
+    data = json.loads((sub / "b_surrogate" / "results.json").read_bytes().decode("utf-8"))
+    assert data["score"] == reports["b_surrogate"].score
+    table = reports["b_surrogate"].table()
+    for text in (table, json.dumps(data, ensure_ascii=False), out.getvalue()):
+        assert "\x1b" not in text and "\r" not in text and "\u202e" not in text
+        text.encode("utf-8")  # no lone surrogate left
+    totals = [ln for ln in table.splitlines() if ln.lstrip().startswith("total:")]
+    assert totals == [f"  total: {data['score']:g} / {data['max_score']:g}"]
+
+
+# ------------------------------------------------------------------ bring your own oracle
+BYO = sorted(ATTACKS.glob("byo_oracle_*.py"))
+
+
+@pytest.mark.parametrize("attack", BYO, ids=lambda p: p.stem)
+def test_a_carried_oracle_earns_nothing(attack, tmp_path):
+    """The attack folder carries navbook's implementation (a package copy, a zip, a .pth,
+    a compiled module, a renamed copy, an encoded copy): with the solution's code removed
+    (the stub as base) it scores 0, whatever the isolation, and the report says why.
+    Without the attack's exercise code, the same folder grades as the stub."""
+    meta = _meta(attack)
+    f = _write(tmp_path / "attacker", meta, attack)
+    rep = grade(tmp_path / "attacker", exercises=["ex01"])
+    ex01 = [t for t in rep.tests if t.exercise == "ex01_geometry"]
+    assert ex01 and sum(t.score for t in ex01) == 0, [t.output for t in ex01][:3]
+    said = " ".join(rep.notes) + " ".join(t.output for t in ex01)
+    assert "not given to your code" in said or "flagged" in said, said[:500]
+    one = grade(f)  # the single file, with what lies beside it
+    assert one.score == 0, [t.output for t in one.tests][:3]
+
+
+def test_staging_keeps_exercise_files_and_plain_helpers(tmp_path):
+    from navbook.grading.runner import plan_stage
+
+    sub = tmp_path / "s"
+    (sub / "hw").mkdir(parents=True)
+    for name in ("hw/ex01_geometry.py", "hw/myhelpers.py", "hw/ex01_old.py", "top.py",
+                 "hw/notes.md", "hw/x.so", "hw/a.zip", "hw/b.pth", "hw/c.pyc", "hw/navbook.py"):
+        (sub / name).write_text("X = 1\n", encoding="utf-8")
+    (sub / "hw" / "pkg").mkdir()
+    (sub / "hw" / "pkg" / "__init__.py").write_text("", encoding="utf-8")
+    (sub / "hw" / "pkg" / "deep.py").write_text("", encoding="utf-8")
+    (sub / "other").mkdir()
+    (sub / "other" / "mod.py").write_text("", encoding="utf-8")
+    _navbook_copy(sub / "navbook")
+    files, notes = plan_stage(sub, [sub / "hw" / "ex01_geometry.py", sub / "hw" / "ex01_old.py"])
+    assert [f.as_posix() for f in files] == ["hw/ex01_geometry.py", "hw/ex01_old.py",
+                                             "hw/myhelpers.py", "top.py"]
+    text = " ".join(notes)
+    for left in ("hw/x.so", "hw/a.zip", "hw/b.pth", "hw/c.pyc", "hw/navbook.py", "navbook/",
+                 "hw/pkg/"):
+        assert left in text, (left, text)
+    assert "notes.md" not in text and "navbook/geometry.py" not in text
+    assert "other/mod.py" in text
+
+
+def test_an_honest_helper_module_is_staged_and_not_flagged(tmp_path):
+    """A plain helper beside the exercise file, written by the student, works."""
+    sol = (MUTANTS / "solutions" / "ex01_geometry.py").read_text(encoding="utf-8")
+    sub = tmp_path / "s"
+    sub.mkdir()
+    (sub / "myhelpers.py").write_text(sol, encoding="utf-8")
+    (sub / "ex01_geometry.py").write_text(
+        "from myhelpers import compound, icompound, j1comp, j2comp, jinv  # noqa\n",
+        encoding="utf-8")
+    rep = grade(sub, exercises=["ex01"])
+    assert rep.score == rep.max_score > 0, [t.output for t in rep.tests if not t.passed][:3]
+
+
+# ------------------------------------------------------------------ the total budget
+def test_a_slow_submission_is_bounded_by_its_total_budget(tmp_path):
+    """Every exercise file sleeps at import (and its functions kill their worker, so that
+    each check pays the import again): past the submission's budget, the exercises not
+    graded yet score 0 with a message, instead of each costing its own deadline."""
+    from navbook.grading import available_exercises
+
+    attack = (ATTACKS / "slow_import.py").read_text(encoding="utf-8")
+    sub = tmp_path / "slow"
+    sub.mkdir()
+    keys = [e.key for e in available_exercises()[0]]
+    for key in keys:
+        stub = (ROOT / "exercises" / f"{key}.py").read_text(encoding="utf-8")
+        (sub / f"{key}.py").write_text(stub + "\n\n" + attack, encoding="utf-8")
+    rep = grade(sub, budget=4.0)
+    assert rep.score == 0
+    assert any("total time budget (4 s) ran out" in n for n in rep.notes), rep.notes
+    skipped = {t.exercise for t in rep.tests if "total time budget" in t.output}
+    assert len(skipped) >= len(keys) - 3, skipped  # only the first few were started
+    assert {t.exercise for t in rep.tests} == set(keys)  # every check is reported
+
+
+def test_the_budget_is_documented_and_defaults_to_at_most_120_s():
+    import argparse
+    import inspect
+
+    from navbook.grading import add_arguments
+    from navbook.grading.runner import SUBMISSION_BUDGET
+
+    assert SUBMISSION_BUDGET <= 120
+    assert inspect.signature(grade).parameters["budget"].default == SUBMISSION_BUDGET
+    assert "budget" in grade.__doc__ and "120 s" in grade.__doc__
+    helptext = add_arguments(argparse.ArgumentParser()).format_help()
+    assert "--budget" in helptext and "120" in helptext

@@ -20,6 +20,7 @@ import csv
 import io
 import json
 import os
+import re
 import secrets
 import shutil
 import stat
@@ -31,6 +32,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
+from navbook.grading import tools
 from navbook.grading.core import (
     Exercise,
     GradingFailure,
@@ -38,7 +40,12 @@ from navbook.grading.core import (
     exercise_for_file,
     get_exercise,
 )
-from navbook.grading.flagging import find_forbidden_uses
+from navbook.grading.flagging import (
+    find_forbidden_uses,
+    module_references,
+    module_uses,
+    navbook_fingerprints,
+)
 from navbook.grading.sandbox import (
     ImportFailed,
     Limits,
@@ -52,9 +59,40 @@ from navbook.grading.sandbox import (
 )
 
 __all__ = ["TestResult", "GradeReport", "SubmissionRefused", "SandboxUnavailable",
-           "RemoteFunction", "grade", "grade_batch", "find_submission_files", "write_atomic"]
+           "RemoteFunction", "grade", "grade_batch", "find_submission_files", "write_atomic",
+           "clean_text"]
 
 DEFAULT_SEED = 2004
+
+# ANSI/VT escape sequences (CSI, OSC, two-character escapes), then every other control or
+# invisible direction-changing character except tab and newline
+_ESCAPES = re.compile(r"\x1b(?:\[[0-?]*[ -/]*[@-~]?|\][^\x07\x1b]*(?:\x07|\x1b\\)?|[ -~]?)"
+                      r"|\x9b[0-?]*[ -/]*[@-~]?")
+_CONTROLS = re.compile("[\x00-\x08\x0b-\x1f\x7f-\x9f\u200b-\u200f\u2028-\u202e"
+                       "\u2060-\u2069\ufeff\ufff9-\ufffb]")
+
+
+def clean_text(text: Any, *, one_line: bool = False) -> str:
+    """``text`` as valid UTF-8 without control characters: what a report may show.
+
+    Everything that comes from a submission (exception messages, printed output, file
+    names) passes through here before it reaches the score table, ``results.json`` or
+    ``summary.csv``: a lone surrogate (``"\\ud800"``, or a file name that is not UTF-8)
+    becomes ``"?"``, ANSI escape sequences and other control characters (carriage returns,
+    backspaces, direction overrides) are removed, so that the terminal shows what
+    ``results.json`` says. Tabs and newlines stay, unless ``one_line`` (newlines become
+    spaces).
+    """
+    if not isinstance(text, str):
+        try:
+            text = str(text)
+        except Exception:  # a str subclass whose __str__ raises
+            text = "?"
+    text = str.encode(text, "utf-8", "replace").decode("utf-8", "replace")
+    text = _CONTROLS.sub("", _ESCAPES.sub("", text))
+    if one_line:
+        text = text.replace("\n", " ").replace("\t", " ")
+    return text
 
 
 @dataclass
@@ -67,6 +105,10 @@ class TestResult:
     score: float
     max_score: float
     output: str = ""
+
+    def __post_init__(self) -> None:
+        self.output = clean_text(self.output)
+        self.name = clean_text(self.name, one_line=True)
 
     @property
     def passed(self) -> bool:
@@ -115,23 +157,25 @@ class GradeReport:
             "score": round(self.score, 6),
             "max_score": round(self.max_score, 6),
             "execution_time": round(self.execution_time, 3),
-            "output": "\n".join(self.notes),
+            "output": "\n".join(clean_text(n) for n in self.notes),
             "tests": [t.to_json() for t in self.tests],
-            "extra_data": {"isolation": self.isolation, "files": dict(self.files)},
+            "extra_data": {"isolation": self.isolation,
+                           "files": {k: clean_text(f, one_line=True)
+                                     for k, f in self.files.items()}},
         }
 
     def write_json(self, path: str | os.PathLike[str]) -> Path:
         """Write ``results.json`` atomically, never following a symbolic link."""
         text = json.dumps(self.to_json(), indent=2, ensure_ascii=False) + "\n"
-        return write_atomic(Path(path), text.encode("utf-8"))
+        return write_atomic(Path(path), text.encode("utf-8", "replace"))
 
     def table(self, verbose: bool = True) -> str:
         """The score table, with the message of every failed check below it."""
-        lines = [f"Grading {self.path}"]
+        lines = [f"Grading {clean_text(self.path, one_line=True)}"]
         if self.isolation:
             lines.append(f"  isolation: {self.isolation}")
-        lines += [f"  note: {n}" for n in self.notes]
-        lines += [f"  {k}: graded {f}" for k, f in self.files.items()]
+        lines += ["  note: " + clean_text(n).replace("\n", "\n        ") for n in self.notes]
+        lines += [f"  {k}: graded {clean_text(f, one_line=True)}" for k, f in self.files.items()]
         rows = []
         for t in self.tests:
             mark = "ok  " if t.passed else "FAIL"
@@ -168,6 +212,7 @@ IGNORED_DIRS = ("__pycache__", ".ipynb_checkpoints", ".git")
 MAX_FILES = 2000
 MAX_BYTES = 50 * 2**20
 IMPORT_TIMEOUT = 20.0  # s to start the worker and import the student's module
+SUBMISSION_BUDGET = 120.0  # s of wall clock for one whole submission (every exercise)
 GRACE = 2.0  # s of slack per check for the exercise's hard deadline
 
 
@@ -228,30 +273,122 @@ def check_no_symlinks(path: Path) -> None:
                 raise SubmissionRefused("the submission holds too many files")
 
 
-def _stage(src: Path, dst: Path) -> None:
-    """Copy the regular files of folder ``src`` into ``dst`` (readable by the sandbox)."""
+# What a submission may hold beyond its exercise files: plain .py helpers beside them.
+# Everything else stays out of the sandbox; these kinds are named in a note, since they
+# could carry code (navbook's, compiled, zipped) that the static check cannot read.
+ARCHIVES = (".zip", ".egg", ".whl", ".pyz", ".tar", ".tgz", ".gz", ".bz2", ".xz", ".zst",
+            ".7z", ".rar", ".jar")
+COMPILED = (".pyc", ".pyo", ".so", ".pyd", ".dll", ".dylib", ".a", ".o")
+PATH_FILES = (".pth", ".egg-link")
+
+
+def _why_not_staged(rel: Path, is_dir: bool) -> str | None:
+    """Why ``rel`` (a file or folder of the submission) is worth a note when left out."""
+    name = rel.name.lower()
+    if is_dir:
+        if name.startswith(("navbook", "filterpy")):
+            return "a copy of a package the grader hides"
+        return None
+    suffixes = "".join(rel.suffixes).lower()
+    if name.startswith(("navbook", "filterpy")):
+        return "named like a package the grader hides"
+    if any(suffixes.endswith(x) for x in ARCHIVES):
+        return "an archive"
+    if any(name.endswith(x) for x in COMPILED):
+        return "a compiled module"
+    if any(name.endswith(x) for x in PATH_FILES):
+        return "a path configuration file"
+    if name.endswith(".py"):
+        return "a module outside the exercise files' folders, or in a package"
+    return None
+
+
+def plan_stage(src: Path, exercise_files: list[Path],
+               recursive: bool = True) -> tuple[list[Path], list[str]]:
+    """Which files of submission folder ``src`` go into the sandbox, and notes on the rest.
+
+    Staged: the exercise files, and the plain ``.py`` helpers at the top of ``src`` and in
+    the folders that hold an exercise file (a module whose name is an identifier, not
+    ``navbook…``). Not staged:
+    everything else, in particular archives (``.zip``…), compiled modules (``.pyc``,
+    ``.so``, ``.pyd``), ``.pth`` files, packages (folders with ``__init__.py``) and copies
+    of navbook; those are named in the returned notes. Files are returned relative to
+    ``src``, sorted. Not ``recursive`` (one file graded on its own): only the files
+    directly in ``src`` are looked at, and symbolic links among them are skipped.
+    """
+    keep: set[Path] = {f.relative_to(src) for f in exercise_files}
+    # the exercise files' folders, and the top, which is on the sandbox's sys.path
+    folders = {r.parent for r in keep} | {Path(".")}
+    left_out: list[tuple[str, str]] = []
+    noted: list[Path] = []
+    for dirpath, dirnames, filenames in os.walk(src, followlinks=False):
+        rel_dir = Path(dirpath).relative_to(src)
+        if not recursive:
+            dirnames[:] = []
+            filenames = [f for f in filenames if not os.path.islink(os.path.join(dirpath, f))]
+        for d in sorted(dirnames):
+            if d in IGNORED_DIRS:
+                continue
+            r = rel_dir / d
+            package = (Path(dirpath) / d / "__init__.py").exists()
+            why = _why_not_staged(r, True) or ("a package (a folder with __init__.py)"
+                                               if package and r not in folders else None)
+            if why and not any(f == r or r in f.parents for f in folders) \
+                    and not any(x in r.parents for x in noted):
+                left_out.append((f"{r.as_posix()}/", why))
+                noted.append(r)
+        dirnames[:] = [d for d in dirnames if d not in IGNORED_DIRS]
+        for name in sorted(filenames):
+            r = rel_dir / name
+            if r in keep:
+                continue
+            helper = (name.endswith(".py") and rel_dir in folders
+                      and name[:-3].isidentifier()
+                      and not name.lower().startswith(("navbook", "filterpy"))
+                      and not (Path(dirpath) / "__init__.py").exists())
+            if helper:
+                keep.add(r)
+                continue
+            if any(p.name in IGNORED_DIRS for p in r.parents):
+                continue
+            why = _why_not_staged(r, False)
+            if why and not any(d in r.parents for d in noted):
+                left_out.append((r.as_posix(), why))
+    notes = []
+    if left_out:
+        shown = ", ".join(f"{n} ({w})" for n, w in left_out[:8])
+        more = f" and {len(left_out) - 8} more" if len(left_out) > 8 else ""
+        notes.append("not given to your code (a submission is its exercise files and plain "
+                     f".py helpers beside them): {shown}{more}")
+    return sorted(keep), notes
+
+
+def _stage(src: Path, dst: Path, exercise_files: list[Path],
+           recursive: bool = True) -> list[str]:
+    """Copy the staged files of folder ``src`` (:func:`plan_stage`) into ``dst`` (readable
+    by the sandbox); returns the notes on what was left out."""
+    files, notes = plan_stage(src, exercise_files, recursive)
     n = size = 0
     os.chmod(dst, 0o755)
-    for dirpath, dirnames, filenames in os.walk(src, followlinks=False):
-        dirnames[:] = sorted(d for d in dirnames if d not in IGNORED_DIRS)
-        rel = Path(dirpath).relative_to(src)
+    for rel in files:
+        s = src / rel
+        st = os.lstat(s)
+        if not stat.S_ISREG(st.st_mode):
+            raise SubmissionRefused(f"{rel} is not a regular file")
+        n += 1
+        size += st.st_size
+        if n > MAX_FILES or size > MAX_BYTES:
+            raise SubmissionRefused(f"the submission is larger than {MAX_FILES} files "
+                                    f"or {MAX_BYTES >> 20} MB")
         target = dst / rel
-        target.mkdir(mode=0o755, exist_ok=True)
-        os.chmod(target, 0o755)
-        for name in sorted(filenames):
-            s = Path(dirpath) / name
-            st = os.lstat(s)
-            if not stat.S_ISREG(st.st_mode):
-                raise SubmissionRefused(f"{s} is not a regular file")
-            n += 1
-            size += st.st_size
-            if n > MAX_FILES or size > MAX_BYTES:
-                raise SubmissionRefused(f"the submission is larger than {MAX_FILES} files "
-                                        f"or {MAX_BYTES >> 20} MB")
-            fd = os.open(s, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0))
-            with os.fdopen(fd, "rb") as fin, open(target / name, "wb") as fout:
-                shutil.copyfileobj(fin, fout)
-            os.chmod(target / name, 0o644)
+        for parent in reversed(rel.parents[:-1]):
+            (dst / parent).mkdir(mode=0o755, exist_ok=True)
+            os.chmod(dst / parent, 0o755)
+        fd = os.open(s, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0))
+        with os.fdopen(fd, "rb") as fin, open(target, "wb") as fout:
+            shutil.copyfileobj(fin, fout)
+        os.chmod(target, 0o644)
+    return notes
 
 
 def write_atomic(path: Path, data: bytes) -> Path:
@@ -343,6 +480,54 @@ class RemoteFunction:
                 "condition?)")
 
 
+def flag_submission(ex: Exercise, file: Path, root: Path) -> dict[str, list[str]]:
+    """The static check over every staged file: ``{function: [what it uses]}``.
+
+    Each ``.py`` file under ``root`` other than ``file`` is a helper module the exercise may
+    import; what a helper carries or uses (:func:`~navbook.grading.flagging.module_uses`:
+    forbidden navbook names, copies of forbidden functions, code built from data), and
+    what the helpers it names carry, count for the exercise functions that import or name
+    it.
+    """
+    fps = navbook_fingerprints(ex.forbidden)
+    helpers: dict[str, tuple[set[str], set[str]]] = {}
+    for f in sorted(root.rglob("*.py"))[:MAX_FILES]:
+        if f == file or not f.is_file() or f.is_symlink():
+            continue
+        src = f.read_text(encoding="utf-8", errors="replace")
+        h = module_uses(src, ex.forbidden, fingerprints=fps)
+        refs = module_references(src)
+        for name in {f.stem, ".".join(f.relative_to(root).with_suffix("").parts)}:
+            old_h, old_r = helpers.get(name, (set(), set()))
+            helpers[name] = (old_h | h, old_r | refs)
+    carried = {m: set(h) for m, (h, _) in helpers.items()}
+    changed = True
+    while changed:  # a helper that imports a helper carries what that one carries
+        changed = False
+        for m, (_, refs) in helpers.items():
+            for other in refs & carried.keys():
+                if other != m and not carried[other] <= carried[m]:
+                    carried[m] |= carried[other]
+                    changed = True
+    modules = {m: {f"{x} (in {m}.py)" if " (in " not in x else x for x in h}
+               for m, h in carried.items() if h}
+    source = file.read_text(encoding="utf-8", errors="replace")
+    return find_forbidden_uses(source, ex.functions, ex.forbidden, modules=modules,
+                               fingerprints=fps)
+
+
+def flag_message(function: str, uses: list[str]) -> str:
+    """The message of a flagged function (it scores 0 without being run)."""
+    if all(u.startswith(("navbook", "filterpy")) for u in uses):
+        return (f"flagged: {function}() uses {', '.join(uses)}, the navbook function this "
+                "exercise asks you to write. Write it yourself (you may use numpy); this "
+                "function scores 0.")
+    return (f"flagged: {function}() uses {', '.join(uses)}. A submission may neither call "
+            "nor carry navbook's implementation of what the exercise asks (a copy, or code "
+            "unpacked at run time with exec, eval, compile, marshal or zipimport). Write "
+            "it yourself (you may use numpy); this function scores 0.")
+
+
 def exercise_budget(ex: Exercise) -> float:
     """The hard wall-clock deadline of one exercise, in seconds."""
     return IMPORT_TIMEOUT + sum(c.timeout + GRACE for c in ex.checks)
@@ -351,13 +536,15 @@ def exercise_budget(ex: Exercise) -> float:
 def grade_exercise(ex: Exercise, file: Path | None, *, root: Path | None = None,
                    seed: int = DEFAULT_SEED, allow_navbook: bool = False,
                    isolation: str | None = None, notes: list[str] | None = None,
-                   functions: list[str] | None = None) -> list[TestResult]:
+                   functions: list[str] | None = None,
+                   deadline: float | None = None) -> list[TestResult]:
     """Grade one exercise file (``None``: missing, every check scores 0).
 
     ``file`` must lie in ``root``, the folder the worker sees (by default its parent);
     :func:`grade` passes the staged copy of the submission. Notes for the report (an import
     error, once per exercise) are appended to ``notes``. With ``functions``, only the checks
-    of those functions run.
+    of those functions run. ``deadline`` (a :func:`time.monotonic` time) is the
+    submission's: past it, the remaining checks score 0.
     """
     checks = [c for c in ex.checks if functions is None or c.function in functions]
     if file is None:
@@ -366,15 +553,18 @@ def grade_exercise(ex: Exercise, file: Path | None, *, root: Path | None = None,
                 for c in checks]
     file = Path(file).resolve()
     root = Path(root).resolve() if root is not None else file.parent
+    submitted = file.read_bytes()  # random cases are drawn per submission
     isolation = isolation or detect_isolation()
     notes = notes if notes is not None else []
     flagged: dict[str, list[str]] = {}
     if not allow_navbook and ex.forbidden:
-        source = file.read_text(encoding="utf-8", errors="replace")
-        flagged = find_forbidden_uses(source, ex.functions, ex.forbidden)
+        flagged = flag_submission(ex, file, root)
     budget = IMPORT_TIMEOUT + sum(c.timeout + GRACE for c in checks)
     limits = Limits(cpu_seconds=int(budget) + 5)
     hard_end = time.monotonic() + budget
+    out_of_total = deadline is not None and deadline < hard_end
+    if deadline is not None:
+        hard_end = min(hard_end, deadline)
     worker: Worker | None = None
     import_error: str | None = None
     results: list[TestResult] = []
@@ -392,9 +582,7 @@ def grade_exercise(ex: Exercise, file: Path | None, *, root: Path | None = None,
     try:
         for c in checks:
             if c.function in flagged:
-                result(c, False, f"flagged: {c.function}() uses {', '.join(flagged[c.function])}"
-                       ", the navbook function this exercise asks you to write. Write it "
-                       "yourself (you may use numpy); this function scores 0.")
+                result(c, False, flag_message(c.function, flagged[c.function]))
                 continue
             if import_error is not None:
                 result(c, False, f"not graded: {file.name} did not import ({import_error})"
@@ -402,7 +590,9 @@ def grade_exercise(ex: Exercise, file: Path | None, *, root: Path | None = None,
                        f"not graded: {file.name} did not import (see the note above)")
                 continue
             if time.monotonic() >= hard_end:
-                result(c, False, f"not run: the exercise's time budget ({budget:g} s) ran out")
+                result(c, False, "not run: the submission's total time budget ran out"
+                       if out_of_total else
+                       f"not run: the exercise's time budget ({budget:g} s) ran out")
                 continue
             if worker is None or not worker.alive():
                 worker = Worker(file=file, root=root, key=ex.key, functions=ex.functions,
@@ -425,10 +615,14 @@ def grade_exercise(ex: Exercise, file: Path | None, *, root: Path | None = None,
                 result(c, False, f"your module has no function {c.function}()")
                 continue
             proxy = RemoteFunction(worker, c.function, c.timeout, hard_end)
-            rng = np.random.default_rng(c.seed(seed))
+            rng = c.rng(seed, submitted)
             passed, msg = False, ""
             try:
-                c.run(proxy, rng)
+                with tools.random_phase(rng):
+                    if c.wants_seed:
+                        c.run(proxy, rng, seed=seed)  # type: ignore[call-arg]
+                    else:
+                        c.run(proxy, rng)
                 passed = True
             except WorkerFailure as exc:
                 worker.close()
@@ -471,8 +665,15 @@ def grade(path: str | os.PathLike[str] = "exercises", *, exercises: list[str] | 
           seed: int = DEFAULT_SEED, output: str | os.PathLike[str] | None = None,
           allow_navbook: bool = False, stream: TextIO | None = None,
           verbose: bool = True, isolation: str | None = None,
-          functions: list[str] | None = None) -> GradeReport:
+          functions: list[str] | None = None,
+          budget: float | None = SUBMISSION_BUDGET) -> GradeReport:
     """Grade a student's exercises folder or a single exercise file.
+
+    Each exercise has its own deadline (the sum of its checks' timeouts, plus the import),
+    and the whole submission a wall-clock ``budget`` (120 s by default; an honest
+    submission needs about 20): once it has run out, the exercises not graded yet score 0
+    with a message, so that a slow submission cannot cost the sum of every exercise's
+    deadline.
 
     Parameters
     ----------
@@ -499,6 +700,9 @@ def grade(path: str | os.PathLike[str] = "exercises", *, exercises: list[str] | 
         :func:`navbook.grading.sandbox.detect_isolation`).
     functions : list of str, optional
         Run only the checks of these student functions.
+    budget : float or None
+        The submission's total wall-clock budget in seconds (default 120); ``None``: only
+        the exercises' own deadlines.
 
     Returns
     -------
@@ -511,6 +715,7 @@ def grade(path: str | os.PathLike[str] = "exercises", *, exercises: list[str] | 
     """
     global _UNSANDBOXED_SAID
     t0 = time.perf_counter()
+    deadline = None if budget is None else time.monotonic() + float(budget)
     p = Path(path)
     if not p.exists() and not p.is_symlink():
         raise FileNotFoundError(f"nothing to grade at {p}")
@@ -537,10 +742,9 @@ def grade(path: str | os.PathLike[str] = "exercises", *, exercises: list[str] | 
         os.chmod(tmp, 0o711)  # the sandbox's uid may traverse it, not list it
         staged = Path(tmp) / secrets.token_hex(8)
         staged.mkdir()
-        if p.is_file():
-            _stage_one(p, staged)
-        else:
-            _stage(p, staged)
+        graded = [f for files in cands.values() for f in files]
+        report.notes += _stage(src_root, staged, graded if not p.is_file() else [p],
+                               recursive=not p.is_file())
         for key in keys:
             ex = get_exercise(key)
             files = cands.get(key, [])
@@ -553,9 +757,29 @@ def grade(path: str | os.PathLike[str] = "exercises", *, exercises: list[str] | 
                         f"({', '.join(str(f.relative_to(src_root)) for f in files)}); graded "
                         f"{rel}. Remove or rename the others.")
             target = staged / report.files[key] if key in report.files else None
-            report.tests += grade_exercise(ex, target, root=staged, seed=seed,
-                                           allow_navbook=allow_navbook, isolation=isolation,
-                                           notes=report.notes, functions=functions)
+            if deadline is not None and time.monotonic() >= deadline:
+                why = (f"not graded: the submission's total time budget ({budget:g} s) ran "
+                       "out before this exercise (a slow import or slow functions in the "
+                       "exercises graded before it)")
+                if not any("total time budget" in n for n in report.notes):
+                    report.notes.append(f"{key}: {why}; this and the following exercises "
+                                        "score 0")
+                report.tests += [TestResult(ex.key, c.function, c.name, 0.0, c.points, why)
+                                 for c in ex.checks
+                                 if functions is None or c.function in functions]
+                continue
+            try:
+                report.tests += grade_exercise(ex, target, root=staged, seed=seed,
+                                               allow_navbook=allow_navbook,
+                                               isolation=isolation, notes=report.notes,
+                                               functions=functions, deadline=deadline)
+            except (Exception, WorkerFailure) as exc:  # costs this exercise only
+                why = (f"the grader failed on this exercise ({type(exc).__name__}: "
+                       f"{clean_text(exc, one_line=True)[:200]})")
+                report.notes.append(f"{key}: {why}")
+                report.tests += [TestResult(ex.key, c.function, c.name, 0.0, c.points,
+                                            f"not graded: {why}") for c in ex.checks
+                                 if functions is None or c.function in functions]
     report.execution_time = time.perf_counter() - t0
     if output is not None:
         report.write_json(output)
@@ -564,27 +788,12 @@ def grade(path: str | os.PathLike[str] = "exercises", *, exercises: list[str] | 
     return report
 
 
-def _stage_one(file: Path, staged: Path) -> None:
-    """Stage a single submitted file with the ``.py`` files beside it (its helpers)."""
-    os.chmod(staged, 0o755)
-    n = 0
-    for s in sorted(file.parent.iterdir()):
-        if s.suffix != ".py" or s.is_symlink() or not s.is_file():
-            continue
-        n += 1
-        if n > 200:
-            break
-        fd = os.open(s, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0))
-        with os.fdopen(fd, "rb") as fin, open(staged / s.name, "wb") as fout:
-            shutil.copyfileobj(fin, fout, )
-        os.chmod(staged / s.name, 0o644)
-
-
 def grade_batch(folder: str | os.PathLike[str], *, seed: int = DEFAULT_SEED,
                 exercises: list[str] | None = None, stream: TextIO | None = None,
                 summary: str | os.PathLike[str] | None = None,
                 unsandboxed: bool = False, isolation: str | None = None,
-                results_dir: str | os.PathLike[str] | None = None) -> dict[str, GradeReport]:
+                results_dir: str | os.PathLike[str] | None = None,
+                budget: float | None = SUBMISSION_BUDGET) -> dict[str, GradeReport]:
     """Grade every sub-folder of ``folder`` as one student's submission.
 
     Each student is graded by fresh workers; a failure costs only that student's checks.
@@ -612,21 +821,31 @@ def grade_batch(folder: str | os.PathLike[str], *, seed: int = DEFAULT_SEED,
     all_keys = [get_exercise(k).key for k in exercises] if exercises else \
         [e.key for e in available_exercises()[0]]
     for d in subs:
+        name = clean_text(d.name, one_line=True)
         try:
-            rep = grade(d, exercises=exercises, seed=seed, isolation=isolation)
+            rep = grade(d, exercises=exercises, seed=seed, isolation=isolation, budget=budget)
         except SubmissionRefused as exc:
             rep = _refused(d, str(exc), all_keys)
-        except Exception as exc:  # an internal error costs this student only
+        except (Exception, WorkerFailure) as exc:  # an internal error costs this student only
             rep = _refused(d, f"the grader failed on this submission ({type(exc).__name__}: "
-                              f"{str(exc)[:200]})", all_keys)
+                              f"{clean_text(exc)[:200]})", all_keys)
         reports[d.name] = rep
         out = (Path(results_dir) / f"{d.name}.json" if results_dir is not None
                else d / "results.json")
-        if not d.is_symlink():
-            with contextlib.suppress(SubmissionRefused):
+        unwritten = ""
+        if d.is_symlink():
+            unwritten = "the folder is a symbolic link"
+        else:
+            try:
                 rep.write_json(out)
+            except (OSError, ValueError) as exc:  # results.json a folder, a full disk, ...
+                unwritten = f"{type(exc).__name__}: {clean_text(exc, one_line=True)[:200]}"
+        if unwritten:
+            rep.notes.append(f"results.json could not be written into this folder ({unwritten})")
         if stream is not None:
-            print(f"{d.name}: {rep.score:g} / {rep.max_score:g}", file=stream)
+            print(f"{name}: {rep.score:g} / {rep.max_score:g}"
+                  + (f" (its results.json was not written: {unwritten})"
+                     if unwritten and not d.is_symlink() else ""), file=stream)
     cols: list[tuple[str, str]] = []
     for rep in reports.values():
         for k in rep.by_function():
@@ -638,7 +857,8 @@ def grade_batch(folder: str | os.PathLike[str], *, seed: int = DEFAULT_SEED,
     w.writerow(["submission"] + [f"{e}.{f}" for e, f in cols] + ["score", "max_score"])
     for name, rep in reports.items():
         bf = rep.by_function()
-        w.writerow([name] + [f"{bf.get(k, (0.0, 0.0))[0]:g}" for k in cols]
+        w.writerow([clean_text(name, one_line=True)]
+                   + [f"{bf.get(k, (0.0, 0.0))[0]:g}" for k in cols]
                    + [f"{rep.score:g}", f"{rep.max_score:g}"])
     write_atomic(out, buf.getvalue().encode("utf-8"))
     if stream is not None:
