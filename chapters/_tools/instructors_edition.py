@@ -46,7 +46,8 @@ the better tunings lower the odometry noise, the laser's range noise and the
 compensation terms together. Measured on bakery3 over 36 settings: the NIS per degree
 of freedom reaches 0.8 only at the cost of about 40 % of the pairings, so 5 of the 7
 measured points (the reference below: 0.10 to 0.60, 77 % of the pairings) is a good
-result there, and the write-up should say why the last step costs the map. The write-up should show one feature's innovations over time: they
+result there, and the write-up should say why the last step costs the map. It should
+also show one feature's innovations over time: they
 are strongly correlated from step to step (the whiteness test's lag-1 ρ is 0.5 to 0.95
 on the four runs), because a line's extraction error persists while the robot sees the
 same wall from nearly the same place — so the NIS time average is not the χ² its bounds
