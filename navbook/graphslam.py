@@ -654,7 +654,8 @@ def optimize(graph: FactorGraph, x0: NDArray[np.float64], *,
     costs = [cost]
     converged = False
     it = 0
-    for it in range(1, max_iterations + 1):
+    for i in range(1, max_iterations + 1):
+        it = i
         H = (J.T @ J).tocsc()
         g = J.T @ r
         if method == "lm":
