@@ -194,7 +194,8 @@ def _integrate_all(cls: type[Feature], z: NDArray[np.float64], Cz: NDArray[np.fl
 
 
 def _observe_one(ps: ParticleSet, cls: type[Feature], z: NDArray[np.float64],
-                 Cz: NDArray[np.float64], gate: float, slot: int | None) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+                 Cz: NDArray[np.float64], gate: float, slot: int | None
+                 ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
     """Associate, update or create one observation in every particle.
 
     ``slot`` given (known association): that slot in every particle. Returns the log
