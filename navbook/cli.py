@@ -15,6 +15,9 @@ Subcommands
     EKF-SLAM with NNSF (:func:`navbook.slam.run_slam`), a progress bar on stderr and a
     summary. ``--plot`` draws the floor plan (:func:`navbook.plotting.draw_floor_plan`:
     observed segments, estimated path, robot); ``--infinite`` adds the infinite lines.
+    ``--method graph`` (:func:`navbook.graphslam.run_graph_slam`) or ``--method fastslam
+    [--particles N] [--seed S]`` (:func:`navbook.fastslam.run_fastslam`) write the same
+    map JSON and history columns.
 ``navbook rawdata SETUP|EXPERIMENT [--start N] [--steps M] --plot RAW.png``
     The raw data as the toolbox's ``drawrawdata`` draws them; needs only the encoders.
 ``navbook grade [PATH] [-o results.json] [-e KEY]... [--batch] [--seed N] [--list]``
@@ -437,6 +440,14 @@ def _add_slam(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--filterpy", action="store_true",
                    help="perform every EKF update through filterpy (a cross-check)")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
+    p.add_argument("--method", choices=("ekf", "graph", "fastslam"), default="ekf",
+                   help="ekf (default), graph (graph SLAM over the EKF's pairings, "
+                   "Levenberg-Marquardt) or fastslam (FastSLAM 1.0); every method writes the "
+                   "same map JSON and history columns")
+    p.add_argument("--particles", type=int, default=100, metavar="N",
+                   help="with --method fastslam: number of particles (default 100)")
+    p.add_argument("--seed", type=int, default=0, metavar="S",
+                   help="with --method fastslam: seed of the random generator (default 0)")
     p.set_defaults(handler=_cmd_slam)
 
 
@@ -471,6 +482,8 @@ def _cmd_slam(args: argparse.Namespace) -> int:
     from navbook.slam import check_slam
 
     check_slam(exp)
+    if args.method != "ekf":
+        return _cmd_slam_other(args, exp)
     bar = None
     poses: list = []                     # the estimated path, for --plot
 
@@ -499,6 +512,40 @@ def _cmd_slam(args: argparse.Namespace) -> int:
     if args.history:
         out.add("--history", args.history, res.write_history_csv)
     if args.plot:
+        fig = _floor_plan_figure(res.map, poses, res.experiment, res.n_steps, args.infinite)
+        out.add("--plot", args.plot, _figure_writer(fig))
+    out.commit()
+    if not args.quiet:
+        print(res.summary())
+    return 0
+
+
+def _cmd_slam_other(args: argparse.Namespace, exp) -> int:
+    """``navbook slam --method graph|fastslam``: the same outputs as EKF-SLAM's."""
+    if args.compat or args.filterpy:
+        flag = "--compat" if args.compat else "--filterpy"
+        raise NavbookInputError(f"{flag} is a setting of EKF-SLAM only, not of "
+                                f"--method {args.method}")
+    if args.method == "graph":
+        from navbook.graphslam import run_graph_slam
+
+        res = run_graph_slam(exp, start=args.start, steps=args.steps)
+    else:
+        if args.particles < 1:
+            raise NavbookInputError(f"--particles must be >= 1, got {args.particles}")
+        import numpy as np
+
+        from navbook.fastslam import run_fastslam
+
+        res = run_fastslam(exp, start=args.start, steps=args.steps,
+                           particles=args.particles, rng=np.random.default_rng(args.seed))
+    out = _Outputs()
+    if args.save_map:
+        out.add("--save-map", args.save_map, res.map.save)
+    if args.history:
+        out.add("--history", args.history, res.write_history_csv)
+    if args.plot:
+        poses = list(res.history_array()[:, 4:7])
         fig = _floor_plan_figure(res.map, poses, res.experiment, res.n_steps, args.infinite)
         out.add("--plot", args.plot, _figure_writer(fig))
     out.commit()
