@@ -48,8 +48,10 @@ from navbook.slam import (
     Pairing,
     SlamResult,
     StepResult,
+    _step_time,
     check_slam,
     initial_map,
+    observe,
     resolve_experiment,
     slam_step,
 )
@@ -66,6 +68,7 @@ __all__ = [
     "relative_motion",
     "predict_batch",
     "record_ekf",
+    "record_labels",
     "initial_values",
     "residuals",
     "linearize",
@@ -433,6 +436,74 @@ def record_ekf(experiment: Experiment | str | Any, start: int = 1, steps: int | 
     return EkfRecord(graph, np.array(poses).reshape(-1, 3), m, history, exp)
 
 
+def record_labels(experiment: Experiment | str | Any, start: int = 1,
+                  steps: int | None = None, *, overrides: dict[str, Any] | None = None,
+                  floor: float = 1e-9) -> EkfRecord:
+    """The factor graph of a simulated run with the simulator's known association.
+
+    No filter runs: every step's observations (the same extraction as EKF-SLAM) are
+    paired by :class:`navbook.sim.KnownAssociation`'s ``world_feature`` (the labels and
+    the true pose pick the world feature, which the estimate never sees); a feature's id
+    is its world id. The record's poses are dead reckoning and its map ``None``, so start
+    :func:`optimize` from ``initial_values(record, "odometry")``. This front end costs
+    ``O(1)`` per step, which is what a 20 000-step benchmark needs.
+
+    Parameters and returns as for :func:`record_ekf`.
+    """
+    from navbook import io
+    from navbook.sim import KnownAssociation
+
+    exp = resolve_experiment(experiment, overrides)
+    check_slam(exp)
+    known = KnownAssociation(exp)
+    m = initial_map(exp)
+    robot = m.robot
+    assert robot is not None
+    sid = odometry_sensor(exp)
+    prior = (np.array(robot.x, dtype=float), np.array(robot.C, dtype=float))
+    deltas, dCs = [], []
+    pairs: list[tuple[int, int, Feature, int]] = []
+    fpos: dict[int, int] = {}
+    fids: list[int] = []
+    fcls: list[type[Feature]] = []
+    stepobs: list[_StepObs] = []
+    history: list[StepResult] = []
+    for kpose, step in enumerate(io.iter_steps(exp, start=start, steps=steps), start=1):
+        readings = odometry_readings(step, sid)
+        d, C = relative_motion(robot, readings, exp.sensors[sid])
+        deltas.append(d)
+        dCs.append(C)
+        obs = observe(exp, step)
+        used: set[int] = set()
+        new_ids: list[int] = []
+        for i, o in enumerate(obs):
+            wf = known.world_feature(step.k, o)
+            if wf is None or wf in used:
+                continue
+            used.add(wf)
+            if wf not in fpos:
+                fpos[wf] = len(fids)
+                fids.append(wf)
+                fcls.append(type(o))
+                new_ids.append(wf)
+            pairs.append((kpose, i, o, fpos[wf]))
+        t = _step_time(step, exp)
+        stepobs.append(_StepObs(step.k, t, len(readings), obs))
+        history.append(StepResult(step.k, t, len(readings), (prior[0], prior[1]),
+                                  (prior[0], prior[1]), None,
+                                  Matching([], [], [], None, None, {}), new_ids,
+                                  _n_obs=len(obs)))
+    floor_I = floor * np.eye(3)
+    graph = FactorGraph((prior[0], prior[1] + floor_I),
+                        np.array(deltas, dtype=float).reshape(-1, 3),
+                        np.array(dCs, dtype=float).reshape(-1, 3, 3) + floor_I,
+                        _blocks_from(pairs), fids, fcls, stepobs, floor)
+    rec = EkfRecord(graph, np.zeros((graph.n_poses, 3)), None, history, exp)  # type: ignore[arg-type]
+    x = initial_values(rec, "odometry")
+    rec.poses = x[:3 * graph.n_poses].reshape(-1, 3).copy()
+    return rec
+
+
 def initial_values(record: EkfRecord, source: Literal["ekf", "odometry"] = "ekf"
                    ) -> NDArray[np.float64]:
     """A starting point for :func:`optimize`, ``(n,)``.
@@ -443,12 +514,12 @@ def initial_values(record: EkfRecord, source: Literal["ekf", "odometry"] = "ekf"
     """
     g = record.graph
     x = np.zeros(g.size)
-    if source == "ekf":
+    if source == "ekf" and record.map is not None:
         x[:3 * g.n_poses] = record.poses.ravel()
         for j, fid in enumerate(g.feature_ids):
             x[g.feature_slice(j)] = record.map.entity(fid).x
         return x
-    if source != "odometry":
+    if source not in ("odometry", "ekf"):
         raise ValueError(f"source must be 'ekf' or 'odometry', got {source!r}")
     P = np.zeros((g.n_poses, 3))
     P[0] = g.prior[0]
@@ -857,7 +928,8 @@ def run_graph_slam(experiment: Experiment | str | Any, start: int = 1,
                    method: Literal["gn", "lm"] = "lm", init: Literal["ekf", "odometry"] = "ekf",
                    covariances: Literal["all", "map", "none"] = "all",
                    max_iterations: int = 100, tol: float = 1e-10,
-                   floor: float = 1e-9) -> GraphSlamResult:
+                   floor: float = 1e-9,
+                   front_end: Literal["ekf", "labels"] = "ekf") -> GraphSlamResult:
     """Graph SLAM over a whole experiment.
 
     The front end is an EKF-SLAM run (:func:`record_ekf`) whose pairings become the
@@ -885,14 +957,22 @@ def run_graph_slam(experiment: Experiment | str | Any, start: int = 1,
         See :func:`optimize`.
     floor : float
         See :attr:`FactorGraph.floor`.
+    front_end : {"ekf", "labels"}
+        ``"labels"``: no filter, a simulated run's known association
+        (:func:`record_labels`); the start is dead reckoning and ``associate`` is unused.
 
     Returns
     -------
     GraphSlamResult
     """
     t0 = _time.perf_counter()
-    rec = record_ekf(experiment, start, steps, overrides=overrides, associate=associate,
-                     floor=floor)
+    if front_end == "labels":
+        rec = record_labels(experiment, start, steps, overrides=overrides, floor=floor)
+    elif front_end == "ekf":
+        rec = record_ekf(experiment, start, steps, overrides=overrides, associate=associate,
+                         floor=floor)
+    else:
+        raise ValueError(f"front_end must be 'ekf' or 'labels', got {front_end!r}")
     g = rec.graph
     x = initial_values(rec, init)
     x, info = optimize(g, x, method=method, max_iterations=max_iterations, tol=tol)
@@ -928,7 +1008,13 @@ def _fold_state(g: FactorGraph, x: NDArray[np.float64]) -> NDArray[np.float64]:
 def _smoothed_map(rec: EkfRecord, g: FactorGraph, x: NDArray[np.float64],
                   covariances: str) -> StochasticMap:
     y = _fold_state(g, x)
-    m = rec.map.copy()
+    if rec.map is None:
+        m = initial_map(rec.experiment)
+        for j, fid in enumerate(g.feature_ids):
+            c = g.feature_classes[j]
+            m.add(c.from_state(None, np.zeros(c.dim), np.zeros((c.dim, c.dim)), {}), id=fid)
+    else:
+        m = rec.map.copy()
     K = g.n_poses - 1
     idx = [3 * K, 3 * K + 1, 3 * K + 2]
     order = [g.feature_ids.index(e.id) for e in m]
