@@ -174,3 +174,18 @@ def test_line_factors_on_the_corridor(tmp_path) -> None:
     x1, info = gs.optimize(g, gs.initial_values(rec))
     assert info.converged and info.cost <= info.costs[0]
     assert math.isfinite(info.cost)
+
+
+def test_labels_front_end_is_the_ekf_with_labels(beacons_run, rec) -> None:
+    """The filter-free front end builds the same factors as the EKF run with labels, so
+    both reach one optimum (from dead reckoning and from the EKF's estimate)."""
+    lab = gs.record_labels(beacons_run)
+    assert lab.graph.n_factors == rec.graph.n_factors
+    x_a, _ = gs.optimize(lab.graph, gs.initial_values(lab, "odometry"), tol=1e-12)
+    x_b, _ = gs.optimize(rec.graph, gs.initial_values(rec), tol=1e-12)
+    P_a = x_a[:3 * lab.graph.n_poses].reshape(-1, 3)
+    P_b = x_b[:3 * rec.graph.n_poses].reshape(-1, 3)
+    np.testing.assert_allclose(P_a[:, :2], P_b[:, :2], atol=1e-8)
+    assert np.abs(np.asarray(diffangleunwrap(P_a[:, 2], P_b[:, 2]))).max() < 1e-8
+    res = gs.run_graph_slam(beacons_run, front_end="labels", covariances="map")
+    assert sorted(e.id for e in res.map) == sorted(lab.graph.feature_ids)
