@@ -38,7 +38,7 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from navbook.features import Feature
+from navbook.features import ArLineFeature, Feature
 from navbook.geometry import setangletorange
 from navbook.graphslam import predict_batch, relative_motion
 from navbook.map import StochasticMap
@@ -413,7 +413,7 @@ def _heaviest_map(ps: ParticleSet, m0: StochasticMap, history: list[StepResult]
     for cls, cm in ps.maps.items():
         for s in np.flatnonzero(cm.used[i]):
             xf = cm.x[i, s].copy()
-            if cls.kind == "arline":
+            if issubclass(cls, ArLineFeature):
                 xf[0] = setangletorange(float(xf[0]))
             feats.append((int(cm.order[i, s]), cls.from_state(None, xf, cm.C[i, s], {})))
     for _, f in sorted(feats, key=lambda t: t[0]):
