@@ -63,6 +63,8 @@ if TYPE_CHECKING:
 __all__ = [
     "FactorGraph",
     "ObservationBlock",
+    "EkfRecord",
+    "information",
     "GraphSlamResult",
     "OptimizeInfo",
     "relative_motion",
