@@ -23,6 +23,7 @@ parts:
       - file: chapters/07_five_datasets
       - file: chapters/08_own_data
       - file: chapters/09_extending
+      - file: chapters/11_graph_fastslam
   - caption: Exercises
     chapters:
       - file: chapters/exercises
