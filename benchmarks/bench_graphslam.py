@@ -19,7 +19,8 @@ Rows:
   graph SLAM batch solve of the same run, with the fitted exponents against the number
   of features.
 
-``NAVBOOK_BENCH_GRAPH_STEPS`` replaces 20 000 (a quick look).
+``NAVBOOK_BENCH_GRAPH_STEPS`` replaces 20 000 (a quick look);
+``NAVBOOK_BENCH_GRAPH_PARTS=long`` or ``=scaling`` runs one part. The sensors reach 4 m.
 """
 
 from __future__ import annotations
@@ -38,8 +39,12 @@ import numpy as np
 from benchmarks import row
 
 STEPS = int(os.environ.get("NAVBOOK_BENCH_GRAPH_STEPS", "20000"))
+PARTS = os.environ.get("NAVBOOK_BENCH_GRAPH_PARTS", "long,scaling").split(",")
+#: The sensors reach 4 m (the simulator's default is 8 m): about four beacons a step, as in
+#: the CAS experiments, instead of thirty.
+RANGE = 4.0
 SIZES = (6, 9, 12, 16)
-SIZE_STEPS = 600
+SIZE_STEPS = int(os.environ.get("NAVBOOK_BENCH_GRAPH_SIZE_STEPS", "600"))
 
 
 def grid_world(n_side: int = 16, spacing: float = 2.5, seed: int = 0):
@@ -63,8 +68,9 @@ def grid_world(n_side: int = 16, spacing: float = 2.5, seed: int = 0):
 def _experiment(folder: Path, n_side: int, steps: int, seed: int = 1) -> Path:
     import navbook.sim as sim
 
-    return sim.write_experiment(sim.simulate(grid_world(n_side), steps=steps, seed=seed),
-                                folder / f"grid{n_side}-{steps}")
+    cfg = sim.SimConfig(rs=RANGE)
+    return sim.write_experiment(sim.simulate(grid_world(n_side), steps=steps, seed=seed,
+                                             config=cfg), folder / f"grid{n_side}-{steps}")
 
 
 _CHILD = """
@@ -163,7 +169,8 @@ def _scaling(folder: Path) -> list[dict]:
 def run() -> list[dict]:
     with tempfile.TemporaryDirectory() as d:
         folder = Path(d)
-        return _long_run(folder) + _scaling(folder)
+        rows = _long_run(folder) if "long" in PARTS else []
+        return rows + (_scaling(folder) if "scaling" in PARTS else [])
 
 
 if __name__ == "__main__":
