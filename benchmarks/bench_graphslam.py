@@ -82,14 +82,15 @@ x0 = gs.initial_values(rec, "odometry")
 r, J = gs.linearize(rec.graph, x0)
 nnz = int((J.T @ J).nnz)
 before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-t = time.perf_counter()
+t, c = time.perf_counter(), time.process_time()
 x, info = gs.optimize(rec.graph, x0, method="lm")
-dt = time.perf_counter() - t
+dt, cpu = time.perf_counter() - t, time.process_time() - c
 after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 P = x[:3 * rec.graph.n_poses].reshape(-1, 3)
 np.save(sys.argv[2], P)
-print(json.dumps({"seconds": dt, "mb": (after - before) / 1024, "base_mb": before / 1024,
-                  "nnz": nnz, "iterations": info.iterations, "converged": info.converged}))
+print(json.dumps({"seconds": dt, "cpu": cpu, "mb": (after - before) / 1024,
+                  "base_mb": before / 1024, "nnz": nnz, "iterations": info.iterations,
+                  "converged": info.converged}))
 """
 
 
@@ -119,7 +120,8 @@ def _long_run(folder: Path) -> list[dict]:
         row(f"graph SLAM front end ({n})", t_front, "s", None,
             "extraction + known association"),
         row(f"graph SLAM batch LM solve ({n})", res["seconds"], "s", 120.0,
-            f"{res['iterations']} iterations, converged={res['converged']}"),
+            f"{res['iterations']} iterations, converged={res['converged']}, "
+            f"{res['cpu']:.0f} s CPU"),
         row("graph SLAM solve: peak memory above the graph", res["mb"], "MB", 1500.0,
             f"graph held in {res['base_mb']:.0f} MB"),
         row("graph SLAM unknowns / factors", float(g.size), "",
