@@ -12,6 +12,12 @@ Python object), measured on this machine in the same session: encoder file 14.9x
 size (680 MB above the baseline) in 13.8 s, scan file 16.8x (775 MB) in 4.4 s -- the
 issue's 27x counts the whole RSS. The machine is shared, so times vary by 2x between
 runs; the rows give the best time (and the highest peak) of two runs.
+
+Issue 22.8: a 44 MB scan file of one-digit tokens (the most numbers a file of its size
+can hold, 4 bytes of float64 per byte of file), ``navbook import --steps 1``: peak
+memory above the baseline against the numbers kept (8 bytes each) plus one file size
+(target <= 1). Before (commit b0541c7, which held the whole file and concatenated the
+chunks' numbers): 360 MB above the baseline, 176 MB of numbers, ratio 1.66.
 """
 
 from __future__ import annotations
@@ -60,6 +66,54 @@ t = time.perf_counter() - t0
 peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
 print(json.dumps({"steps": n, "seconds": t, "peak": peak, "base": base}))
 """
+
+
+_DIGITS_CHILD = r"""
+import json, sys
+from navbook.io import Experiment, iter_steps
+
+def status(key):
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith(key):
+                return int(line.split()[1]) * 1024
+    return 0
+
+exp = Experiment.from_dict({"sensor1": {"datafile": sys.argv[1], "label": "S",
+                            "indexstr": "1,2,3,4:2:end,5:2:end"}, "mastersensid": 1})
+base = status("VmRSS:")
+it = iter_steps(exp, steps=1)
+for step in it:
+    step.sensors[1]
+d = it.data[1]
+kept = sum(a.nbytes for a in (d.values, d.times, d.phys, d.ntok, d.offsets) if a is not None)
+print(json.dumps({"peak": status("VmHWM:"), "base": base, "kept": kept}))
+"""
+
+
+def digits_rows() -> list[dict]:
+    """Issue 22.8: peak memory of the first step of a 44 MB file of one-digit tokens."""
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "digits.scn"
+        body = " ".join(str(i % 10) for i in range(722))
+        with open(path, "w") as f:
+            k = 0
+            while f.tell() < 44_000_000:
+                f.write(f"S {1000 + k} 361 {body}\n")
+                k += 1
+        size = path.stat().st_size
+        try:
+            out = subprocess.run([sys.executable, "-c", _DIGITS_CHILD, str(path)], check=True,
+                                 capture_output=True, text=True, timeout=600)
+            got = json.loads(out.stdout.strip().splitlines()[-1])
+        except Exception as e:  # report, do not fail the table
+            return [row("io: 44 MB file of one-digit tokens, --steps 1", float("nan"), "",
+                        1.0, note=f"{type(e).__name__}: {str(e)[:60]}")]
+    over = got["peak"] - got["base"]
+    return [row(f"io: {size / 1e6:.0f} MB file of one-digit tokens, first step: peak above "
+                "baseline / (numbers kept + file size)", over / (got["kept"] + size), "",
+                1.0, note=f"{over / 1e6:.0f} MB above baseline, {got['kept'] / 1e6:.0f} MB of "
+                "numbers; before: 360 MB (1.66)")]
 
 
 def _make_files(folder: Path) -> dict[str, Path]:
@@ -143,6 +197,7 @@ def run() -> list[dict]:
 
     rows = []
     if os.environ.get("NAVBOOK_BENCH_NO_MEMORY") != "1":
+        rows.extend(digits_rows())
         rows.extend(memory_rows())
     try:
         datasets.data_root()

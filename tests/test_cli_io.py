@@ -112,7 +112,7 @@ def test_unreadable_setup_exits_2_with_one_line(tmp_path, capsys, monkeypatch):
 
     setup, _, _ = make_case(tmp_path, "truncated line")
     (tmp_path / "enc.txt").write_text("".join(f"E {t} 0 0\n" for t in range(1, 11)))
-    real = Path.read_bytes
+    real, real_open = Path.read_bytes, Path.open
     for victim in (setup, tmp_path / "enc.txt"):
 
         def denied(self, victim=victim):
@@ -120,7 +120,13 @@ def test_unreadable_setup_exits_2_with_one_line(tmp_path, capsys, monkeypatch):
                 raise PermissionError(13, "Permission denied", str(self))
             return real(self)
 
+        def denied_open(self, *a, victim=victim, **kw):  # data files are streamed
+            if self == victim:
+                raise PermissionError(13, "Permission denied", str(self))
+            return real_open(self, *a, **kw)
+
         monkeypatch.setattr(Path, "read_bytes", denied)
+        monkeypatch.setattr(Path, "open", denied_open)
         assert cli.main(["import", str(setup), "--json"]) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and err.startswith("navbook: error: ")

@@ -471,7 +471,7 @@ def test_unreadable_data_file_names_file_and_reason(tmp_path, monkeypatch):
     setup, _, _ = make_case(tmp_path, "truncated line")
     (tmp_path / "enc.txt").write_text(ENC)
     exp = read_setup(setup)
-    real = Path.read_bytes
+    real, real_open = Path.read_bytes, Path.open
     scan = tmp_path / "scan.txt"
 
     def denied(self):
@@ -479,7 +479,13 @@ def test_unreadable_data_file_names_file_and_reason(tmp_path, monkeypatch):
             raise PermissionError(13, "Permission denied", str(self))
         return real(self)
 
+    def denied_open(self, *a, **kw):  # the reader streams the file (issue 22.8)
+        if self == scan:
+            raise PermissionError(13, "Permission denied", str(self))
+        return real_open(self, *a, **kw)
+
     monkeypatch.setattr(Path, "read_bytes", denied)
+    monkeypatch.setattr(Path, "open", denied_open)
     with pytest.raises(DataFileError) as e:
         list(iter_steps(exp))
     assert e.value.file == str(scan)

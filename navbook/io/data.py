@@ -47,6 +47,7 @@ where the original would silently read something else):
 
 from __future__ import annotations
 
+import array
 import math
 import re
 from collections.abc import Iterator, Mapping
@@ -162,8 +163,9 @@ def _split_lines(data: bytes) -> list[bytes]:
 
 
 #: Bytes of a data file parsed at a time: the Python objects of one chunk (lines,
-#: tokens) are all that exists at once, whatever the file's size.
-_CHUNK = 1 << 20
+#: tokens: about 20 bytes per byte of a file of one-digit tokens) are all that exists at
+#: once, whatever the file's size.
+_CHUNK = 1 << 18
 #: Largest magnitude of a data value (every token but the timestamp): no sensor reading
 #: in the toolbox's units comes near it, and the arithmetic stays far from overflow.
 MAX_DATA_VALUE = 1e12
@@ -171,15 +173,38 @@ MAX_DATA_VALUE = 1e12
 MAX_TIME = 1e19
 
 
-def _chunks(data: bytes) -> Iterator[tuple[int, bytes, list[bytes]]]:
-    """``(index of the first line, chunk bytes, lines)`` over whole lines of ``data``
-    (LF, CRLF or lone CR endings; no trailing empty line)."""
-    n = len(data)
-    pos = line0 = 0
-    while pos < n:
-        end = data.find(b"\n", pos + _CHUNK) if pos + _CHUNK < n else -1
-        end = n if end < 0 else end + 1
-        chunk = data[pos:end] if (pos or end != n) else data
+def _chunks(f: Any) -> Iterator[tuple[int, bytes, list[bytes]]]:
+    """``(index of the first line, chunk bytes, lines)`` over whole lines of the binary
+    file ``f``, read about ``_CHUNK`` bytes at a time (LF, CRLF or lone CR endings; no
+    trailing empty line; a UTF-8 byte order mark at the start is dropped).
+
+    Only about one chunk of the file is in memory at a time: a chunk ends after the last
+    LF of what was read, or after a CR whose next byte was read too (so that a CRLF is
+    never cut in two).
+    """
+    line0 = 0
+    pending: list[bytes] = []  # read, not yet yielded
+    first = True
+    while True:
+        block = f.read(_CHUNK)
+        if first:
+            first = False
+            if block.startswith(b"\xef\xbb\xbf"):
+                block = block[3:]
+        if block:
+            cut = max(block.rfind(b"\n"), block.rfind(b"\r", 0, len(block) - 1))
+            if cut < 0:
+                pending.append(block)
+                continue
+            pending.append(block[:cut + 1])
+            chunk = b"".join(pending)
+            pending = [block[cut + 1:]] if cut + 1 < len(block) else []
+        else:
+            chunk = b"".join(pending)
+            pending = []
+            if not chunk:
+                return
+        del block
         if b"\r" in chunk:
             chunk = chunk.replace(b"\r\n", b"\n").replace(b"\r", b"\n")
         lines = chunk.split(b"\n")
@@ -187,7 +212,22 @@ def _chunks(data: bytes) -> Iterator[tuple[int, bytes, list[bytes]]]:
             lines.pop()
         yield line0, chunk, lines
         line0 += len(lines)
-        pos = end
+
+
+def _open(sensor: SensorSettings) -> Any:
+    """The sensor's data file opened for reading in binary (errors as DataFileError)."""
+    try:
+        return Path(sensor.datafile).open("rb")  # closed by the caller
+    except OSError as e:
+        _raise_read_error(sensor, e)
+
+
+def _read_blocks(sensor: SensorSettings, f: Any) -> Iterator[tuple[int, bytes, list[bytes]]]:
+    """:func:`_chunks` of ``f``, read errors as DataFileError."""
+    try:
+        yield from _chunks(f)
+    except OSError as e:
+        _raise_read_error(sensor, e)
 
 
 def _is_number(tok: bytes) -> bool:
@@ -214,6 +254,32 @@ def _may_start_numeric(lines: list[bytes]) -> bool:
     return not _LINE_STARTS.isdisjoint({ln[:1] for ln in lines})
 
 
+class _Buffer:
+    """Numbers appended chunk by chunk into one buffer that grows in place.
+
+    An ``array.array`` grows by reallocation (``mremap`` for large blocks: no copy), so
+    the numbers of a whole file exist once, never as chunks plus their concatenation.
+    """
+
+    __slots__ = ("buf", "dtype")
+
+    def __init__(self, dtype: type) -> None:
+        self.dtype = np.dtype(dtype)
+        self.buf = array.array({"f": "d", "i": "q" if self.dtype.itemsize == 8 else "i"}[
+            self.dtype.kind])
+
+    def append(self, a: NDArray) -> None:
+        self.buf.frombytes(np.ascontiguousarray(a, dtype=self.dtype).data.cast("B"))
+
+    def __len__(self) -> int:
+        return len(self.buf)
+
+    def finish(self) -> NDArray:
+        """The numbers as one array, shape ``(n,)`` (a view of the buffer, no copy)."""
+        buf, self.buf = self.buf, array.array(self.buf.typecode)
+        return np.frombuffer(buf, dtype=self.dtype) if len(buf) else np.empty(0, self.dtype)
+
+
 class _Parser:
     """Parses the lines of one sensor chunk by chunk into compact arrays."""
 
@@ -226,11 +292,11 @@ class _Parser:
         self.plans: dict[int, IndexPlan] = {}
         self.scalar_ok = all(self.ix.scalar_fields)
         self.n_data = self.ix.n_data
-        self.phys: list[NDArray] = []
-        self.times: list[NDArray] = []
-        self.ntok: list[NDArray] = []
-        self.scalar: list[NDArray] = []
-        self.values: list[NDArray] = []
+        self.phys = _Buffer(np.int64)
+        self.times = _Buffer(float)
+        self.ntok = _Buffer(np.int32)
+        self.scalar = _Buffer(float)
+        self.values = _Buffer(float)
         self.n_values = 0
         self.last: tuple[float, int] | None = None  # (time, line) of the previous line
 
@@ -387,21 +453,16 @@ class _Parser:
         d.source = self.source
         d.n_lines = n_lines
         d._plans = self.plans
-        d.phys = _cat(self.phys, np.int64)
-        self.phys = []
-        d.times = _cat(self.times, float)
-        self.times = []
+        d.phys = self.phys.finish()
+        d.times = self.times.finish()
         if self.scalar_ok:
-            d.scalar = (np.concatenate(self.scalar) if self.scalar
-                        else np.empty((0, self.n_data)))
-            self.scalar = []
+            d.scalar = (self.scalar.finish().reshape(-1, self.n_data) if self.n_data
+                        else np.empty((len(d.phys), 0)))
             d.values = d.offsets = d.ntok = None
         else:
             d.scalar = None
-            d.ntok = _cat(self.ntok, np.int32)
-            self.ntok = []
-            d.values = _cat(self.values, float)
-            self.values = []
+            d.ntok = self.ntok.finish()
+            d.values = self.values.finish()
             nnum = d.ntok.astype(np.int64) - (1 if self.labelled else 0)
             d.offsets = np.zeros(len(nnum), dtype=np.int64)
             if len(nnum) > 1:
@@ -410,14 +471,6 @@ class _Parser:
         d._block = -1
         d._brows = d._btimes = d._bphys = None
         return d
-
-
-def _cat(parts: list[NDArray], dtype) -> NDArray:
-    if not parts:
-        return np.empty(0, dtype=dtype)
-    if len(parts) == 1:
-        return parts[0]
-    return np.concatenate(parts)
 
 
 _BLOCK = 4096
@@ -471,11 +524,11 @@ class SensorData:
         src = source if source is not None else str(sensor.datafile)
         p = _Parser(sensor, src)
         if lines is None:
-            data = _read_bytes(sensor)
             n = 0
-            for line0, chunk, part in _chunks(data):
-                p.feed(line0, chunk, part)
-                n = line0 + len(part)
+            with _open(sensor) as f:
+                for line0, chunk, part in _read_blocks(sensor, f):
+                    p.feed(line0, chunk, part)
+                    n = line0 + len(part)
         else:
             p.feed(0, b"\n".join(lines), list(lines))
             n = len(lines)
@@ -530,20 +583,18 @@ class SensorData:
                           int(self.phys[j - 1]))
 
 
-def _read_bytes(sensor: SensorSettings) -> bytes:
-    try:
-        return Path(sensor.datafile).read_bytes()
-    except FileNotFoundError:
+def _raise_read_error(sensor: SensorSettings, e: OSError) -> Any:
+    if isinstance(e, FileNotFoundError):
         raise DataFileError(
             f"not found (params.sensor{sensor.id}.datafile)", file=sensor.datafile
         ) from None
-    except IsADirectoryError:
+    if isinstance(e, IsADirectoryError):
         raise DataFileError("is a folder, not a data file", file=sensor.datafile) from None
-    except OSError as e:  # permissions, a file name used as a folder, I/O errors, ...
-        raise DataFileError(
-            f"cannot be read ({_os_reason(e)}; params.sensor{sensor.id}.datafile)",
-            file=sensor.datafile,
-        ) from None
+    # permissions, a file name used as a folder, I/O errors, ...
+    raise DataFileError(
+        f"cannot be read ({_os_reason(e)}; params.sensor{sensor.id}.datafile)",
+        file=sensor.datafile,
+    ) from None
 
 
 class _StepPlan:
@@ -896,11 +947,22 @@ def load_sensor_data(exp: Experiment) -> dict[int, SensorData]:
 
 def _parse_file(key: Path, sensors: list[SensorSettings]) -> list[SensorData]:
     """Parse one data file for every sensor that reads it."""
-    raw = _read_bytes(sensors[0])
-    if raw.startswith(b"\xef\xbb\xbf"):  # a UTF-8 byte order mark
-        raw = raw[3:]
-    if b"\x00" in raw:
-        raise DataFileError("is not a text file (it contains NUL bytes)", file=key)
+    f = _open(sensors[0])
+    with f:
+        try:  # a first pass for NUL bytes: reported before anything else
+            for block in iter(lambda: f.read(1 << 20), b""):
+                if b"\x00" in block:
+                    raise DataFileError("is not a text file (it contains NUL bytes)",
+                                        file=key)
+            f.seek(0)
+        except OSError as e:
+            _raise_read_error(sensors[0], e)
+        return _parse_chunks(key, sensors, _read_blocks(sensors[0], f))
+
+
+def _parse_chunks(key: Path, sensors: list[SensorSettings],
+                  chunks: Iterator[tuple[int, bytes, list[bytes]]]) -> list[SensorData]:
+    """:func:`_parse_file` on the file's chunks."""
     source = str(key)
     parsers = [_Parser(s, source) for s in sensors]
     all_labelled = all(s.label for s in sensors)
@@ -908,7 +970,7 @@ def _parse_file(key: Path, sensors: list[SensorSettings]) -> list[SensorData]:
     firsts: list[bytes] = []
     n_lines = 0
     nonblank = False
-    for line0, chunk, lines in _chunks(raw):
+    for line0, chunk, lines in chunks:
         if not nonblank:
             nonblank = bool(chunk.strip())
         if len(firsts) < 2000:
@@ -925,7 +987,6 @@ def _parse_file(key: Path, sensors: list[SensorSettings]) -> list[SensorData]:
         for p in parsers:
             p.feed(line0, chunk, lines)
         n_lines = line0 + len(lines)
-    del raw
     if not nonblank:
         raise DataFileError(
             "the file is empty (no line to read; sensors "
