@@ -152,6 +152,18 @@ def odometry_step(pose: ArrayLike, s_l: float, s_r: float, b: float) -> NDArray[
     return np.array(poses[-1])
 
 
+def _increment(x: float, y: float, th: float, s_l: float, s_r: float,
+               b: float) -> tuple[float, float, float]:
+    """The pose after one increment on floats: the first moment of :func:`_dead_reckon`
+    (the same operations in the same order, so bit for bit :func:`odometry_step`),
+    without its arrays; what the simulator runs for every encoder period."""
+    ds = 0.5 * (s_r + s_l)
+    dth = (s_r - s_l) / b
+    ph = th + 0.5 * dth
+    return (x + ds * math.cos(ph), y + ds * math.sin(ph),
+            fold_once(th + dth, half_open=False))
+
+
 def odometry_jacobians(pose: ArrayLike, s_l: float, s_r: float, b: float,
                        compat: bool | Compat = False
                        ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:

@@ -54,11 +54,11 @@ from numpy.typing import NDArray
 
 from navbook.datasets import register_simulated
 from navbook.features import ArLineFeature, PointFeature
-from navbook.geometry import compound, wrap_angle
+from navbook.geometry import fold_once, wrap_angle
 from navbook.io.errors import NavbookInputError
 from navbook.io.files import read_csv_rows, read_numeric_csv, read_text
 from navbook.map import StochasticMap
-from navbook.robots import DiffDriveRobot, odometry_step
+from navbook.robots import DiffDriveRobot, _increment
 from navbook.slam import register_association
 
 if TYPE_CHECKING:
@@ -466,16 +466,17 @@ def _ray_cast(origin: NDArray[np.float64], angles: NDArray[np.float64],
     n = angles.size
     if len(walls) == 0 or n == 0:
         return np.full(n, np.inf), np.zeros(n, np.int64)
-    d = np.stack([np.cos(angles), np.sin(angles)], axis=1)         # (n, 2)
+    dx, dy = np.cos(angles)[:, None], np.sin(angles)[:, None]      # (n, 1)
     p1 = walls[:, 0:2]
     e = walls[:, 2:4] - p1                                         # (W, 2)
     w0 = p1 - origin                                               # (W, 2)
-    den = d[:, 0:1] * e[None, :, 1] - d[:, 1:2] * e[None, :, 0]    # d × e, (n, W)
+    ex, ey, wx, wy = e[:, 0], e[:, 1], w0[:, 0], w0[:, 1]
+    den = dx * ey - dy * ex                                        # d × e, (n, W)
     with np.errstate(divide="ignore", invalid="ignore"):
-        t = (w0[None, :, 0] * e[None, :, 1] - w0[None, :, 1] * e[None, :, 0]) / den
-        u = (w0[None, :, 0] * d[:, 1:2] - w0[None, :, 1] * d[:, 0:1]) / den
+        t = (wx * ey - wy * ex) / den                              # (W,) / (n, W)
+        u = (wx * dy - wy * dx) / den
     ok = (np.abs(den) > 1e-12) & (t > 1e-9) & (u >= 0) & (u <= 1)
-    t = np.where(ok, t, np.inf)
+    t[~ok] = np.inf
     j = np.argmin(t, axis=1)
     dist = t[np.arange(n), j]
     lab = np.where(np.isfinite(dist), j + 1, 0).astype(np.int64)
@@ -483,13 +484,23 @@ def _ray_cast(origin: NDArray[np.float64], angles: NDArray[np.float64],
 
 
 def _sensor_pose(pose: NDArray[np.float64], xs: Sequence[float]) -> NDArray[np.float64]:
-    return np.asarray(compound(pose, np.asarray(xs, dtype=float)), dtype=float).reshape(3)
+    """``compound(pose, xs)`` of a ``(3,)`` pose, written out (the same operations as
+    :func:`navbook.geometry.compound`, without its checks and broadcasting)."""
+    a = np.asarray(pose, dtype=float).reshape(3)
+    b = np.asarray(xs, dtype=float).reshape(3)
+    c, s = np.cos(a[2]), np.sin(a[2])
+    return np.array([b[0] * c - b[1] * s + a[0], b[0] * s + b[1] * c + a[1],
+                     fold_once(a[2] + b[2])], dtype=float)
 
 
 def _laser(pose: NDArray[np.float64], world: World, cfg: SimConfig,
-           rng: np.random.Generator) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
-    sp = _sensor_pose(pose, cfg.xs)
-    a = cfg.ray_angles()
+           rng: np.random.Generator, sp: NDArray[np.float64] | None = None,
+           angles: NDArray[np.float64] | None = None
+           ) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    """One scan; ``sp`` (the sensor pose) and ``angles`` (``cfg.ray_angles()``) when the
+    caller has them already."""
+    sp = _sensor_pose(pose, cfg.xs) if sp is None else sp
+    a = cfg.ray_angles() if angles is None else angles
     dist, lab = _ray_cast(sp[:2], sp[2] + a, world.walls)
     rho = dist + cfg.stdrho * rng.standard_normal(a.size)
     keep = np.isfinite(dist) & (dist <= cfg.rs) & (rho > 0)
@@ -498,11 +509,12 @@ def _laser(pose: NDArray[np.float64], world: World, cfg: SimConfig,
 
 
 def _beacons(pose: NDArray[np.float64], world: World, cfg: SimConfig,
-             rng: np.random.Generator) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+             rng: np.random.Generator, sp: NDArray[np.float64] | None = None
+             ) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
     nb = len(world.beacons)
     if nb == 0:
         return np.zeros((0, 2)), np.zeros(0, np.int64)
-    sp = _sensor_pose(pose, cfg.xs)
+    sp = _sensor_pose(pose, cfg.xs) if sp is None else sp
     c, s = math.cos(sp[2]), math.sin(sp[2])
     rel = world.beacons - sp[:2]
     local = np.column_stack([c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1]])
@@ -514,16 +526,17 @@ def _beacons(pose: NDArray[np.float64], world: World, cfg: SimConfig,
     if len(world.walls):
         wd, _ = _ray_cast(sp[:2], sp[2] + bearing, world.walls)
         seen &= ~(wd < dist - 1e-6)            # a wall in front of the beacon hides it
-    order = [int(i) for i in np.argsort(bearing, kind="stable") if seen[i]]
-    base = len(world.walls)
-    pts, labs = [], []
-    sd = math.sqrt(cfg.Cb)
-    for i in order:
-        pts.append(local[i] + sd * rng.standard_normal((cfg.beacon_hits, 2)))
-        labs.append(np.full(cfg.beacon_hits, base + 1 + i, np.int64))
-    if not pts:
+    order = np.argsort(bearing, kind="stable")
+    order = order[seen[order]]
+    if not len(order):
         return np.zeros((0, 2)), np.zeros(0, np.int64)
-    return np.concatenate(pts), np.concatenate(labs)
+    hits = cfg.beacon_hits
+    sd = math.sqrt(cfg.Cb)
+    # one draw for all beacons: the generator's stream is the same as one draw per beacon
+    noise = rng.standard_normal((len(order) * hits, 2)).reshape(len(order), hits, 2)
+    pts = (local[order][:, None, :] + sd * noise).reshape(-1, 2)
+    labs = np.repeat(len(world.walls) + 1 + order.astype(np.int64), hits)
+    return pts, labs
 
 
 def simulate(world: World, steps: int | None = None, *, seed: int | None = 0,
@@ -557,8 +570,10 @@ def simulate(world: World, steps: int | None = None, *, seed: int | None = 0,
     rng = rng if rng is not None else np.random.default_rng(seed)
     pose = world.start + math.sqrt(cfg.C0) * rng.standard_normal(3)
     pose[2] %= 2 * math.pi
+    angles = cfg.ray_angles()
+    pose = tuple(float(v) for v in pose)        # floats in the loop (odometry on floats)
     follow = _Follower(world, cfg)
-    phi = np.zeros(2)
+    phl = phr = 0.0                              # wheel angles (floats: the same sums)
     t_i = 0
     sim = Simulation(world, cfg, seed, np.zeros((0, 3)), np.zeros((0, 5)))
     enc: list[tuple[float, float, float]] = []
@@ -567,13 +582,15 @@ def simulate(world: World, steps: int | None = None, *, seed: int | None = 0,
     laps = 0
     while len(truth) < limit:
         t = round(t_i * cfg.dt, 9)
-        enc.append((t, float(phi[0]), float(phi[1])))
+        enc.append((t, phl, phr))
         if t_i % cfg.scan_every == 0:
             truth.append((len(truth) + 1, t, *pose))
-            p, lab = _laser(pose, world, cfg, rng)
+            pa = np.array(pose)
+            sp = _sensor_pose(pa, cfg.xs)
+            p, lab = _laser(pa, world, cfg, rng, sp, angles)
             sim.scans.append(p)
             sim.scan_labels.append(lab)
-            p, lab = _beacons(pose, world, cfg, rng)
+            p, lab = _beacons(pa, world, cfg, rng, sp)
             sim.beacon_hits.append(p)
             sim.beacon_labels.append(lab)
             if follow.done or (steps is None and laps > 0):
@@ -584,11 +601,11 @@ def simulate(world: World, steps: int | None = None, *, seed: int | None = 0,
             laps += 1
         # the encoders count the commanded displacement; the wheels roll it with the
         # Chong-Kleeman error the filter assumes
-        phi[0] += s_l / cfg.rl
-        phi[1] += s_r / cfg.rr
+        phl += s_l / cfg.rl
+        phr += s_r / cfg.rr
         tl = s_l + math.sqrt(cfg.kl * abs(s_l)) * rng.standard_normal()
         tr = s_r + math.sqrt(cfg.kr * abs(s_r)) * rng.standard_normal()
-        pose = odometry_step(pose, tl, tr, cfg.b)
+        pose = _increment(*pose, float(tl), float(tr), float(cfg.b))  # odometry_step
         t_i += 1
     if steps is None and not (follow.done or laps > 0):
         raise NavbookInputError(f"the robot did not finish the path within {MAX_STEPS} steps "
