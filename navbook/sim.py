@@ -429,6 +429,7 @@ class _Follower:
 
     def __init__(self, world: World, cfg: SimConfig) -> None:
         self.path = world.path
+        self._pts = world.path.tolist()         # floats: the same differences, faster
         self.cfg = cfg
         self.i = 1
         self.done = False
@@ -437,7 +438,7 @@ class _Follower:
         """``(s_l, s_r)`` commanded for the next period [m]."""
         cfg = self.cfg
         for _ in range(len(self.path) + 1):
-            tgt = self.path[self.i]
+            tgt = self._pts[self.i]
             dx, dy = tgt[0] - pose[0], tgt[1] - pose[1]
             if math.hypot(dx, dy) > cfg.reach:
                 break
