@@ -33,8 +33,17 @@ bubblewrap:
 	@command -v bwrap >/dev/null 2>&1 || (apt-get update && apt-get install -y bubblewrap) \
 	  || echo "bubblewrap could not be installed: the grading tests use the fallbacks"
 
+# Tests run on every core (pytest-xdist; JOBS=1 runs them in one process), a test file's
+# tests in one worker (its module fixtures are computed once). One BLAS thread per worker:
+# the workers already use every core, and OpenBLAS's own threads would only compete.
+JOBS ?= logical
+XDIST := -n $(JOBS) --dist loadfile
+ONE_BLAS_THREAD := OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
+
 unit: $(STAMP) data bubblewrap
-	$(BIN)/python -m pytest
+	@start=$$(date +%s); \
+	$(ONE_BLAS_THREAD) $(BIN)/python -m pytest $(XDIST) || exit 1; \
+	echo "unit tests passed in $$(( $$(date +%s) - start )) s"
 
 test: data lint unit notebooks book browser
 
@@ -66,9 +75,13 @@ $(NPM_STAMP): package.json package-lock.json
 
 # Every chapter runs in a kernel and its outputs must match the committed ones. Static
 # widgets, as in the book: non-interactive runs create no ipywidgets (see run_chapters.py).
+# The chapters run in parallel, one kernel per worker (a notebook's cells in one worker).
 notebooks: $(STAMP) data
-	$(VENV_PATH) NAVBOOK_STATIC=1 $(BIN)/python -m pytest -p no:cacheprovider --nbval --nbval-current-env \
-	  --nbval-sanitize-with chapters/nbval_sanitize.cfg --nbval-cell-timeout=600 $(CHAPTERS)
+	@start=$$(date +%s); \
+	$(VENV_PATH) $(ONE_BLAS_THREAD) NAVBOOK_STATIC=1 $(BIN)/python -m pytest -p no:cacheprovider $(XDIST) \
+	  --nbval --nbval-current-env --nbval-sanitize-with chapters/nbval_sanitize.cfg \
+	  --nbval-cell-timeout=600 $(CHAPTERS) || exit 1; \
+	echo "chapters checked (nbval) in $$(( $$(date +%s) - start )) s"
 
 # A clean build that executes every notebook; any warning fails it.
 book: $(STAMP) data $(NPM_STAMP)
