@@ -540,6 +540,44 @@ def _beacons(pose: NDArray[np.float64], world: World, cfg: SimConfig,
     return pts, labs
 
 
+#: Simulations kept in this process by :func:`_memoized` (a notebook's Monte Carlo
+#: loops simulate the same seeds for every filter setting): at most this many steps.
+_MEMO_STEPS = 20_000
+_memo: dict[str, Simulation] = {}
+
+
+def _memoized(fn: Any) -> Any:
+    """Keep the results of :func:`simulate` by their inputs (world, steps, seed, config)
+    and hand out copies: a simulation is a function of them, so a repeated call gives the
+    same bytes without simulating again. Not with a caller's ``rng`` (its state is an
+    input too), nor past ``_MEMO_STEPS`` steps in all (the oldest are dropped)."""
+    import copy
+    import functools
+
+    @functools.wraps(fn)
+    def wrapper(world: World, steps: int | None = None, *, seed: int | None = 0,
+                config: SimConfig | None = None,
+                rng: np.random.Generator | None = None) -> Simulation:
+        if rng is not None or seed is None or not isinstance(world, World):
+            return fn(world, steps, seed=seed, config=config, rng=rng)
+        try:
+            key = json.dumps([world.to_dict(), steps, int(seed),
+                              asdict(config or SimConfig())], sort_keys=True, default=repr)
+        except (TypeError, ValueError, OverflowError):
+            return fn(world, steps, seed=seed, config=config, rng=rng)
+        got = _memo.get(key)
+        if got is None:
+            got = fn(world, steps, seed=seed, config=config, rng=rng)
+            if got.n_steps <= _MEMO_STEPS:
+                _memo[key] = got
+                while sum(v.n_steps for v in _memo.values()) > _MEMO_STEPS:
+                    del _memo[next(iter(_memo))]
+        return copy.deepcopy(got)
+
+    return wrapper
+
+
+@_memoized
 def simulate(world: World, steps: int | None = None, *, seed: int | None = 0,
              config: SimConfig | None = None,
              rng: np.random.Generator | None = None) -> Simulation:
