@@ -60,7 +60,7 @@ import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 from numpy.typing import ArrayLike, NDArray
 
-from navbook.geometry import compound, diffangleunwrap
+from navbook.geometry import _diffangleunwrap_scalar, compound, diffangleunwrap
 from navbook.io.errors import NavbookInputError, excerpt
 from navbook.registry import Registry, UnknownNameError
 from navbook.stats import chi2inv, meanwm
@@ -388,7 +388,9 @@ def _mahalanobis_ar_floats(l1: tuple[float, ...], l2: tuple[float, ...]) -> floa
     s00, s01, s10, s11 = l1[2] + l2[2], l1[3] + l2[3], l1[4] + l2[4], l1[5] + l2[5]
     if not (s00 * s11 - s01 * s10 > 0 and s00 > 0):
         raise ValueError("C1 + C2 must be positive definite")
-    return _ar_distance(diffangleunwrap(l1[0], l2[0]), l1[1] - l2[1], s00, s01, s10, s11)
+    # diffangleunwrap's float path, called directly (it is what the dispatch picks)
+    return _ar_distance(_diffangleunwrap_scalar(float(l1[0]), float(l2[0])), l1[1] - l2[1],
+                        s00, s01, s10, s11)
 
 
 def _inverse_parts(C: NDArray) -> tuple[NDArray, NDArray, NDArray, NDArray]:
@@ -1312,11 +1314,8 @@ def fuse_segments(rows: NDArray[np.float64], bounds: Sequence[tuple[int, int]],
     labels = np.arange(nseg)
     members = members.copy()
     lx, lC = x.copy(), C.copy()  # current line of every cluster id, and as a list of
-    # (α, r, C00, C01, C10, C11) for the float distances. α stays a numpy float:
-    # geometry.diffangleunwrap dispatches on np.ndim, which is several times faster for
-    # a numpy scalar than for a Python float.
-    flat_lines = [[a, *rest] for a, rest in zip(lx[:, 0], np.concatenate(
-        [lx[:, 1:], lC.reshape(nseg, 4)], axis=1).tolist(), strict=True)]
+    # (α, r, C00, C01, C10, C11) floats for the float distances (_mahalanobis_ar_floats)
+    flat_lines = np.concatenate([lx, lC.reshape(nseg, 4)], axis=1).tolist()
     # D and marks are kept symmetric (a cluster's distances are one row). Its first
     # minimum in row-major order is then the upper-triangle pair (i < j) with the lowest
     # i, then j, as in the original. inf marks a pair that is gone (and the diagonal).
@@ -1329,7 +1328,7 @@ def fuse_segments(rows: NDArray[np.float64], bounds: Sequence[tuple[int, int]],
         members[i] |= members[j]
         fx, fC = _fit_one(rows[:, members[i]], sig2)
         lx[i], lC[i], lx[j], lC[j] = fx, fC, fx, fC
-        flat_lines[i] = flat_lines[j] = [fx[0], *fx[1:].tolist(), *fC.ravel().tolist()]
+        flat_lines[i] = flat_lines[j] = [*fx.tolist(), *fC.ravel().tolist()]
         # only pairs with a positive distance are recomputed (as in the original)
         row = D[i]
         sel = (row > 0) & (row < np.inf)
