@@ -327,3 +327,24 @@ def test_odometry_fold_keeps_the_originals_2pi_for_a_tiny_negative_angle():
     from navbook.geometry import fold_once
 
     assert fold_once(-1e-17) == 0.0 and fold_once(-1e-17, half_open=False) == 2 * np.pi
+
+
+def test_float_increment_is_dead_reckonings_first_moment_bit_for_bit():
+    """robots._increment (what the simulator runs per encoder period) is the pose part of
+    _dead_reckon, bit for bit, including the fold of θ at 0 and 2π (issue 28)."""
+    import math
+
+    from navbook.robots import _dead_reckon, _increment
+
+    rng = np.random.default_rng(28)
+    cases = [(0.0, 0.0, 1e-18, -0.01, 0.01, 0.4), (1.0, 2.0, 2 * math.pi - 1e-12, 0.02, 0.03,
+                                                    0.5)]
+    for _ in range(2000):
+        x, y = rng.normal(0, 10, 2).tolist()
+        th = float(rng.uniform(0, 2 * math.pi))
+        sl, sr = rng.normal(0, 0.05, 2).tolist()
+        cases.append((x, y, th, sl, sr, float(rng.uniform(0.2, 1.0))))
+    for x, y, th, sl, sr, b in cases:
+        poses, _, _, _ = _dead_reckon((x, y, th), (0.0,) * 6, [sl], [sr], b)
+        got = _increment(x, y, th, sl, sr, b)
+        assert np.array(got).tobytes() == np.array(poses[-1]).tobytes()
