@@ -4,6 +4,11 @@ Rows:
 
 - simulating 1000 steps of the corridor world (10 000 encoder readings, 1000 scans of
   181 rays against 8 walls) and writing them as an experiment;
+- issue 28, target 3: simulated steps a second on each built-in world (8 000 steps, the
+  simulator's own memo cleared; best of two; target >= 2 000). Before (commit b0541c7):
+  8 000 steps took 8-9 s on a quiet machine, about 900 steps/s (beacons) and 1 600
+  (corridor) in CPU time under load; each seed's output is byte-identical to it
+  (``python -m benchmarks.dump_sim compare DIR``);
 - one localization step (measurement prediction of every map feature, NNSF matching of
   10 point observations, the pose update) against maps of 10 … 1000 point features,
   and the growth exponent ``b`` of ``time ∝ m^b`` fitted over 100, 300, 1000 features. The
@@ -78,6 +83,19 @@ def run() -> list[dict]:
                    f"{len(run_.enc)} encoder readings, {run_.n_steps} scans"))
     out.append(row("write the 1000-step experiment", t_write, "s", 5.0,
                    "setup, .enc, .scn, truth, labels, world"))
+    for name in sim.SHIPPED_WORLDS:
+        w = sim.shipped_world(name)
+        best, cpu = float("inf"), 0.0
+        for _ in range(2):
+            getattr(sim, "_memo", {}).clear()       # simulate, not recall
+            t0, c0 = time.perf_counter(), time.process_time()
+            sim.simulate(w, steps=8000, seed=1)
+            t = time.perf_counter() - t0
+            if t < best:
+                best, cpu = t, time.process_time() - c0
+        out.append(row(f"simulated steps a second ({name}, 8000 steps)", 8000 / best,
+                       "steps/s", 2000.0, f"CPU: {8000 / cpu:.0f} steps/s",
+                       higher_is_better=True))
     times = {}
     for m_feat in (10, 100, 300, 1000):
         times[m_feat] = _step_time(m_feat, rng)
