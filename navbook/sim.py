@@ -541,8 +541,10 @@ def _beacons(pose: NDArray[np.float64], world: World, cfg: SimConfig,
 
 
 #: Simulations kept in this process by :func:`_memoized` (a notebook's Monte Carlo
-#: loops simulate the same seeds for every filter setting): at most this many steps.
-_MEMO_STEPS = 20_000
+#: loops simulate the same seeds for every filter setting): runs of at most
+#: ``_MEMO_RUN`` steps, at most ``_MEMO_STEPS`` steps in all.
+_MEMO_RUN = 1_000
+_MEMO_STEPS = 10_000
 _memo: dict[str, Simulation] = {}
 
 
@@ -550,7 +552,8 @@ def _memoized(fn: Any) -> Any:
     """Keep the results of :func:`simulate` by their inputs (world, steps, seed, config)
     and hand out copies: a simulation is a function of them, so a repeated call gives the
     same bytes without simulating again. Not with a caller's ``rng`` (its state is an
-    input too), nor past ``_MEMO_STEPS`` steps in all (the oldest are dropped)."""
+    input too), nor for long runs (``_MEMO_RUN``), nor past ``_MEMO_STEPS`` steps in all
+    (the oldest are dropped)."""
     import copy
     import functools
 
@@ -566,13 +569,14 @@ def _memoized(fn: Any) -> Any:
         except (TypeError, ValueError, OverflowError):
             return fn(world, steps, seed=seed, config=config, rng=rng)
         got = _memo.get(key)
-        if got is None:
-            got = fn(world, steps, seed=seed, config=config, rng=rng)
-            if got.n_steps <= _MEMO_STEPS:
-                _memo[key] = got
-                while sum(v.n_steps for v in _memo.values()) > _MEMO_STEPS:
-                    del _memo[next(iter(_memo))]
-        return copy.deepcopy(got)
+        if got is not None:
+            return copy.deepcopy(got)
+        got = fn(world, steps, seed=seed, config=config, rng=rng)
+        if got.n_steps <= _MEMO_RUN:
+            _memo[key] = copy.deepcopy(got)
+            while sum(v.n_steps for v in _memo.values()) > _MEMO_STEPS:
+                del _memo[next(iter(_memo))]
+        return got
 
     return wrapper
 
