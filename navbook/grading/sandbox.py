@@ -30,6 +30,7 @@ Original toolbox: none (the toolbox has no grader).
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import os
 import select
@@ -39,6 +40,7 @@ import site
 import subprocess
 import sys
 import sysconfig
+import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -49,12 +51,15 @@ from navbook.grading import sandbox_worker
 from navbook.grading.sandbox_worker import decode, encode
 
 __all__ = ["ISOLATIONS", "Limits", "WorkerFailure", "StudentError", "ImportFailed",
-           "WorkerTimeout", "Worker", "detect_isolation", "isolation_description"]
+           "WorkerTimeout", "SandboxFailure", "Worker", "detect_isolation",
+           "isolation_description", "hidden_from_workers"]
 
 ISOLATIONS = ("bwrap", "uid", "none")
 WORKER_FILE = Path(sandbox_worker.__file__).resolve()
 NAVBOOK_DIR = Path(navbook.__file__).resolve().parent
-MAX_ANSWER = 64 * 2**20  # bytes of one answer line
+MAX_ANSWER = 16 * 2**20  # bytes of one answer line, refused before it is parsed
+MAX_ELEMENTS = 200_000  # JSON values ("[", "{", ",") in one answer, counted before parsing
+SHM_SIZE = 8 * 2**20  # bytes of the sandbox's /dev/shm (bwrap)
 INNER_UID = 65534
 
 
@@ -89,6 +94,12 @@ class WorkerTimeout(WorkerFailure):
     """The worker did not answer before its deadline (it has been killed)."""
 
 
+class SandboxFailure(WorkerFailure):
+    """The sandbox itself failed before any of the student's code ran: the grader's fault
+    (a container that refuses a mount, an interpreter the sandbox cannot run), never the
+    student's. :meth:`Worker.start` falls back to the next isolation where there is one."""
+
+
 class StudentError(Exception):
     """The student's function raised; ``info`` is the worker's description of it."""
 
@@ -117,6 +128,7 @@ def describe_error(fn: str, info: dict[str, Any]) -> str:
 
 # ------------------------------------------------------------------ choosing the isolation
 _PROBES: dict[str, bool] = {}
+_BROKEN: set[str] = set()  # isolations whose sandbox failed at run time in this process
 
 
 def _is_root() -> bool:
@@ -135,7 +147,194 @@ def sandbox_uid() -> int:
     return 0x30000 + os.getpid() % 0x8000
 
 
-def _preexec(uid: int | None, rlimits: dict[str, int]) -> Any:
+# ------------------------------------------------------------------ seccomp (libseccomp)
+# Denied in every sandboxed worker (bwrap: bwrap --seccomp; uid: loaded before exec):
+# debugging other processes, mounts and new namespaces, kernel attack surface (bpf,
+# io_uring, perf, keyrings, userfaultfd, modules), memory outside RLIMIT_AS (memfd,
+# SysV and POSIX message queues / shared memory) and every socket (no network, no
+# abstract unix sockets of the host's network namespace).
+DENIED_SYSCALLS: dict[str, int] = {
+    **{n: errno.EPERM for n in (
+        "ptrace", "process_vm_readv", "process_vm_writev", "mount", "umount2", "pivot_root",
+        "chroot", "unshare", "setns", "bpf", "perf_event_open", "keyctl", "add_key",
+        "request_key", "userfaultfd", "kexec_load", "kexec_file_load", "init_module",
+        "finit_module", "delete_module", "open_by_handle_at", "name_to_handle_at", "fsopen",
+        "fsconfig", "fsmount", "fspick", "move_mount", "open_tree", "mount_setattr",
+        "quotactl", "swapon", "swapoff", "reboot", "syslog", "acct", "iopl", "ioperm",
+        "memfd_create", "memfd_secret", "shmget", "msgget", "semget", "mq_open",
+        "io_uring_setup", "io_uring_enter", "io_uring_register", "personality")},
+    "socket": errno.EACCES,
+    "clone3": errno.ENOSYS,  # its flags are out of reach of a filter: libc falls back to clone
+}
+# clone() with any of these flags (a new namespace) is denied as well
+CLONE_NEW_FLAGS = (0x00020000, 0x02000000, 0x04000000, 0x08000000, 0x10000000, 0x20000000,
+                   0x40000000)  # NEWNS, NEWCGROUP, NEWUTS, NEWIPC, NEWUSER, NEWPID, NEWNET
+_SECCOMP: dict[str, Any] = {}
+
+
+def _libseccomp() -> Any:
+    """``(lib, ctx)``: libseccomp (ctypes) and the filter, built once; ``None`` if absent."""
+    if "ctx" in _SECCOMP:
+        return _SECCOMP["ctx"]
+    _SECCOMP["ctx"] = None
+    if not sys.platform.startswith("linux"):
+        return None
+    import ctypes
+    import ctypes.util
+
+    try:
+        lib = ctypes.CDLL(ctypes.util.find_library("seccomp") or "libseccomp.so.2",
+                          use_errno=True)
+    except OSError:
+        return None
+
+    class ArgCmp(ctypes.Structure):
+        _fields_ = [("arg", ctypes.c_uint), ("op", ctypes.c_int),
+                    ("datum_a", ctypes.c_uint64), ("datum_b", ctypes.c_uint64)]
+
+    lib.seccomp_init.restype = ctypes.c_void_p
+    lib.seccomp_init.argtypes = [ctypes.c_uint32]
+    lib.seccomp_syscall_resolve_name.restype = ctypes.c_int
+    lib.seccomp_syscall_resolve_name.argtypes = [ctypes.c_char_p]
+    lib.seccomp_rule_add_array.restype = ctypes.c_int
+    lib.seccomp_rule_add_array.argtypes = [ctypes.c_void_p, ctypes.c_uint32, ctypes.c_int,
+                                           ctypes.c_uint, ctypes.POINTER(ArgCmp)]
+    lib.seccomp_export_bpf.argtypes = [ctypes.c_void_p, ctypes.c_int]
+    lib.seccomp_load.argtypes = [ctypes.c_void_p]
+    allow, masked_eq = 0x7FFF0000, 7  # SCMP_ACT_ALLOW, SCMP_CMP_MASKED_EQ
+    ctx = lib.seccomp_init(allow)
+    if not ctx:
+        return None
+    for name, err in DENIED_SYSCALLS.items():
+        nr = lib.seccomp_syscall_resolve_name(name.encode())
+        if nr >= 0:  # unknown on this architecture: nothing to deny
+            rc = lib.seccomp_rule_add_array(ctx, 0x00050000 | err, nr, 0, None)
+            if rc < 0:
+                return None
+    nr = lib.seccomp_syscall_resolve_name(b"clone")
+    for flag in CLONE_NEW_FLAGS:
+        cmp = ArgCmp(0, masked_eq, flag, flag)
+        if lib.seccomp_rule_add_array(ctx, 0x00050000 | errno.EPERM, nr, 1,
+                                      ctypes.byref(cmp)) < 0:
+            return None
+    _SECCOMP["ctx"] = (lib, ctx)
+    return _SECCOMP["ctx"]
+
+
+def seccomp_bpf() -> bytes | None:
+    """The filter as a BPF program (what ``bwrap --seccomp FD`` reads), or ``None``."""
+    if "bpf" not in _SECCOMP:
+        _SECCOMP["bpf"] = None
+        got = _libseccomp()
+        if got is not None:
+            lib, ctx = got
+            r, w = os.pipe()
+            try:
+                ok = lib.seccomp_export_bpf(ctx, w) == 0
+                os.close(w)
+                w = -1
+                data = b""
+                while ok:
+                    chunk = os.read(r, 65536)
+                    if not chunk:
+                        break
+                    data += chunk
+                _SECCOMP["bpf"] = data if ok and data else None
+            finally:
+                os.close(r)
+                if w >= 0:
+                    os.close(w)
+    return _SECCOMP["bpf"]
+
+
+# ------------------------------------------------------------------ namespaces (uid fallback)
+CLONE_NEWNS, CLONE_NEWIPC, CLONE_NEWNET = 0x00020000, 0x08000000, 0x40000000
+MS_RDONLY, MS_NOSUID, MS_NODEV, MS_NOEXEC = 1, 2, 4, 8
+MS_REMOUNT, MS_BIND, MS_REC, MS_PRIVATE = 32, 4096, 16384, 1 << 18
+
+
+def _libc() -> Any:
+    import ctypes
+
+    libc = ctypes.CDLL(None, use_errno=True)
+    libc.mount.argtypes = [ctypes.c_char_p, ctypes.c_char_p, ctypes.c_char_p,
+                           ctypes.c_ulong, ctypes.c_char_p]
+    libc.unshare.argtypes = [ctypes.c_int]
+    return libc
+
+
+def _can_unshare(flag: int) -> bool:
+    """Whether this (root) process may create the namespace ``flag`` (tried in a fork)."""
+    key = f"unshare:{flag}"
+    if key not in _PROBES:
+        ok = False
+        if _is_root() and sys.platform.startswith("linux"):
+            with contextlib.suppress(Exception):
+                libc = _libc()
+                pid = os.fork()
+                if pid == 0:  # pragma: no cover - the child
+                    code = 1
+                    try:
+                        if libc.unshare(flag) == 0:
+                            code = 0
+                            if flag == CLONE_NEWNS and libc.mount(
+                                    None, b"/", None, MS_REC | MS_PRIVATE, None) != 0:
+                                code = 1
+                    finally:
+                        os._exit(code)
+                ok = os.waitpid(pid, 0)[1] == 0
+        _PROBES[key] = ok
+    return _PROBES[key]
+
+
+_HIDDEN_EXTRA: list[str] = []
+
+
+@contextlib.contextmanager
+def hidden_from_workers(*paths: str | os.PathLike[str]) -> Any:
+    """Keep ``paths`` (a batch's folder of original submissions) out of every worker's reach
+    while the block runs: bubblewrap never shows them; under the uid fallback they are
+    covered in the worker's mount namespace, or, where the grader cannot create one, their
+    permissions for other users are removed meanwhile (and restored)."""
+    added = [os.path.realpath(p) for p in paths]
+    _HIDDEN_EXTRA.extend(added)
+    restore: list[tuple[str, int]] = []
+    try:
+        if _is_root() and not _can_unshare(CLONE_NEWNS):
+            for p in added:
+                with contextlib.suppress(OSError):
+                    mode = os.stat(p).st_mode & 0o7777
+                    if mode & 0o077:
+                        os.chmod(p, mode & ~0o077)
+                        restore.append((p, mode))
+        yield
+    finally:
+        for p, mode in restore:
+            with contextlib.suppress(OSError):
+                os.chmod(p, mode)
+        for p in added:
+            with contextlib.suppress(ValueError):
+                _HIDDEN_EXTRA.remove(p)
+
+
+@dataclass
+class _Plan:
+    """What the uid fallback's pre-exec step does as root before dropping to ``uid``."""
+
+    uid: int | None
+    rlimits: dict[str, int]
+    unshare: int = 0
+    binds: list[tuple[str, str]] = field(default_factory=list)  # (source, mount point)
+    hide: list[str] = field(default_factory=list)  # covered by an empty read-only tmpfs
+    seccomp: bool = False
+
+
+def _preexec(plan: _Plan) -> Any:
+    lib_ctx = _libseccomp() if plan.seccomp else None
+    if plan.seccomp and lib_ctx is None:
+        raise SandboxFailure("libseccomp is not available")
+    libc = _libc() if (plan.unshare or plan.binds or plan.hide) else None
+
     def run() -> None:
         import resource
 
@@ -144,15 +343,37 @@ def _preexec(uid: int | None, rlimits: dict[str, int]) -> Any:
             import ctypes
 
             ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
-        for name, v in rlimits.items():
+        for name, v in plan.rlimits.items():
             res = getattr(resource, name, None)
             if res is not None:
                 with contextlib.suppress(ValueError, OSError):
                     resource.setrlimit(res, (v, v))
-        if uid is not None:
+        if libc is not None:
+            for flag in (CLONE_NEWNET, CLONE_NEWIPC, CLONE_NEWNS):
+                if plan.unshare & flag and libc.unshare(flag) != 0:
+                    raise OSError("unshare failed")
+            if plan.unshare & CLONE_NEWNS:
+                if libc.mount(None, b"/", None, MS_REC | MS_PRIVATE, None) != 0:
+                    raise OSError("cannot make the mounts private")
+                for src, dst in plan.binds:
+                    if libc.mount(src.encode(), dst.encode(), None, MS_BIND | MS_REC,
+                                  None) != 0 or libc.mount(
+                            None, dst.encode(), None,
+                            MS_BIND | MS_REMOUNT | MS_RDONLY | MS_NOSUID | MS_NODEV, None) != 0:
+                        raise OSError(f"cannot bind {src}")
+                for h in plan.hide:
+                    if libc.mount(b"tmpfs", h.encode(), b"tmpfs",
+                                  MS_RDONLY | MS_NOSUID | MS_NODEV | MS_NOEXEC,
+                                  b"size=4k,mode=000") != 0:
+                        raise OSError(f"cannot hide {h}")
+        if plan.uid is not None:
             os.setgroups([])
-            os.setgid(uid)
-            os.setuid(uid)
+            os.setgid(plan.uid)
+            os.setuid(plan.uid)
+        if lib_ctx is not None:
+            lib, ctx = lib_ctx
+            if lib.seccomp_load(ctx) != 0:
+                raise OSError("cannot load the seccomp filter")
     return run
 
 
@@ -161,26 +382,59 @@ def _probe(cmd: list[str], uid: int | None, key: str) -> bool:
         try:
             r = subprocess.run(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                                stderr=subprocess.DEVNULL, timeout=60,
-                               preexec_fn=_preexec(uid, {}) if os.name == "posix" else None)
+                               preexec_fn=_preexec(_Plan(uid, {}))
+                               if os.name == "posix" else None)
             _PROBES[key] = r.returncode == 0
         except (OSError, subprocess.SubprocessError):
             _PROBES[key] = False
     return _PROBES[key]
 
 
+def probe_isolation(isolation: str) -> bool:
+    """Whether a worker started exactly as grading starts it (the same command, mounts,
+    filter and limits) imports a module and answers a call under ``isolation``."""
+    key = f"worker:{isolation}"
+    if key not in _PROBES:
+        ok = False
+        with contextlib.suppress(Exception, WorkerFailure), tempfile.TemporaryDirectory(
+                prefix="navbook-probe-") as d:
+            os.chmod(d, 0o711)
+            root = Path(d) / "sub"
+            root.mkdir(mode=0o755)
+            os.chmod(root, 0o755)
+            f = root / "ex00_probe.py"
+            f.write_text("import numpy as np\n\ndef probe(a):\n    return np.asarray(a) + 1\n",
+                         encoding="utf-8")
+            os.chmod(f, 0o644)
+            w = Worker(file=f, root=root, key="ex00_probe", functions=("probe",),
+                       isolation=isolation, fallback=False)
+            try:
+                w.start(60)
+                value, _, _ = w.call("probe", ([1.0, 2.0],), {}, 60, "the probe")
+                ok = [float(v) for v in value] == [2.0, 3.0]
+            finally:
+                w.close()
+        _PROBES[key] = ok
+    return _PROBES[key]
+
+
 def bwrap_available() -> bool:
-    """Whether bubblewrap exists and can create its namespaces here."""
+    """Whether bubblewrap exists and runs a worker here (the worker's exact command)."""
     exe = shutil.which("bwrap")
-    if exe is None or not sys.platform.startswith("linux"):
+    if exe is None or not sys.platform.startswith("linux") or "bwrap" in _BROKEN:
         return False
     uid = sandbox_uid() if _is_root() else None
-    return _probe([exe, "--ro-bind", "/", "/", "--unshare-all", "--die-with-parent",
-                   "--uid", str(INNER_UID), "--gid", str(INNER_UID), "true"], uid, "bwrap")
+    if not _probe([exe, "--ro-bind", "/", "/", "--unshare-all", "--die-with-parent",
+                   "--uid", str(INNER_UID), "--gid", str(INNER_UID), "true"], uid, "bwrap"):
+        return False
+    return probe_isolation("bwrap")
 
 
 def detect_isolation() -> str:
-    """``"bwrap"``, ``"uid"`` or ``"none"``: the best isolation available here.
+    """``"bwrap"``, ``"uid"`` or ``"none"``: the best isolation that works here.
 
+    Each is tried with a real worker (see :func:`probe_isolation`): a container whose
+    ``/proc`` bubblewrap cannot mount falls back to the uid fallback.
     ``NAVBOOK_GRADE_ISOLATION`` forces one (the tests use it to exercise each).
     """
     forced = os.environ.get("NAVBOOK_GRADE_ISOLATION")
@@ -190,7 +444,7 @@ def detect_isolation() -> str:
         return forced
     if bwrap_available():
         return "bwrap"
-    if _is_root() and os.name == "posix":
+    if _is_root() and os.name == "posix" and "uid" not in _BROKEN and probe_isolation("uid"):
         return "uid"
     return "none"
 
@@ -198,9 +452,12 @@ def detect_isolation() -> str:
 def isolation_description(isolation: str) -> str:
     return {
         "bwrap": "sandboxed with bubblewrap (no network, read-only system, only the "
-                 "submission's folder visible, navbook hidden, unprivileged uid, rlimits)",
-        "uid": "sandboxed as an unprivileged user with rlimits (bubblewrap unavailable: "
-               "file permissions keep navbook's source and the results out of reach)",
+                 "submission's folder visible, navbook hidden, unprivileged uid, seccomp, "
+                 "rlimits)",
+        "uid": "sandboxed as an unprivileged user with seccomp and rlimits (bubblewrap "
+               "unavailable: no sockets; navbook, the other submissions and the results "
+               "hidden by a mount namespace where root may create one, by file permissions "
+               "otherwise)",
         "none": "UNSANDBOXED: the submission ran as a plain separate process with your "
                 "permissions (fine for checking your own work, not for grading others')",
     }[isolation]
@@ -216,6 +473,44 @@ def _site_dirs() -> list[str]:
         if d and os.path.isdir(d) and os.path.realpath(d) not in dirs:
             dirs.append(os.path.realpath(d))
     return dirs
+
+
+def _system_site_dirs() -> list[str]:
+    """Every site-packages/dist-packages of this Python version's usual installations (to
+    hide them: a submission gets numpy alone)."""
+    v = f"{sys.version_info.major}.{sys.version_info.minor}"
+    out = list(_site_dirs())
+    pre = _prefix_of(os.path.realpath(sys.executable))
+    for d in (f"{pre}/lib/python{v}/site-packages", "/usr/lib/python3/dist-packages",
+              f"/usr/lib/python{v}/dist-packages", f"/usr/lib/python{v}/site-packages",
+              f"/usr/local/lib/python{v}/dist-packages",
+              f"/usr/local/lib/python{v}/site-packages"):
+        if os.path.isdir(d) and os.path.realpath(d) not in out:
+            out.append(os.path.realpath(d))
+    return out
+
+
+# what a submission's worker may import from site-packages (the statements allow numpy)
+RUNTIME_PACKAGES = ("numpy", "numpy.libs")
+
+
+def _runtime_entries(allow_navbook: bool) -> list[tuple[str, str]]:
+    """``(real path, name)`` of the site-packages entries a worker gets: numpy (and its
+    bundled libraries) only; with ``allow_navbook`` (navbook's own tests) every entry."""
+    import importlib.util
+
+    spec = importlib.util.find_spec("numpy")
+    if spec is None or not spec.submodule_search_locations:
+        raise SandboxFailure("numpy is not installed")
+    site_dir = os.path.dirname(os.path.realpath(list(spec.submodule_search_locations)[0]))
+    if allow_navbook:
+        return [(d, f"all{i}") for i, d in enumerate(_site_dirs())]
+    out = []
+    for name in RUNTIME_PACKAGES:
+        p = os.path.join(site_dir, name)
+        if os.path.isdir(p):
+            out.append((os.path.realpath(p), name))
+    return out
 
 
 def _python_candidates() -> list[str]:
@@ -243,13 +538,48 @@ def _worker_python(uid: int | None) -> str:
     for c in _python_candidates():
         if _probe([c, "-I", "-S", "-c", code], uid, f"python:{c}:{uid}"):
             return c
-    raise RuntimeError("no Python interpreter that the sandbox user can run was found "
-                       "(the grader's own lives where unprivileged users cannot read)")
+    raise SandboxFailure("no Python interpreter that the sandbox user can run was found "
+                         "(the grader's own lives where unprivileged users cannot read)")
 
 
 def _prefix_of(python: str) -> str:
     p = Path(python)
     return str(p.parent.parent)  # .../bin/python3.11 -> ...
+
+
+_RUNTIME: dict[str, Path] = {}
+
+
+def _runtime_dir() -> Path:
+    """A folder every user can traverse, made once per grading process: mount points for
+    the interpreter and numpy (uid fallback with a mount namespace) and a copy of the
+    worker script."""
+    d = _RUNTIME.get("dir")
+    if d is None or not d.is_dir():
+        import atexit
+
+        d = Path(tempfile.mkdtemp(prefix="navbook-runtime-"))
+        os.chmod(d, 0o755)
+        for sub in ("python", "site", "allowed"):
+            (d / sub).mkdir(mode=0o755)
+            os.chmod(d / sub, 0o755)
+        shutil.copyfile(WORKER_FILE, d / "worker.py")
+        os.chmod(d / "worker.py", 0o644)
+        _RUNTIME["dir"] = d
+        atexit.register(shutil.rmtree, d, True)
+    return d
+
+
+def _bwrap_supports(option: str) -> bool:
+    key = f"bwrap-option:{option}"
+    if key not in _PROBES:
+        try:
+            r = subprocess.run([shutil.which("bwrap") or "bwrap", "--help"],
+                               capture_output=True, text=True, timeout=30)
+            _PROBES[key] = option in r.stdout + r.stderr
+        except (OSError, subprocess.SubprocessError):
+            _PROBES[key] = False
+    return _PROBES[key]
 
 
 # ------------------------------------------------------------------ the worker
@@ -273,38 +603,138 @@ class Worker:
     blocked: tuple[str, ...] = ("navbook",)
     allowed_dir: Path | None = None  # holds navbook/ with copies of the allowed modules
     allowed: tuple[str, ...] = ()
+    fallback: bool = True  # on a sandbox failure, try the next isolation
+    fell_back: str = ""  # why the isolation changed (empty: it did not)
+    _fds: list[int] = field(default_factory=list)
+    _plan: _Plan | None = None
 
     # -- building the command
-    def _config(self, inner_file: str, front: list[str]) -> dict[str, Any]:
+    def _config(self, inner_file: str, front: list[str], path: list[str]) -> dict[str, Any]:
         return {"file": inner_file, "key": self.key, "functions": list(self.functions),
-                "path": _site_dirs(), "front_path": front,
+                "path": path, "front_path": front,
                 "allow_navbook": self.allow_navbook, "blocked": list(self.blocked),
                 "allowed": ["navbook", *self.allowed] if self.allowed_dir else [],
                 "rlimits": self.limits.rlimits(self.uid is not None)}
 
-    def _command(self) -> list[str]:
-        rel = self.file.relative_to(self.root)
-        nb_parent = str(NAVBOOK_DIR.parent)
-        if self.isolation != "bwrap":
+    def _src(self, path: str, name: str) -> str:
+        """Where bubblewrap finds ``path``: itself, or (root grader with a mount namespace)
+        a mount point in the runtime folder that this process binds it on before dropping
+        privileges, so that a private folder (a pyenv under /root, a checkout in a 0700
+        folder) still reaches the sandbox."""
+        assert self._plan is not None
+        if not self._plan.unshare & CLONE_NEWNS:
+            return path
+        mp = _runtime_dir() / "mnt" / name
+        if not mp.exists():
+            mp.parent.mkdir(mode=0o755, exist_ok=True)
+            os.chmod(mp.parent, 0o755)
+            if os.path.isdir(path):
+                mp.mkdir(mode=0o755)
+            else:
+                mp.touch(mode=0o644)
+            os.chmod(mp, 0o755 if mp.is_dir() else 0o644)
+        self._plan.binds.append((path, str(mp)))
+        return str(mp)
+
+    def _command(self) -> tuple[list[str], dict[str, str]]:
+        """The command and its environment; sets :attr:`_plan` and the fds to pass."""
+        rl = self.limits.rlimits(self.uid is not None)
+        env = {"PATH": "/usr/bin:/bin", "HOME": "/tmp", "LANG": "C.UTF-8",
+               "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+               "MPLBACKEND": "Agg"}
+        if self.isolation == "bwrap":
+            self._plan = _Plan(self.uid, rl)
+            if self.uid is not None and _can_unshare(CLONE_NEWNS):
+                self._plan.unshare = CLONE_NEWNS
+            return self._bwrap_command(), env
+        if self.isolation == "uid":
+            return self._uid_command(env, rl), env
+        self._plan = _Plan(None, rl)
+        front = [str(self.root)] + \
+            ([str(NAVBOOK_DIR.parent)] if self.allow_navbook else []) + \
+            ([str(self.allowed_dir)] if self.allowed_dir and not self.allow_navbook else [])
+        cfg = self._config(str(self.file), front, _site_dirs())
+        python = os.path.realpath(sys.executable)
+        return [python, "-I", "-S", "-B", str(WORKER_FILE), json.dumps(cfg)], env
+
+    def _uid_command(self, env: dict[str, str], rl: dict[str, int]) -> list[str]:
+        """The uid fallback: root creates a network, an IPC and a mount namespace where it
+        may, binds the interpreter and numpy at neutral paths, covers navbook, every
+        site-packages and the hidden folders, then drops to the sandbox uid and loads the
+        seccomp filter."""
+        plan = _Plan(self.uid, rl,
+                     seccomp=self.uid is not None and _libseccomp() is not None)
+        rt = _runtime_dir()
+        worker = str(rt / "worker.py")
+        front = [str(self.root)] + \
+            ([str(NAVBOOK_DIR.parent)] if self.allow_navbook else []) + \
+            ([str(self.allowed_dir)] if self.allowed_dir and not self.allow_navbook else [])
+        for flag in (CLONE_NEWNET, CLONE_NEWIPC):
+            if self.uid is not None and _can_unshare(flag):
+                plan.unshare |= flag
+        if self.uid is not None and _can_unshare(CLONE_NEWNS):
+            plan.unshare |= CLONE_NEWNS
+            real = os.path.realpath(sys.executable)
+            prefix = _prefix_of(real)
+            inner_py = rt / "python"
+            plan.binds.append((prefix, str(inner_py)))
+            python = str(inner_py / os.path.relpath(real, prefix))
+            env["LD_LIBRARY_PATH"] = str(inner_py / "lib")
+            path = []
+            for src, name in _runtime_entries(self.allow_navbook):
+                mp = rt / "site" / name
+                if not mp.exists():
+                    mp.mkdir(mode=0o755)
+                    os.chmod(mp, 0o755)
+                plan.binds.append((src, str(mp)))
+                if name.startswith("all"):
+                    path.append(str(mp))
+            if not self.allow_navbook:
+                path.append(str(rt / "site"))
+                v = f"python{sys.version_info.major}.{sys.version_info.minor}"
+                inner_site = inner_py / "lib" / v / "site-packages"
+                hide = [*_system_site_dirs(), str(NAVBOOK_DIR), *_HIDDEN_EXTRA]
+                repo = NAVBOOK_DIR.parent
+                if (repo / "pyproject.toml").is_file() and len(repo.parts) > 2:
+                    hide.append(str(repo))  # an editable install's checkout (tests, source)
+                hide += _package_dirs([b for b in self.blocked if b != "navbook"])
+                if os.path.isdir(os.path.join(prefix, "lib", v, "site-packages")):
+                    hide.append(str(inner_site))
+                root = os.path.realpath(self.root)
+                for h in dict.fromkeys(hide):
+                    # never cover the submission, the runtime or the allowed copies
+                    keep = [root, str(rt)] + ([os.path.realpath(self.allowed_dir)]
+                                              if self.allowed_dir else [])
+                    if os.path.isdir(h) and not any(k == h or k.startswith(h + "/")
+                                                    for k in keep):
+                        plan.hide.append(h)
+        else:
             python = _worker_python(self.uid)
-            front = [str(self.root)] + ([nb_parent] if self.allow_navbook else []) + \
-                ([str(self.allowed_dir)] if self.allowed_dir and not self.allow_navbook else [])
-            cfg = self._config(str(self.file), front)
-            return [python, "-I", "-S", "-B", str(WORKER_FILE), json.dumps(cfg)]
-        python = _worker_python(self.uid)
+            path = _site_dirs()
+        self._plan = plan
+        cfg = self._config(str(self.file), front, path)
+        return [python, "-I", "-S", "-B", worker, json.dumps(cfg)]
+
+    def _bwrap_command(self) -> list[str]:
+        rel = self.file.relative_to(self.root)
         inner_sub = "/submission"
         front = [inner_sub] + (["/opt/navbook-lib"] if self.allow_navbook else []) + \
             (["/opt/navbook-allowed"] if self.allowed_dir and not self.allow_navbook else [])
-        cfg = self._config(f"{inner_sub}/{rel.as_posix()}", front)
+        v = f"python{sys.version_info.major}.{sys.version_info.minor}"
+        real = os.path.realpath(sys.executable)
+        prefix = _prefix_of(real)
+        path: list[str] = []
         cmd = [shutil.which("bwrap") or "bwrap", "--unshare-all", "--die-with-parent",
                "--new-session", "--uid", str(INNER_UID), "--gid", str(INNER_UID),
-               "--cap-drop", "ALL", "--clearenv",
+               "--cap-drop", "ALL", "--disable-userns", "--clearenv",
                "--setenv", "PATH", "/usr/bin:/bin", "--setenv", "HOME", "/tmp",
                "--setenv", "LANG", "C.UTF-8", "--setenv", "OPENBLAS_NUM_THREADS", "1",
                "--setenv", "OMP_NUM_THREADS", "1", "--setenv", "MKL_NUM_THREADS", "1",
                "--setenv", "MPLBACKEND", "Agg"]
-        # the sandbox's own /tmp first: what is bound below it afterwards (a venv or a
-        # checkout under /tmp) stays visible on top of the tmpfs instead of hidden by it
+        if _bwrap_supports("--disable-userns"):  # bubblewrap >= 0.8
+            cmd.insert(2, "--unshare-user")  # what --disable-userns needs
+        else:
+            cmd.remove("--disable-userns")
         cmd += ["--size", str(self.limits.tmpfs_size), "--tmpfs", "/tmp"]
         binds: list[str] = []
         for d in ("/usr", "/etc/alternatives", "/etc/ld.so.cache"):
@@ -317,24 +747,50 @@ class Worker:
             elif os.path.isdir(d):
                 cmd += ["--ro-bind", d, d]
                 binds.append(d)
-        extra = [_prefix_of(python), *_site_dirs()]
-        for d in extra:
-            if os.path.isdir(d) and not any(d == b or d.startswith(b + "/") for b in binds):
-                cmd += ["--ro-bind", d, d]
-                binds.append(d)
-        # navbook's own directory (a regular install in site-packages) and the tests: hidden
-        hidden = [str(NAVBOOK_DIR), str(NAVBOOK_DIR.parent / "tests"),
-                  *_package_dirs([b for b in self.blocked if b != "navbook"])]
-        for h in hidden:
-            if any(h.startswith(b + "/") for b in binds) and os.path.isdir(h):
-                cmd += ["--tmpfs", h]
+        # the interpreter at a neutral path (see _src: it may live in a private folder)
+        if any(prefix == b or prefix.startswith(b + "/") for b in binds):
+            python, inner_prefix = real, prefix
+        else:
+            inner_prefix = "/opt/navbook-python"
+            cmd += ["--ro-bind", self._src(prefix, "python"), inner_prefix,
+                    "--setenv", "LD_LIBRARY_PATH", f"{inner_prefix}/lib"]
+            python = inner_prefix + "/" + os.path.relpath(real, prefix)
+        # numpy alone of site-packages, at a neutral path; every installed site-packages
+        # that the binds above expose is covered
+        for src, name in _runtime_entries(self.allow_navbook):
+            cmd += ["--ro-bind", self._src(src, f"site-{name}"), f"/opt/navbook-site/{name}"]
+            if name.startswith("all"):
+                path.append(f"/opt/navbook-site/{name}")
+        if not self.allow_navbook:
+            path.append("/opt/navbook-site")
+        hidden = []
+        for d in _system_site_dirs():
+            inner = d if d != prefix and not d.startswith(prefix + "/") else \
+                inner_prefix + d[len(prefix):]
+            if any(inner.startswith(b + "/") for b in [*binds, inner_prefix]):
+                hidden.append(inner)
+        inner_site = f"{inner_prefix}/lib/{v}/site-packages"
+        if os.path.isdir(os.path.join(prefix, "lib", v, "site-packages")):
+            hidden.append(inner_site)
+        for h in dict.fromkeys(hidden):
+            cmd += ["--tmpfs", h]
         cmd += ["--proc", "/proc", "--dev", "/dev",
+                "--size", str(SHM_SIZE), "--tmpfs", "/dev/shm",
                 "--ro-bind", str(self.root), inner_sub,
-                "--ro-bind", str(WORKER_FILE), "/opt/navbook-grader/worker.py"]
+                "--ro-bind", str(_runtime_dir() / "worker.py"), "/opt/navbook-grader/worker.py"]
         if self.allow_navbook:
-            cmd += ["--ro-bind", str(NAVBOOK_DIR), "/opt/navbook-lib/navbook"]
+            cmd += ["--ro-bind", self._src(str(NAVBOOK_DIR), "navbook"),
+                    "/opt/navbook-lib/navbook"]
         elif self.allowed_dir is not None:
             cmd += ["--ro-bind", str(self.allowed_dir), "/opt/navbook-allowed"]
+        bpf = seccomp_bpf()
+        if bpf is not None:
+            r, w = os.pipe()
+            os.write(w, bpf)
+            os.close(w)
+            self._fds.append(r)
+            cmd += ["--seccomp", str(r)]
+        cfg = self._config(f"{inner_sub}/{rel.as_posix()}", front, path)
         cmd += ["--remount-ro", "/", "--chdir", inner_sub,
                 python, "-I", "-S", "-B", "/opt/navbook-grader/worker.py", json.dumps(cfg)]
         return cmd
@@ -347,24 +803,66 @@ class Worker:
         ------
         ImportFailed
             With the import error's description (a syntax error, an exception).
+        SandboxFailure
+            If the sandbox failed before the worker's own code ran (the grader's fault), in
+            this isolation and in every one it could fall back to.
         WorkerFailure
             If the worker did not get ready within ``timeout`` s or died.
         """
+        end = time.monotonic() + timeout
+        while True:
+            try:
+                self._start(max(end - time.monotonic(), 1.0))
+                return
+            except SandboxFailure as exc:
+                nxt = {"bwrap": "uid"}.get(self.isolation)
+                _BROKEN.add(self.isolation)
+                if not self.fallback or nxt is None or not _is_root():
+                    raise
+                self.fell_back = (f"the {self.isolation} sandbox failed ({exc}); fell back "
+                                  f"to {nxt}")
+                self.isolation = nxt
+
+    def _start(self, timeout: float) -> None:
         self.uid = sandbox_uid() if (_is_root() and self.isolation in ("bwrap", "uid")) else None
-        rl = self.limits.rlimits(self.uid is not None)
-        env = {"PATH": "/usr/bin:/bin", "HOME": "/tmp", "LANG": "C.UTF-8",
-               "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
-               "MPLBACKEND": "Agg"}
-        if os.name != "posix":
-            env = {**os.environ, **env}
-        cmd = self._command()
-        cwd = "/" if self.isolation == "bwrap" else str(self.file.parent)
-        kw: dict[str, Any] = {}
-        if os.name == "posix":
-            kw["preexec_fn"] = _preexec(self.uid, rl)
-        self.proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                     stderr=subprocess.DEVNULL, env=env, cwd=cwd,
-                                     close_fds=True, **kw)
+        if self.uid is not None and self.isolation == "uid":
+            # the student's staged folder: this uid's alone while it runs
+            with contextlib.suppress(OSError):
+                os.chown(self.root, self.uid, self.uid)
+                os.chmod(self.root, 0o700)
+        self._fds = []
+        try:
+            cmd, env = self._command()
+            if os.name != "posix":
+                env = {**os.environ, **env}
+            cwd = "/" if self.isolation == "bwrap" else str(self.file.parent)
+            kw: dict[str, Any] = {}
+            if os.name == "posix":
+                assert self._plan is not None
+                kw["preexec_fn"] = _preexec(self._plan)
+                kw["pass_fds"] = tuple(self._fds)
+            self.proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                         stderr=subprocess.DEVNULL, env=env, cwd=cwd,
+                                         close_fds=True, **kw)
+        except SandboxFailure:
+            raise
+        except (OSError, subprocess.SubprocessError) as exc:
+            self.close()
+            raise SandboxFailure(f"it could not be started: {str(exc)[:200]}") from None
+        finally:
+            for fd in self._fds:
+                with contextlib.suppress(OSError):
+                    os.close(fd)
+            self._fds = []
+        try:
+            first = self._read(time.monotonic() + min(timeout, 30.0), "starting")
+        except WorkerFailure as exc:
+            self.close()
+            raise SandboxFailure(f"the sandbox ended before the worker started ({exc})"
+                                 ) from None
+        if first.get("started") is not True:
+            self.close()
+            raise SandboxFailure("the worker sent a malformed first message")
         msg = self._read(time.monotonic() + timeout, "importing your module")
         if "import_error" in msg:
             info = msg["import_error"] if isinstance(msg["import_error"], dict) else {}
@@ -403,6 +901,12 @@ class Worker:
                                     f"{MAX_ANSWER >> 20} MB")
         line, _, rest = bytes(self._buf).partition(b"\n")
         self._buf = bytearray(rest)
+        # a cheap upper bound of the values the line would parse into (arrays travel as one
+        # base64 string): 15 M "[0]" would cost gigabytes of Python lists
+        if line.count(b"[") + line.count(b"{") + line.count(b",") > MAX_ELEMENTS:
+            self.close()
+            raise WorkerFailure(f"the answer while {doing} held more than {MAX_ELEMENTS} "
+                                "values (return numpy arrays for bulk data)")
         try:
             msg = json.loads(line.decode("utf-8"))
         except (ValueError, RecursionError):  # bad UTF-8, bad JSON, a huge int
@@ -480,6 +984,7 @@ class Worker:
             kill_uid(self.uid)
             if self.isolation == "uid":  # no private /tmp: remove what the uid left there
                 remove_uid_files(self.uid)
+                remove_uid_ipc(self.uid)
         self.proc = None
 
 
@@ -608,3 +1113,35 @@ def remove_uid_files(uid: int, roots: tuple[str, ...] = SHARED_WRITABLE) -> list
                         os.unlink(e.path)
                     removed.append(e.path)
     return removed
+
+
+def remove_uid_ipc(uid: int) -> int:
+    """Remove the System V shared memory segments, message queues and semaphore sets that
+    ``uid`` owns or created (the uid fallback without an IPC namespace: they would outlive
+    the worker); returns how many were removed."""
+    if uid == 0 or uid == os.getuid() or not sys.platform.startswith("linux"):
+        return 0
+    import ctypes
+
+    libc = ctypes.CDLL(None, use_errno=True)
+    n = 0
+    for kind, ctl in (("shm", libc.shmctl), ("msg", libc.msgctl), ("sem", libc.semctl)):
+        try:
+            with open(f"/proc/sysvipc/{kind}", encoding="ascii", errors="replace") as fh:
+                rows = [line.split() for line in fh]
+        except OSError:
+            continue
+        if not rows:
+            continue
+        head = rows[0]
+        try:
+            cols = [head.index("uid"), head.index("cuid")]
+        except ValueError:
+            continue
+        for r in rows[1:]:
+            with contextlib.suppress(IndexError, ValueError):
+                if any(int(r[c]) == uid for c in cols):
+                    args = (int(r[1]), 0, 0) if kind == "sem" else (int(r[1]), 0, None)
+                    if ctl(*args) == 0:  # IPC_RMID
+                        n += 1
+    return n

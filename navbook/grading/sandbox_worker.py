@@ -220,6 +220,8 @@ def main(argv: list[str]) -> int:
     def send(msg: dict[str, Any]) -> None:
         proto_out.write(json.dumps(msg, allow_nan=False).encode("utf-8") + b"\n")
 
+    send({"started": True})  # the sandbox works: from here on, a failure is the submission's
+
     def printed() -> str:
         text = capture.getvalue()
         capture.seek(0)
