@@ -42,11 +42,13 @@ from navbook.grading.flagging import find_forbidden_uses
 from navbook.grading.sandbox import (
     ImportFailed,
     Limits,
+    SandboxFailure,
     StudentError,
     Worker,
     WorkerFailure,
     WorkerTimeout,
     detect_isolation,
+    hidden_from_workers,
     isolation_description,
     make_allowed_dir,
 )
@@ -417,6 +419,11 @@ def grade_exercise(ex: Exercise, file: Path | None, *, root: Path | None = None,
                     worker = None
                     result(c, False, import_error)
                     continue
+                except SandboxFailure as exc:  # the grader's failure, not the student's
+                    worker = None
+                    result(c, False, f"not graded: the grader's sandbox failed ({exc}); this "
+                           "is not your code's fault: please tell your instructor")
+                    continue
                 except WorkerFailure as exc:
                     worker = None
                     result(c, False, f"{file.name}: the worker {exc}")
@@ -611,6 +618,8 @@ def grade_batch(folder: str | os.PathLike[str], *, seed: int = DEFAULT_SEED,
     reports: dict[str, GradeReport] = {}
     all_keys = [get_exercise(k).key for k in exercises] if exercises else \
         [e.key for e in available_exercises()[0]]
+    hiding = hidden_from_workers(root)  # no worker reaches a classmate's original folder
+    hiding.__enter__()
     for d in subs:
         try:
             rep = grade(d, exercises=exercises, seed=seed, isolation=isolation)
@@ -627,6 +636,7 @@ def grade_batch(folder: str | os.PathLike[str], *, seed: int = DEFAULT_SEED,
                 rep.write_json(out)
         if stream is not None:
             print(f"{d.name}: {rep.score:g} / {rep.max_score:g}", file=stream)
+    hiding.__exit__(None, None, None)
     cols: list[tuple[str, str]] = []
     for rep in reports.values():
         for k in rep.by_function():

@@ -305,8 +305,11 @@ def hidden_from_workers(*paths: str | os.PathLike[str]) -> Any:
                 with contextlib.suppress(OSError):
                     mode = os.stat(p).st_mode & 0o7777
                     if mode & 0o077:
+                        import atexit
+
                         os.chmod(p, mode & ~0o077)
                         restore.append((p, mode))
+                        atexit.register(_chmod_quietly, p, mode)  # if the block never ends
         yield
     finally:
         for p, mode in restore:
@@ -315,6 +318,11 @@ def hidden_from_workers(*paths: str | os.PathLike[str]) -> Any:
         for p in added:
             with contextlib.suppress(ValueError):
                 _HIDDEN_EXTRA.remove(p)
+
+
+def _chmod_quietly(path: str, mode: int) -> None:
+    with contextlib.suppress(OSError):
+        os.chmod(path, mode)
 
 
 @dataclass
@@ -326,6 +334,7 @@ class _Plan:
     unshare: int = 0
     binds: list[tuple[str, str]] = field(default_factory=list)  # (source, mount point)
     hide: list[str] = field(default_factory=list)  # covered by an empty read-only tmpfs
+    scratch: list[tuple[str, str]] = field(default_factory=list)  # (path, tmpfs options)
     seccomp: bool = False
 
 
@@ -366,6 +375,10 @@ def _preexec(plan: _Plan) -> Any:
                                   MS_RDONLY | MS_NOSUID | MS_NODEV | MS_NOEXEC,
                                   b"size=4k,mode=000") != 0:
                         raise OSError(f"cannot hide {h}")
+                for h, opts in plan.scratch:
+                    if libc.mount(b"tmpfs", h.encode(), b"tmpfs",
+                                  MS_NOSUID | MS_NODEV | MS_NOEXEC, opts.encode()) != 0:
+                        raise OSError(f"cannot mount {h}")
         if plan.uid is not None:
             os.setgroups([])
             os.setgid(plan.uid)
@@ -689,6 +702,8 @@ class Worker:
                 plan.binds.append((src, str(mp)))
                 if name.startswith("all"):
                     path.append(str(mp))
+            if os.path.isdir("/dev/shm"):  # sized, private, gone with the worker
+                plan.scratch.append(("/dev/shm", f"size={SHM_SIZE},mode=1777"))
             if not self.allow_navbook:
                 path.append(str(rt / "site"))
                 v = f"python{sys.version_info.major}.{sys.version_info.minor}"
@@ -698,16 +713,16 @@ class Worker:
                 if (repo / "pyproject.toml").is_file() and len(repo.parts) > 2:
                     hide.append(str(repo))  # an editable install's checkout (tests, source)
                 hide += _package_dirs([b for b in self.blocked if b != "navbook"])
-                if os.path.isdir(os.path.join(prefix, "lib", v, "site-packages")):
-                    hide.append(str(inner_site))
                 root = os.path.realpath(self.root)
+                keep = [root, str(rt)] + ([os.path.realpath(self.allowed_dir)]
+                                          if self.allowed_dir else [])
                 for h in dict.fromkeys(hide):
                     # never cover the submission, the runtime or the allowed copies
-                    keep = [root, str(rt)] + ([os.path.realpath(self.allowed_dir)]
-                                              if self.allowed_dir else [])
                     if os.path.isdir(h) and not any(k == h or k.startswith(h + "/")
                                                     for k in keep):
                         plan.hide.append(h)
+                if os.path.isdir(os.path.join(prefix, "lib", v, "site-packages")):
+                    plan.hide.append(str(inner_site))  # inside the bind: after it
         else:
             python = _worker_python(self.uid)
             path = _site_dirs()
@@ -858,8 +873,9 @@ class Worker:
             first = self._read(time.monotonic() + min(timeout, 30.0), "starting")
         except WorkerFailure as exc:
             self.close()
-            raise SandboxFailure(f"the sandbox ended before the worker started ({exc})"
-                                 ) from None
+            why = "did not start in time" if isinstance(exc, WorkerTimeout) else \
+                f"ended before the worker started (exit code {self.exit_code})"
+            raise SandboxFailure(f"the {self.isolation} sandbox {why}") from None
         if first.get("started") is not True:
             self.close()
             raise SandboxFailure("the worker sent a malformed first message")
