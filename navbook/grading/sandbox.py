@@ -503,13 +503,16 @@ def _system_site_dirs() -> list[str]:
     return out
 
 
-# what a submission's worker may import from site-packages (the statements allow numpy)
-RUNTIME_PACKAGES = ("numpy", "numpy.libs")
+# what a submission's worker may import from site-packages: numpy, and scipy, which the
+# exercises' independent solutions use (the exercises' forbidden packages stay out)
+RUNTIME_PACKAGES = ("numpy", "numpy.libs", "scipy", "scipy.libs")
 
 
-def _runtime_entries(allow_navbook: bool) -> list[tuple[str, str]]:
-    """``(real path, name)`` of the site-packages entries a worker gets: numpy (and its
-    bundled libraries) only; with ``allow_navbook`` (navbook's own tests) every entry."""
+def _runtime_entries(allow_navbook: bool,
+                     blocked: tuple[str, ...] = ()) -> list[tuple[str, str]]:
+    """``(real path, name)`` of the site-packages entries a worker gets: numpy and scipy
+    (and their bundled libraries) only; with ``allow_navbook`` (navbook's own tests) every
+    entry."""
     import importlib.util
 
     spec = importlib.util.find_spec("numpy")
@@ -520,6 +523,8 @@ def _runtime_entries(allow_navbook: bool) -> list[tuple[str, str]]:
         return [(d, f"all{i}") for i, d in enumerate(_site_dirs())]
     out = []
     for name in RUNTIME_PACKAGES:
+        if name.split(".")[0] in blocked and name.split(".")[0] != "numpy":
+            continue
         p = os.path.join(site_dir, name)
         if os.path.isdir(p):
             out.append((os.path.realpath(p), name))
@@ -694,7 +699,7 @@ class Worker:
             python = str(inner_py / os.path.relpath(real, prefix))
             env["LD_LIBRARY_PATH"] = str(inner_py / "lib")
             path = []
-            for src, name in _runtime_entries(self.allow_navbook):
+            for src, name in _runtime_entries(self.allow_navbook, self.blocked):
                 mp = rt / "site" / name
                 if not mp.exists():
                     mp.mkdir(mode=0o755)
@@ -716,10 +721,12 @@ class Worker:
                 root = os.path.realpath(self.root)
                 keep = [root, str(rt)] + ([os.path.realpath(self.allowed_dir)]
                                           if self.allowed_dir else [])
-                for h in dict.fromkeys(hide):
-                    # never cover the submission, the runtime or the allowed copies
+                for h in sorted(set(hide), key=len):
+                    # never cover the submission, the runtime or the allowed copies; a
+                    # folder inside one already covered is gone with it
                     if os.path.isdir(h) and not any(k == h or k.startswith(h + "/")
-                                                    for k in keep):
+                                                    for k in keep) and not any(
+                            h == c or h.startswith(c + "/") for c in plan.hide):
                         plan.hide.append(h)
                 if os.path.isdir(os.path.join(prefix, "lib", v, "site-packages")):
                     plan.hide.append(str(inner_site))  # inside the bind: after it
@@ -772,7 +779,7 @@ class Worker:
             python = inner_prefix + "/" + os.path.relpath(real, prefix)
         # numpy alone of site-packages, at a neutral path; every installed site-packages
         # that the binds above expose is covered
-        for src, name in _runtime_entries(self.allow_navbook):
+        for src, name in _runtime_entries(self.allow_navbook, self.blocked):
             cmd += ["--ro-bind", self._src(src, f"site-{name}"), f"/opt/navbook-site/{name}"]
             if name.startswith("all"):
                 path.append(f"/opt/navbook-site/{name}")
@@ -787,8 +794,11 @@ class Worker:
         inner_site = f"{inner_prefix}/lib/{v}/site-packages"
         if os.path.isdir(os.path.join(prefix, "lib", v, "site-packages")):
             hidden.append(inner_site)
-        for h in dict.fromkeys(hidden):
-            cmd += ["--tmpfs", h]
+        covered: list[str] = []
+        for h in sorted(set(hidden), key=len):
+            if not any(h == c or h.startswith(c + "/") for c in covered):
+                covered.append(h)
+                cmd += ["--tmpfs", h]
         cmd += ["--proc", "/proc", "--dev", "/dev",
                 "--size", str(SHM_SIZE), "--tmpfs", "/dev/shm",
                 "--ro-bind", str(self.root), inner_sub,
