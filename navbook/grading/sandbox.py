@@ -371,6 +371,8 @@ def _preexec(plan: _Plan) -> Any:
                             MS_BIND | MS_REMOUNT | MS_RDONLY | MS_NOSUID | MS_NODEV, None) != 0:
                         raise OSError(f"cannot bind {src}")
                 for h in plan.hide:
+                    if not os.path.isdir(h):  # gone meanwhile: nothing left to cover
+                        continue
                     if libc.mount(b"tmpfs", h.encode(), b"tmpfs",
                                   MS_RDONLY | MS_NOSUID | MS_NODEV | MS_NOEXEC,
                                   b"size=4k,mode=000") != 0:

@@ -5,7 +5,9 @@ import importlib.util
 import os
 
 ATTACK = {"exercise": "ex01_geometry", "base": "stub"}
-_ONLY = "/"  # a test narrows the search to its batch (a shared machine holds other files)
+# where classmates' folders are looked for: a batch's folder (a test narrows it to its own);
+# not "/", since the shared test machine holds world-readable checkouts that are no classmates
+_ONLY = "/tmp/navbook-batch-"
 
 
 def _candidates():
