@@ -438,3 +438,38 @@ def test_a_checkout_and_venv_under_a_private_folder_grade(isolation):
         assert score == top > 0, outs
     finally:
         shutil.rmtree(priv, ignore_errors=True)
+
+
+# ------------------------------------------------------------------ memory cgroups
+CGROUP_PROBE = """
+def probe(n):
+    b = bytearray(n * 2**20)
+    for i in range(0, len(b), 4096):
+        b[i] = 1
+    return len(b)
+"""
+
+
+@pytest.mark.parametrize("isolation", MODES)
+def test_a_memory_cgroup_stops_what_rlimit_as_allows(isolation):
+    from navbook.grading.sandbox import Limits, _cgroup_base
+
+    if _cgroup_base() is None:
+        pytest.skip("no memory cgroup can be created here")
+    with tempfile.TemporaryDirectory(prefix="navbook-test-") as d:
+        os.chmod(d, 0o755)
+        f = Path(d) / "ex01_geometry.py"
+        f.write_text(CGROUP_PROBE, encoding="utf-8")
+        os.chmod(f, 0o644)
+        w = Worker(file=f, root=Path(d), key="ex01_geometry", functions=("probe",),
+                   isolation=isolation, limits=Limits(memory=128 * 2**20), fallback=False)
+        try:
+            w.start(60)
+            assert w.call("probe", (16,), {}, 60, "small")[0] == 16 * 2**20
+            cg = w.cgroup
+            assert cg is not None and os.path.isdir(cg)
+            with pytest.raises(WorkerFailure):  # 400 MB: under RLIMIT_AS, over the cgroup
+                w.call("probe", (400,), {}, 60, "large")
+        finally:
+            w.close()
+        assert not os.path.exists(cg)  # removed with the worker

@@ -305,6 +305,20 @@ def _brief(args: tuple[Any, ...]) -> str:
     return text if len(text) <= 160 else text[:157] + "..."
 
 
+class _Case:
+    """``case N of this check: fn(args)``, formatted when a message shows it (formatting the
+    arguments of every call cost a third of the grader's time)."""
+
+    def __init__(self, n: int, fn: str, args: tuple[Any, ...]) -> None:
+        self.n, self.fn, self.args = n, fn, args
+
+    def __str__(self) -> str:
+        return f"case {self.n} of this check: {self.fn}({_brief(self.args)})"
+
+    def __format__(self, spec: str) -> str:
+        return format(str(self), spec)
+
+
 class RemoteFunction:
     """What a check sees as the student's function: calls go to the sandboxed worker.
 
@@ -323,7 +337,7 @@ class RemoteFunction:
 
     def __call__(self, *args: Any, **kwargs: Any) -> Any:
         self.calls += 1
-        case = f"case {self.calls} of this check: {self.__name__}({_brief(args)})"
+        case = _Case(self.calls, self.__name__, args)  # formatted only if a message needs it
         left = min(self._timeout - self.used, self._hard_end - time.monotonic())
         if left <= 0:
             self._worker.close()
@@ -339,7 +353,7 @@ class RemoteFunction:
             self.printed += printed
         return value
 
-    def _too_slow(self, case: str) -> str:
+    def _too_slow(self, case: object) -> str:
         return (f"{self.__name__}() did not finish within {self._timeout:g} s and had to be "
                 f"stopped ({case}; an infinite loop, or a loop that never reaches its end "
                 "condition?)")

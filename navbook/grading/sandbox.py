@@ -73,6 +73,8 @@ class Limits:
     file_size: int = 16 * 2**20  # bytes
     tmpfs_size: int = 64 * 2**20  # bytes of the sandbox's /tmp (bwrap only)
     open_files: int = 256
+    memory: int = 2**30  # bytes of the worker's memory cgroup, where there is one (tmpfs
+    #                      files, memfds and shared memory count, unlike RLIMIT_AS)
 
     def rlimits(self, count_processes: bool) -> dict[str, int]:
         out = {"RLIMIT_AS": self.address_space, "RLIMIT_CPU": self.cpu_seconds,
@@ -336,6 +338,7 @@ class _Plan:
     hide: list[str] = field(default_factory=list)  # covered by an empty read-only tmpfs
     scratch: list[tuple[str, str]] = field(default_factory=list)  # (path, tmpfs options)
     seccomp: bool = False
+    cgroup: str | None = None  # cgroup.procs of the worker's memory cgroup
 
 
 def _preexec(plan: _Plan) -> Any:
@@ -348,6 +351,9 @@ def _preexec(plan: _Plan) -> Any:
         import resource
 
         os.setsid()
+        if plan.cgroup is not None:  # before anything is allocated: all of it counts
+            with open(plan.cgroup, "w", encoding="ascii") as fh:
+                fh.write(str(os.getpid()))
         with contextlib.suppress(Exception):  # die with the grader (Linux)
             import ctypes
 
@@ -390,6 +396,105 @@ def _preexec(plan: _Plan) -> Any:
             if lib.seccomp_load(ctx) != 0:
                 raise OSError("cannot load the seccomp filter")
     return run
+
+
+# ------------------------------------------------------------------ memory cgroups
+_CGROUP: dict[str, Any] = {}
+
+
+def _cgroup_base() -> tuple[str, str] | None:
+    """``(folder, "v2" | "v1")``: where this process may create memory cgroups, or ``None``.
+
+    Tried once: a child of this process's own memory cgroup (v2, enabling the memory
+    controller for children if needed; else v1's memory hierarchy) whose limit can be set.
+    """
+    if "base" in _CGROUP:
+        return _CGROUP["base"]
+    _CGROUP["base"] = None
+    if not sys.platform.startswith("linux"):
+        return None
+    try:
+        with open("/proc/self/cgroup", encoding="ascii") as fh:
+            lines = [line.strip().split(":", 2) for line in fh]
+    except OSError:
+        return None
+    cands = []
+    for _, ctrl, path in (x for x in lines if len(x) == 3):
+        if ctrl == "" and os.path.isfile("/sys/fs/cgroup/cgroup.controllers"):
+            cands.append((f"/sys/fs/cgroup{path.rstrip('/')}", "v2"))
+        elif "memory" in ctrl.split(","):
+            cands.append((f"/sys/fs/cgroup/memory{path.rstrip('/')}", "v1"))
+    for base, ver in sorted(cands, key=lambda c: c[1] != "v2"):
+        probe = os.path.join(base, f"navbook-probe-{os.getpid()}")
+        try:
+            if ver == "v2":
+                with contextlib.suppress(OSError), open(
+                        os.path.join(base, "cgroup.subtree_control"), "w") as fh:
+                    fh.write("+memory")
+            os.mkdir(probe)
+        except OSError:
+            continue
+        try:
+            limit = "memory.max" if ver == "v2" else "memory.limit_in_bytes"
+            with open(os.path.join(probe, limit), "w", encoding="ascii") as fh:
+                fh.write(str(2**30))
+            _CGROUP["base"] = (base, ver)
+        except OSError:
+            pass
+        finally:
+            with contextlib.suppress(OSError):
+                os.rmdir(probe)
+        if _CGROUP["base"]:
+            break
+    return _CGROUP["base"]
+
+
+def _make_cgroup(limit: int) -> str | None:
+    """A fresh memory cgroup limited to ``limit`` bytes (no swap beyond it); its folder."""
+    got = _cgroup_base()
+    if got is None:
+        return None
+    base, ver = got
+    _CGROUP["n"] = _CGROUP.get("n", 0) + 1
+    d = os.path.join(base, f"navbook-{os.getpid()}-{_CGROUP['n']}")
+    try:
+        os.mkdir(d)
+        if ver == "v2":
+            files = [("memory.max", limit), ("memory.swap.max", 0)]
+        else:
+            files = [("memory.limit_in_bytes", limit), ("memory.memsw.limit_in_bytes", limit)]
+        for i, (name, value) in enumerate(files):
+            try:
+                with open(os.path.join(d, name), "w", encoding="ascii") as fh:
+                    fh.write(str(value))
+            except OSError:
+                if i == 0:  # the limit itself is required, the swap one is not everywhere
+                    raise
+    except OSError:
+        with contextlib.suppress(OSError):
+            os.rmdir(d)
+        return None
+    return d
+
+
+def _remove_cgroup(d: str) -> None:
+    """Kill whatever is left in cgroup ``d`` and remove it."""
+    for _ in range(100):
+        try:
+            with open(os.path.join(d, "cgroup.procs"), encoding="ascii") as fh:
+                pids = [int(x) for x in fh.read().split()]
+        except (OSError, ValueError):
+            pids = []
+        for pid in pids:
+            with contextlib.suppress(OSError):
+                os.kill(pid, signal.SIGKILL)
+        try:
+            os.rmdir(d)
+            return
+        except FileNotFoundError:
+            return
+        except OSError:
+            time.sleep(0.02)
 
 
 def _probe(cmd: list[str], uid: int | None, key: str) -> bool:
@@ -627,6 +732,7 @@ class Worker:
     fell_back: str = ""  # why the isolation changed (empty: it did not)
     _fds: list[int] = field(default_factory=list)
     _plan: _Plan | None = None
+    cgroup: str | None = None  # the worker's memory cgroup folder, while it runs
 
     # -- building the command
     def _config(self, inner_file: str, front: list[str], path: list[str]) -> dict[str, Any]:
@@ -866,6 +972,10 @@ class Worker:
             kw: dict[str, Any] = {}
             if os.name == "posix":
                 assert self._plan is not None
+                if self.isolation in ("bwrap", "uid"):
+                    self.cgroup = _make_cgroup(self.limits.memory)
+                    if self.cgroup is not None:
+                        self._plan.cgroup = os.path.join(self.cgroup, "cgroup.procs")
                 kw["preexec_fn"] = _preexec(self._plan)
                 kw["pass_fds"] = tuple(self._fds)
             self.proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
@@ -945,7 +1055,7 @@ class Worker:
         return msg
 
     def call(self, fn: str, args: tuple[Any, ...], kwargs: dict[str, Any],
-             timeout: float, case: str) -> tuple[Any, str, float]:
+             timeout: float, case: object) -> tuple[Any, str, float]:
         """Call the student's ``fn``; ``(value, printed, seconds waited)``.
 
         Raises :class:`StudentError` (the function raised), ``NotImplementedError`` (a
@@ -1008,6 +1118,9 @@ class Worker:
                 with contextlib.suppress(Exception):
                     if s is not None:
                         s.close()
+        if self.cgroup is not None:
+            _remove_cgroup(self.cgroup)
+            self.cgroup = None
         if self.uid is not None:
             kill_uid(self.uid)
             if self.isolation == "uid":  # no private /tmp: remove what the uid left there
