@@ -28,10 +28,13 @@ $(STAMP): pyproject.toml | $(BIN)/python
 lint: $(STAMP)
 	$(BIN)/ruff check navbook tests benchmarks exercises chapters
 
-# The grader runs submissions under bubblewrap (tests/test_grading*.py exercise it).
+# The grader runs submissions under bubblewrap (tests/test_grading*.py exercise it), with a
+# seccomp filter built by libseccomp (libseccomp2; python3-seccomp for /usr/bin/python3).
 bubblewrap:
-	@command -v bwrap >/dev/null 2>&1 || (apt-get update && apt-get install -y bubblewrap) \
-	  || echo "bubblewrap could not be installed: the grading tests use the fallbacks"
+	@(command -v bwrap >/dev/null 2>&1 && [ -e /usr/lib/python3/dist-packages/seccomp.cpython-*.so ] \
+	  && ldconfig -p | grep -q libseccomp.so.2) \
+	  || (apt-get update && apt-get install -y bubblewrap libseccomp2 python3-seccomp) \
+	  || echo "bubblewrap or libseccomp could not be installed: the grading tests use the fallbacks"
 
 unit: $(STAMP) data bubblewrap
 	$(BIN)/python -m pytest
