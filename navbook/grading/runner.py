@@ -51,6 +51,7 @@ from navbook.grading.sandbox import (
     hidden_from_workers,
     isolation_description,
     make_allowed_dir,
+    parallel_map,
 )
 
 __all__ = ["TestResult", "GradeReport", "SubmissionRefused", "SandboxUnavailable",
@@ -601,6 +602,13 @@ def _stage_one(file: Path, staged: Path) -> None:
         os.chmod(staged / s.name, 0o644)
 
 
+def _reraise(result: Any) -> Any:
+    """``result``, or raise it if it is the exception a parallel grader returned."""
+    if isinstance(result, BaseException):
+        raise result
+    return result
+
+
 def grade_batch(folder: str | os.PathLike[str], *, seed: int = DEFAULT_SEED,
                 exercises: list[str] | None = None, stream: TextIO | None = None,
                 summary: str | os.PathLike[str] | None = None,
@@ -634,9 +642,12 @@ def grade_batch(folder: str | os.PathLike[str], *, seed: int = DEFAULT_SEED,
         [e.key for e in available_exercises()[0]]
     hiding = hidden_from_workers(root)  # no worker reaches a classmate's original folder
     hiding.__enter__()
+    graded = dict(zip(subs, parallel_map(  # up to the cores, one grader process each
+        lambda d: grade(d, exercises=exercises, seed=seed, isolation=isolation), subs),
+        strict=True))
     for d in subs:
         try:
-            rep = grade(d, exercises=exercises, seed=seed, isolation=isolation)
+            rep = _reraise(graded[d])
         except SubmissionRefused as exc:
             rep = _refused(d, str(exc), all_keys)
         except Exception as exc:  # an internal error costs this student only

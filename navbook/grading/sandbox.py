@@ -52,7 +52,7 @@ from navbook.grading.sandbox_worker import decode, encode
 
 __all__ = ["ISOLATIONS", "Limits", "WorkerFailure", "StudentError", "ImportFailed",
            "WorkerTimeout", "SandboxFailure", "Worker", "detect_isolation",
-           "isolation_description", "hidden_from_workers"]
+           "isolation_description", "hidden_from_workers", "parallel_map"]
 
 ISOLATIONS = ("bwrap", "uid", "none")
 WORKER_FILE = Path(sandbox_worker.__file__).resolve()
@@ -755,7 +755,7 @@ class Worker:
             mp.parent.mkdir(mode=0o755, exist_ok=True)
             os.chmod(mp.parent, 0o755)
             if os.path.isdir(path):
-                mp.mkdir(mode=0o755)
+                mp.mkdir(mode=0o755, exist_ok=True)  # parallel graders may race here
             else:
                 mp.touch(mode=0o644)
             os.chmod(mp, 0o755 if mp.is_dir() else 0o644)
@@ -810,7 +810,7 @@ class Worker:
             for src, name in _runtime_entries(self.allow_navbook, self.blocked):
                 mp = rt / "site" / name
                 if not mp.exists():
-                    mp.mkdir(mode=0o755)
+                    mp.mkdir(mode=0o755, exist_ok=True)
                     os.chmod(mp, 0o755)
                 plan.binds.append((src, str(mp)))
                 if name.startswith("all"):
@@ -1286,3 +1286,91 @@ def remove_uid_ipc(uid: int) -> int:
                     if ctl(*args) == 0:  # IPC_RMID
                         n += 1
     return n
+
+
+# ------------------------------------------------------------------ parallel grading
+def grading_jobs(n: int) -> int:
+    """How many submissions to grade at once: ``NAVBOOK_GRADE_JOBS``, else the cores (one
+    where a fixed ``NAVBOOK_SANDBOX_UID`` would make parallel graders share one uid)."""
+    env = os.environ.get("NAVBOOK_GRADE_JOBS")
+    if env:
+        jobs = max(1, int(env))
+    elif os.environ.get("NAVBOOK_SANDBOX_UID") or not hasattr(os, "fork"):
+        jobs = 1
+    else:
+        jobs = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else \
+            (os.cpu_count() or 1)
+    return max(1, min(jobs, n))
+
+
+def parallel_map(fn: Any, items: list[Any], jobs: int | None = None) -> list[Any]:
+    """``[fn(item) ...]``, computed in up to ``jobs`` forked grader processes.
+
+    Each process has its own pid, hence its own sandbox uid (:func:`sandbox_uid`), and kills
+    only its own workers. An exception raised by ``fn`` is returned in the item's place (the
+    caller re-raises it: it costs that item only); a process that dies gives a
+    ``RuntimeError``. With one job, or where ``fork`` is missing, runs here, in order.
+    """
+    import pickle
+
+    jobs = grading_jobs(len(items)) if jobs is None else max(1, min(jobs, len(items)))
+    if jobs <= 1 or not hasattr(os, "fork"):
+        out = []
+        for it in items:
+            try:
+                out.append(fn(it))
+            except Exception as exc:  # noqa: BLE001 - returned to the caller
+                out.append(exc)
+        return out
+    if _is_root():
+        _runtime_dir()  # made once, before the forks share it
+    results: list[Any] = [None] * len(items)
+    running: dict[int, tuple[int, int, bytearray]] = {}  # pid -> (index, fd, data)
+    todo = list(range(len(items)))
+    while todo or running:
+        while todo and len(running) < jobs:
+            i = todo.pop(0)
+            r, w = os.pipe()
+            pid = os.fork()
+            if pid == 0:  # pragma: no cover - the child grader
+                code = 0
+                try:
+                    os.close(r)
+                    with contextlib.suppress(Exception):
+                        import ctypes
+
+                        ctypes.CDLL(None).prctl(1, signal.SIGKILL)  # die with the parent
+                    try:
+                        res: Any = fn(items[i])
+                    except Exception as exc:  # noqa: BLE001 - returned to the parent
+                        res = exc
+                    try:
+                        data = pickle.dumps(res)
+                    except Exception as exc:  # noqa: BLE001
+                        data = pickle.dumps(RuntimeError(f"unpicklable result: {exc}"))
+                    with os.fdopen(w, "wb") as fh:
+                        fh.write(data)
+                except BaseException:  # noqa: B036
+                    code = 1
+                finally:
+                    os._exit(code)
+            os.close(w)
+            running[pid] = (i, r, bytearray())
+        fds = {v[1]: pid for pid, v in running.items()}
+        ready, _, _ = select.select(list(fds), [], [], 1.0)
+        for fd in ready:
+            pid = fds[fd]
+            i, _, buf = running[pid]
+            chunk = os.read(fd, 1 << 20)
+            if chunk:
+                buf += chunk
+                continue
+            os.close(fd)
+            os.waitpid(pid, 0)
+            del running[pid]
+            try:
+                results[i] = pickle.loads(bytes(buf)) if buf else RuntimeError(
+                    "the grading process ended without a result")
+            except Exception as exc:  # noqa: BLE001
+                results[i] = RuntimeError(f"a grading process's result was unreadable: {exc}")
+    return results
