@@ -7,22 +7,39 @@ trusted side checks. Three isolations, chosen by :func:`detect_isolation`:
 
 ``"bwrap"``
     Linux with bubblewrap: a read-only root holding only the system's ``/usr`` (and its
-    ``/lib`` links), the Python installation and its site-packages, with navbook's package
-    directory hidden; its own small ``/tmp`` (tmpfs); the submission's folder alone,
-    read-only, at ``/submission``; no network and every other namespace unshared
-    (``--unshare-all``); its own PID namespace; ``--die-with-parent``; uid 65534 inside. When
-    the grader runs as root, bwrap itself is started as an unused unprivileged uid, so
-    that the process limit (``RLIMIT_NPROC``) applies.
+    ``/lib`` links), the interpreter at ``/opt/navbook-python`` and, of all site-packages,
+    numpy and scipy alone at ``/opt/navbook-site`` (navbook, the tests and every other
+    package are not there at all); its own small ``/tmp`` and ``/dev/shm`` (sized tmpfs);
+    the submission's folder alone, read-only, at ``/submission``; every namespace unshared
+    (no network, its own PID and IPC namespaces), ``--cap-drop ALL``, ``--disable-userns``,
+    ``--die-with-parent``; uid 65534 inside; the seccomp filter below. When the grader runs
+    as root, bwrap itself is started as an unused unprivileged uid (so that
+    ``RLIMIT_NPROC`` applies), after this process has bound the interpreter and numpy on
+    neutral mount points of its own mount namespace: a pyenv under ``/root`` or a checkout
+    in a private (0700) folder still reaches the sandbox.
 ``"uid"``
-    Where bwrap cannot create namespaces but the grader is root (e.g. Gradescope's
-    container): a separate process whose uid/gid are set to an unused unprivileged id before
-    exec, with the same rlimits; file permissions (the bundle's ``setup.sh``) keep navbook's
-    source, the tests and the results out of its reach. Every process of that uid is
-    killed when the worker ends.
+    Where bwrap cannot run but the grader is root (e.g. Gradescope's container): a separate
+    process whose uid/gid are set to an unused unprivileged id before exec, with the same
+    rlimits and seccomp filter (no sockets at all, hence no network). Where root may create
+    them, a network, an IPC and a mount namespace: the interpreter and numpy bound at
+    neutral paths, navbook, its checkout, every site-packages and the batch's folder covered
+    by empty tmpfs, a private sized ``/dev/shm``. Elsewhere file permissions (the bundle's
+    ``setup.sh``) keep navbook's source and the results out of reach. The student's staged
+    folder is owned by that uid alone (0700) while it runs; every process of the uid, its
+    files in the shared temporary folders and its System V IPC objects are removed when the
+    worker ends.
 ``"none"``
     A plain separate process with the same protocol and rlimits where available (macOS,
     Windows, Linux without bwrap as an ordinary user): fine for a student's self-check, not
     a defence against a dishonest submission.
+
+Under bwrap and uid, each worker is also put in a memory cgroup (v2, else v1) where the
+grader can create one, so that tmpfs files and shared memory count against its limit. A
+sandbox that fails before the worker's own code runs (a ``/proc`` bubblewrap cannot mount)
+is the grader's failure (:class:`SandboxFailure`), never the student's: the isolation probe
+runs the worker's exact command, and a worker falls back from bwrap to uid.
+Answers are refused before they are parsed when over :data:`MAX_ANSWER` bytes or
+:data:`MAX_ELEMENTS` JSON values.
 
 Original toolbox: none (the toolbox has no grader).
 """
