@@ -473,3 +473,33 @@ def test_a_memory_cgroup_stops_what_rlimit_as_allows(isolation):
         finally:
             w.close()
         assert not os.path.exists(cg)  # removed with the worker
+
+
+@pytest.mark.skipif(not _is_root(), reason="the uid fallback needs a root grader")
+def test_uid_workers_own_their_folder_and_allowed_copies_alone(tmp_path):
+    """Graded in parallel, another student's uid must not read this student's folder nor
+    the exercise's copy of navbook.geometry (the oracle of exercise 1)."""
+    from navbook.grading.core import get_exercise
+    from navbook.grading.sandbox import make_allowed_dir
+
+    ex = get_exercise("ex06")
+    d = Path(tempfile.mkdtemp(prefix="navbook-test-"))
+    try:
+        os.chmod(d, 0o711)
+        sub = d / "sub"
+        sub.mkdir(mode=0o755)
+        (sub / "ex06_augment.py").write_text("def probe():\n    return 1\n", encoding="utf-8")
+        libs = make_allowed_dir(d / "libs", ex.allowed_modules)
+        w = Worker(file=sub / "ex06_augment.py", root=sub, key="ex06_augment",
+                   functions=("probe",), isolation="uid", allowed_dir=libs,
+                   allowed=ex.allowed_modules, blocked=ex.blocked_packages, fallback=False)
+        try:
+            w.start(60)
+            for p in (sub, libs):
+                st = p.stat()
+                assert st.st_uid == w.uid and st.st_mode & 0o077 == 0, (p, oct(st.st_mode))
+            assert w.call("probe", (), {}, 30, "probe")[0] == 1
+        finally:
+            w.close()
+    finally:
+        shutil.rmtree(d, ignore_errors=True)

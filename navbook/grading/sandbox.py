@@ -976,10 +976,14 @@ class Worker:
     def _start(self, timeout: float) -> None:
         self.uid = sandbox_uid() if (_is_root() and self.isolation in ("bwrap", "uid")) else None
         if self.uid is not None and self.isolation == "uid":
-            # the student's staged folder: this uid's alone while it runs
-            with contextlib.suppress(OSError):
-                os.chown(self.root, self.uid, self.uid)
-                os.chmod(self.root, 0o700)
+            # the student's staged folder and the exercise's allowed navbook copies: this
+            # uid's alone while it runs (a parallel classmate's ex01 must not read ex06's
+            # copy of navbook.geometry, its oracle)
+            for d in (self.root, self.allowed_dir):
+                if d is not None:
+                    with contextlib.suppress(OSError):
+                        os.chown(d, self.uid, self.uid)
+                        os.chmod(d, 0o700)
         self._fds = []
         try:
             cmd, env = self._command()
