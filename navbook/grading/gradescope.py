@@ -40,7 +40,7 @@ ROOT="${{NAVBOOK_AUTOGRADER_ROOT:-/autograder}}"
 if [ "${{NAVBOOK_SETUP_SKIP_INSTALL:-0}}" != 1 ]; then
   export DEBIAN_FRONTEND=noninteractive
   apt-get update
-  apt-get install -y --no-install-recommends bubblewrap python3 python3-venv python3-pip
+  apt-get install -y --no-install-recommends bubblewrap libseccomp2 python3 python3-venv python3-pip
   python3 -m venv "$ROOT/venv"
   "$ROOT"/venv/bin/pip install --no-cache-dir "$ROOT/source/{SOURCE}"
 fi

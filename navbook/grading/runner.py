@@ -49,13 +49,16 @@ from navbook.grading.flagging import (
 from navbook.grading.sandbox import (
     ImportFailed,
     Limits,
+    SandboxFailure,
     StudentError,
     Worker,
     WorkerFailure,
     WorkerTimeout,
     detect_isolation,
+    hidden_from_workers,
     isolation_description,
     make_allowed_dir,
+    parallel_map,
 )
 
 __all__ = ["TestResult", "GradeReport", "SubmissionRefused", "SandboxUnavailable",
@@ -440,6 +443,20 @@ def _brief(args: tuple[Any, ...]) -> str:
     return text if len(text) <= 160 else text[:157] + "..."
 
 
+class _Case:
+    """``case N of this check: fn(args)``, formatted when a message shows it (formatting the
+    arguments of every call cost a third of the grader's time)."""
+
+    def __init__(self, n: int, fn: str, args: tuple[Any, ...]) -> None:
+        self.n, self.fn, self.args = n, fn, args
+
+    def __str__(self) -> str:
+        return f"case {self.n} of this check: {self.fn}({_brief(self.args)})"
+
+    def __format__(self, spec: str) -> str:
+        return format(str(self), spec)
+
+
 class RemoteFunction:
     """What a check sees as the student's function: calls go to the sandboxed worker.
 
@@ -458,7 +475,7 @@ class RemoteFunction:
 
     def __call__(self, *args: Any, **kwargs: Any) -> Any:
         self.calls += 1
-        case = f"case {self.calls} of this check: {self.__name__}({_brief(args)})"
+        case = _Case(self.calls, self.__name__, args)  # formatted only if a message needs it
         left = min(self._timeout - self.used, self._hard_end - time.monotonic())
         if left <= 0:
             self._worker.close()
@@ -474,7 +491,7 @@ class RemoteFunction:
             self.printed += printed
         return value
 
-    def _too_slow(self, case: str) -> str:
+    def _too_slow(self, case: object) -> str:
         return (f"{self.__name__}() did not finish within {self._timeout:g} s and had to be "
                 f"stopped ({case}; an infinite loop, or a loop that never reaches its end "
                 "condition?)")
@@ -606,6 +623,11 @@ def grade_exercise(ex: Exercise, file: Path | None, *, root: Path | None = None,
                     notes.append(f"{ex.key}: {import_error}")
                     worker = None
                     result(c, False, import_error)
+                    continue
+                except SandboxFailure as exc:  # the grader's failure, not the student's
+                    worker = None
+                    result(c, False, f"not graded: the grader's sandbox failed ({exc}); this "
+                           "is not your code's fault: please tell your instructor")
                     continue
                 except WorkerFailure as exc:
                     worker = None
@@ -788,6 +810,13 @@ def grade(path: str | os.PathLike[str] = "exercises", *, exercises: list[str] | 
     return report
 
 
+def _reraise(result: Any) -> Any:
+    """``result``, or raise it if it is the exception a parallel grader returned."""
+    if isinstance(result, BaseException):
+        raise result
+    return result
+
+
 def grade_batch(folder: str | os.PathLike[str], *, seed: int = DEFAULT_SEED,
                 exercises: list[str] | None = None, stream: TextIO | None = None,
                 summary: str | os.PathLike[str] | None = None,
@@ -820,10 +849,14 @@ def grade_batch(folder: str | os.PathLike[str], *, seed: int = DEFAULT_SEED,
     reports: dict[str, GradeReport] = {}
     all_keys = [get_exercise(k).key for k in exercises] if exercises else \
         [e.key for e in available_exercises()[0]]
+    with hidden_from_workers(root):  # no worker reaches a classmate's original folder
+        graded = dict(zip(subs, parallel_map(  # up to the cores, one grader process each
+            lambda d: grade(d, exercises=exercises, seed=seed, isolation=isolation,
+                            budget=budget), subs), strict=True))
     for d in subs:
         name = clean_text(d.name, one_line=True)
         try:
-            rep = grade(d, exercises=exercises, seed=seed, isolation=isolation, budget=budget)
+            rep = _reraise(graded[d])
         except SubmissionRefused as exc:
             rep = _refused(d, str(exc), all_keys)
         except (Exception, WorkerFailure) as exc:  # an internal error costs this student only
