@@ -28,7 +28,7 @@ from navbook.geometry import (  # noqa: F401
 )
 from navbook.stats import chi2inv, mahalanobis, meanwm  # noqa: F401
 
-_LAZY = ("run_slam",)
+_LAZY = ("run_slam", "run_localization")
 
 
 def __getattr__(name: str):
@@ -38,6 +38,13 @@ def __getattr__(name: str):
         from navbook.slam import run_slam
 
         return run_slam
+    if name == "run_localization":
+        import navbook.mcl  # noqa: F401 - registers filter="pf"
+        import navbook.sim  # noqa: F401
+        import navbook.ukf  # noqa: F401 - registers filter="ukf"
+        from navbook.localization import run_localization
+
+        return run_localization
     raise AttributeError(f"module 'navbook' has no attribute {name!r}")
 
 

@@ -26,6 +26,7 @@ __all__ = [
     "diffangleunwrap",
     "setangletorange",
     "wrap_angle",
+    "circular_mean",
     "fold_once",
 ]
 
@@ -331,3 +332,37 @@ def _diffangleunwrap_scalar(a1: float, a2: float) -> float:
     if d < -math.pi:
         return d + TWO_PI
     return d
+
+
+
+def circular_mean(a: ArrayLike, w: ArrayLike | None = None, *,
+                  about: float | None = None) -> float:
+    """Weighted mean of angles [rad], immune to the 2π fold.
+
+    Without ``about``: ``atan2(Σ w sin a, Σ w cos a)`` in ``[0, 2π)``, the direction of
+    the weighted resultant (the particle filter's heading). With ``about = a_0``:
+    ``a_0 + Σ w_i diffangleunwrap(a_i, a_0)`` for weights summing to 1, which equals the
+    ordinary weighted mean whenever the angles lie within π of ``a_0``, also with
+    negative weights (the unscented transform's).
+
+    Parameters
+    ----------
+    a : array_like, shape (N,)
+        Angles [rad].
+    w : array_like, shape (N,), optional
+        Weights (default equal); for ``about``, they should sum to 1.
+    about : float, optional
+        The reference angle (e.g. the central sigma point).
+
+    Returns
+    -------
+    float
+        [rad]; ``[0, 2π)`` without ``about``, unfolded with it.
+    """
+    av = np.asarray(a, dtype=float).reshape(-1)
+    wv = np.full(av.shape, 1.0 / max(av.size, 1)) if w is None else np.asarray(w, float)
+    if about is not None:
+        d = diffangleunwrap(av, np.full(av.shape, float(about)))
+        return float(about) + float(wv @ np.asarray(d, dtype=float))
+    m = math.atan2(float(wv @ np.sin(av)), float(wv @ np.cos(av)))
+    return float(setangletorange(m))

@@ -36,6 +36,7 @@ from numpy.typing import NDArray
 from navbook.features import Feature
 from navbook.io.errors import NavbookInputError
 from navbook.map import MapFileError, StochasticMap
+from navbook.registry import Registry
 from navbook.robots import (
     Compat,
     Robot,
@@ -70,6 +71,8 @@ __all__ = [
     "update_pose",
     "localization_step",
     "run_localization",
+    "LOCALIZERS",
+    "register_localizer",
 ]
 
 
@@ -236,6 +239,7 @@ class LocalizationResult:
     experiment: Experiment
     compat: Compat
     seconds: float
+    filter: str = "ekf"
 
     @property
     def n_steps(self) -> int:
@@ -272,6 +276,8 @@ class LocalizationResult:
     def summary(self) -> str:
         x = self.map.x[0:3]
         mode = "compatibility" if self.compat.any else "default"
+        if self.filter != "ekf":
+            mode += f" {self.filter}"
         where = self.experiment.path.name if self.experiment.path else self.experiment.name
         return (f"{self.n_steps} steps of {where} localized in {mode} mode against "
                 f"{len(self.map)} map features: {self.n_pairings} accepted pairings, "
@@ -280,13 +286,44 @@ class LocalizationResult:
                 f"{self.seconds:.2f} s.")
 
 
+#: Localization filters by name for ``run_localization(..., filter=NAME)`` and ``navbook
+#: localize --filter NAME``: ``factory(experiment, lmap, *, compat, rng, **options) ->
+#: step function``. ``"ekf"`` is this module's; :mod:`navbook.ukf` registers ``"ukf"``
+#: and :mod:`navbook.mcl` ``"pf"`` when imported (``navbook.run_localization`` and the CLI
+#: import both).
+LOCALIZERS: Registry[Callable[..., Any]] = Registry("localization filter")
+
+
+def register_localizer(name: str, factory: Callable[..., Any], *,
+                       replace: bool = False) -> None:
+    """Make ``run_localization(..., filter=name)`` use ``factory`` (see :data:`LOCALIZERS`).
+
+    ``factory(experiment, lmap, *, compat, rng, **options)`` checks its options and
+    returns ``step(lmap, experiment, step) -> LocalizationStep``; the step replaces
+    ``lmap``'s robot by the filter's mean and covariance and never changes its features.
+    """
+    LOCALIZERS.register(name, factory, replace=replace)
+
+
+def _ekf_factory(experiment: Experiment, lmap: StochasticMap, *, compat: Compat,
+                 rng: np.random.Generator | None = None) -> Callable[..., LocalizationStep]:
+    def step(lm: StochasticMap, exp: Experiment, s: Step) -> LocalizationStep:
+        return localization_step(lm, exp, s, compat=compat)
+
+    return step
+
+
+register_localizer("ekf", _ekf_factory)
+
+
 def run_localization(experiment: Experiment | str | os.PathLike[str],
                      map: StochasticMap | str | os.PathLike[str],
                      start: int = 1, steps: int | None = None,
                      compat: bool | Compat = False, overrides: dict[str, Any] | None = None,
-                     on_step: Callable[[LocalizationStep, StochasticMap], Any] | None = None
-                     ) -> LocalizationResult:
-    """EKF localization of an experiment against a fixed map.
+                     on_step: Callable[[LocalizationStep, StochasticMap], Any] | None = None,
+                     *, filter: str = "ekf", rng: np.random.Generator | None = None,
+                     options: dict[str, Any] | None = None) -> LocalizationResult:
+    """Localization of an experiment against a fixed map (EKF by default).
 
     Parameters
     ----------
@@ -297,6 +334,14 @@ def run_localization(experiment: Experiment | str | os.PathLike[str],
     start, steps, compat, overrides, on_step
         As for :func:`navbook.slam.run_slam`. The robot starts at the setup's
         ``params.robot.x``, ``params.robot.C``.
+    filter : str
+        A name in :data:`LOCALIZERS`: ``"ekf"`` (this module), ``"ukf"``
+        (:mod:`navbook.ukf`), ``"pf"`` (:mod:`navbook.mcl`, Monte Carlo localization).
+    rng : numpy.random.Generator, optional
+        The only randomness (the particle filter's); default ``default_rng(0)``.
+    options : dict, optional
+        The filter's own settings (e.g. ``{"particles": 1000}`` for ``"pf"``); an
+        unknown key is a :class:`navbook.io.NavbookInputError`.
 
     Returns
     -------
@@ -321,10 +366,27 @@ def run_localization(experiment: Experiment | str | os.PathLike[str],
     q = Compat.resolve(compat)
     robot = get_robot_class(exp.robot.cls).from_settings(exp.robot)
     lmap = localization_map(fixed, robot)
+    try:
+        factory = LOCALIZERS.get(filter)
+    except KeyError as e:
+        raise NavbookInputError(f"filter: {e.args[0]} ('ukf' and 'pf' are registered by "
+                                "navbook.ukf and navbook.mcl, which "
+                                "navbook.run_localization imports)") from None
+    import inspect
+
+    opts = dict(options or {})
+    known = [n for n, p in inspect.signature(factory).parameters.items()
+             if p.kind is p.KEYWORD_ONLY and n not in ("compat", "rng")]
+    for k in opts:
+        if k not in known:
+            raise NavbookInputError(f"filter {Registry.key(filter)!r} has no option "
+                                    f"{str(k)[:40]!r}; its options: {', '.join(known) or 'none'}")
+    run_step = factory(exp, lmap, compat=q, rng=rng, **opts)
     history: list[LocalizationStep] = []
     for step in io.iter_steps(exp, start=start, steps=steps):
-        res = localization_step(lmap, exp, step, compat=q)
+        res = run_step(lmap, exp, step)
         history.append(res)
         if on_step is not None:
             on_step(res, lmap)
-    return LocalizationResult(lmap, history, exp, q, _time.perf_counter() - t0)
+    return LocalizationResult(lmap, history, exp, q, _time.perf_counter() - t0,
+                              Registry.key(filter))

@@ -12,7 +12,9 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["chi2inv", "mahalanobis", "meanwm", "check_covariance"]
+__all__ = ["chi2inv", "mahalanobis", "meanwm", "check_covariance", "merwe_weights",
+           "sigma_points", "unscented_transform", "effective_sample_size",
+           "normalize_log_weights", "systematic_resample"]
 
 # scipy is imported inside the functions that use it: ``import scipy.stats`` alone costs
 # about half a second, which ``import navbook`` (and every ``navbook`` command) would pay.
@@ -189,3 +191,195 @@ def meanwm(x: ArrayLike, C: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.
     Cw = np.linalg.inv(infos.sum(axis=0))
     xw = Cw @ np.einsum("kij,jk->i", infos, xs)
     return xw, Cw
+
+
+
+# ---------------------------------------------------------------- unscented transform
+def merwe_weights(n: int, alpha: float = 1e-3, beta: float = 2.0, kappa: float = 0.0
+                  ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Weights of the scaled (van der Merwe) sigma points.
+
+    With ``λ = α²(n + κ) − n``: ``W_m[0] = λ/(n + λ)``, ``W_c[0] = W_m[0] + 1 − α² + β``,
+    every other weight ``1/(2(n + λ))`` (filterpy's ``MerweScaledSigmaPoints``).
+
+    Parameters
+    ----------
+    n : int
+        State dimension.
+    alpha, beta, kappa : float
+        Spread (``0 < α <= 1``), prior knowledge of the distribution (2 for a Gaussian)
+        and secondary scaling.
+
+    Returns
+    -------
+    Wm, Wc : ndarray, shape (2n + 1,)
+        Weights of the mean and of the covariance; ``Wm`` sums to 1.
+    """
+    if isinstance(n, bool) or int(n) != n or n < 1:
+        raise ValueError(f"n must be a positive integer, got {n!r}")
+    if not (0 < alpha <= 1):
+        raise ValueError(f"alpha must lie in (0, 1], got {alpha!r}")
+    lam = alpha * alpha * (n + kappa) - n
+    if not n + lam > 0:
+        raise ValueError(f"n + lambda must be positive (n = {n}, kappa = {kappa!r})")
+    c = 0.5 / (n + lam)
+    Wm = np.full(2 * n + 1, c)
+    Wc = np.full(2 * n + 1, c)
+    Wm[0] = lam / (n + lam)
+    Wc[0] = lam / (n + lam) + (1.0 - alpha * alpha + beta)
+    return Wm, Wc
+
+
+def sigma_points(x: ArrayLike, C: ArrayLike, alpha: float = 1e-3, kappa: float = 0.0
+                 ) -> NDArray[np.float64]:
+    """Scaled (van der Merwe) sigma points of the Gaussian ``N(x, C)``.
+
+    ``χ_0 = x``, ``χ_k = x + U_k``, ``χ_{n+k} = x − U_k`` (``k = 1..n``), where ``U_k`` is
+    row ``k`` of the upper Cholesky factor ``U`` with ``UᵀU = (n + λ) C``,
+    ``λ = α²(n + κ) − n``: the order and the square root of filterpy's
+    ``MerweScaledSigmaPoints.sigma_points`` (Julier & Uhlmann 2004; Wan & van der Merwe
+    2000). Angles are not folded: the functions the points are passed through are.
+
+    Parameters
+    ----------
+    x : array_like, shape (n,)
+    C : array_like, shape (n, n)
+        Symmetric positive definite.
+    alpha, kappa : float
+        As for :func:`merwe_weights`.
+
+    Returns
+    -------
+    ndarray, shape (2n + 1, n)
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        ``C`` is not positive definite.
+    """
+    xv = np.asarray(x, dtype=float).reshape(-1)
+    n = xv.shape[0]
+    Cm = np.asarray(C, dtype=float)
+    if Cm.shape != (n, n):
+        raise ValueError(f"C must have shape {(n, n)}, got {Cm.shape}")
+    lam = alpha * alpha * (n + kappa) - n
+    U = np.linalg.cholesky((lam + n) * Cm).T        # upper: UᵀU = (n + λ) C
+    return np.concatenate([xv[None, :], xv[None, :] + U, xv[None, :] - U])
+
+
+def unscented_transform(Y: ArrayLike, Wm: ArrayLike, Wc: ArrayLike,
+                        noise: ArrayLike | None = None, *, mean_fn=None, residual_fn=None
+                        ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Mean and covariance of transformed sigma points.
+
+    ``ȳ = mean_fn(Y, Wm)`` (default ``Σ W_m,i Y_i``) and
+    ``C_y = Σ W_c,i r_i r_iᵀ + noise`` with ``r_i = residual_fn(Y_i, ȳ)`` (default
+    ``Y_i − ȳ``). Angle-valued components need both hooks: a circular mean and a wrapped
+    residual (e.g. :func:`navbook.geometry.circular_mean`, a feature's ``innovation``).
+
+    Parameters
+    ----------
+    Y : array_like, shape (2n + 1, d)
+        The sigma points after the (non-linear) function.
+    Wm, Wc : array_like, shape (2n + 1,)
+        From :func:`merwe_weights`.
+    noise : array_like, shape (d, d), optional
+        Additive noise covariance.
+    mean_fn : callable ``(Y, Wm) -> (d,)``, optional
+    residual_fn : callable ``(a (…, d), b (d,)) -> (…, d)``, optional
+        Must broadcast over the leading axis of ``a``.
+
+    Returns
+    -------
+    mean : ndarray, shape (d,)
+    cov : ndarray, shape (d, d)
+    """
+    Ya = np.asarray(Y, dtype=float)
+    wm = np.asarray(Wm, dtype=float)
+    wc = np.asarray(Wc, dtype=float)
+    mean = wm @ Ya if mean_fn is None else np.asarray(mean_fn(Ya, wm), dtype=float)
+    R = Ya - mean if residual_fn is None else np.asarray(residual_fn(Ya, mean), dtype=float)
+    cov = (R * wc[:, None]).T @ R
+    if noise is not None:
+        cov = cov + np.asarray(noise, dtype=float)
+    return mean, cov
+
+
+# ---------------------------------------------------------------- particle weights
+def normalize_log_weights(logw: ArrayLike) -> tuple[NDArray[np.float64], float]:
+    """Normalised weights from log-weights, without underflow.
+
+    Parameters
+    ----------
+    logw : array_like, shape (N,)
+        Log-weights (``-inf`` allowed, not all of them).
+
+    Returns
+    -------
+    w : ndarray, shape (N,)
+        ``exp(logw − logsumexp(logw))``, summing to 1.
+    log_total : float
+        ``logsumexp(logw)`` (the log of the unnormalised total).
+    """
+    lw = np.asarray(logw, dtype=float)
+    top = float(lw.max()) if lw.size else -math.inf
+    if not math.isfinite(top):
+        raise ValueError("log-weights must contain at least one finite value and no NaN "
+                         "or +inf")
+    e = np.exp(lw - top)
+    tot = float(e.sum())
+    return e / tot, top + math.log(tot)
+
+
+def effective_sample_size(w: ArrayLike) -> float:
+    """Effective sample size ``N_eff = (Σ w)² / Σ w²`` of a particle set.
+
+    ``N_eff = N`` for equal weights, ``1`` when one particle holds all the weight (Kong,
+    Liu & Wong 1994; Doucet et al. 2000). Unnormalised weights are accepted.
+
+    Parameters
+    ----------
+    w : array_like, shape (N,)
+        Non-negative weights, not all zero.
+    """
+    wa = np.asarray(w, dtype=float)
+    s = float(wa.sum())
+    if not (s > 0 and math.isfinite(s)) or (wa < 0).any():
+        raise ValueError("weights must be non-negative, finite and not all zero")
+    return s * s / float(wa @ wa)
+
+
+def systematic_resample(w: ArrayLike, rng: np.random.Generator,
+                        n: int | None = None) -> NDArray[np.intp]:
+    """Low-variance (systematic) resampling: indexes of the particles to copy.
+
+    One uniform ``u ~ U[0, 1/n)``; particle ``i`` is copied once for each of the ``n``
+    pointers ``u + k/n`` (``k = 0..n−1``) that fall in its slice of the cumulative
+    weights (Thrun, Burgard & Fox 2005, table 4.4 ``Low_variance_sampler``). Unbiased:
+    the expected number of copies of particle ``i`` is ``n w_i``, and the count differs
+    from it by less than one.
+
+    Parameters
+    ----------
+    w : array_like, shape (N,)
+        Normalised weights (they are renormalised).
+    rng : numpy.random.Generator
+        The only source of randomness.
+    n : int, optional
+        Number of draws (default ``N``).
+
+    Returns
+    -------
+    ndarray of int, shape (n,)
+        Non-decreasing indexes into the particle set.
+    """
+    wa = np.asarray(w, dtype=float)
+    N = wa.shape[0]
+    n = N if n is None else int(n)
+    c = np.cumsum(wa)
+    if not (c[-1] > 0 and math.isfinite(c[-1])) or (wa < 0).any():
+        raise ValueError("weights must be non-negative, finite and not all zero")
+    c /= c[-1]
+    pointers = (rng.random() + np.arange(n)) / n
+    idx = np.searchsorted(c, pointers, side="right")
+    return np.minimum(idx, N - 1).astype(np.intp)
