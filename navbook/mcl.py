@@ -23,9 +23,10 @@ The pose is represented by ``N`` particles ``X (N, 3)`` with normalised weights
    needs the walls, which a feature map does not have (lines are infinite), so it is not
    used. Lines are compared in their visible form (``r >= 0``) on both sides, since a line
    seen from a far particle can have ``r < 0``. The clutter density is that of an
-   observation at the χ² gate (``clutter_distance``) of its own covariance: an observation
-   that no feature explains within the gate counts as clutter, not as evidence against the
-   particle;
+   observation ``clutter_distance`` standard deviations from its prediction: an
+   observation that no feature explains within that counts as clutter, not as evidence
+   against the particle (6 for plain tracking; 1000 for global localization and augmented
+   MCL, where far-off particles need the slope of the Gaussian to learn anything);
 3. **anneal** (only when needed): if the full likelihood would leave fewer than
    ``min_ess · N`` effective particles, it is absorbed in stages ``p^δ_1, p^δ_2, …``
    (``Σ δ = 1``, each ``δ`` found by bisection to keep that many), resampling and
@@ -119,7 +120,9 @@ class MclSettings:
     augmented : bool
         Inject uniform particles when the likelihood drops (augmented MCL).
     alpha_slow, alpha_fast : float
-        Smoothing factors of ``w_slow``, ``w_fast`` (``0 < α_slow ≪ α_fast < 1``).
+        Smoothing factors of ``w_slow``, ``w_fast`` (``0 < α_slow ≪ α_fast < 1``). The
+        defaults (0.05, 0.3) are faster than Thrun et al.'s example (0.001, 0.1): the
+        runs here are hundreds of steps, not hours, and ``w_slow`` starts from 0.
     resample_threshold : float
         Resample when ``N_eff < resample_threshold · N``.
     min_ess : float
@@ -129,8 +132,10 @@ class MclSettings:
         Most stages of the annealed update per step.
     regularize : float
         Factor on the kernel bandwidth of the roughening (0 switches it off).
-    clutter_distance : float
-        The clutter density is the Gaussian's at this Mahalanobis distance (in standard
+    clutter_distance : float or None
+        Default 1000 with ``global_localization`` or ``augmented``, else 6. The clutter
+        density is the
+        Gaussian's at this Mahalanobis distance (in standard
         deviations of the observation): an observation farther than that from every
         feature counts as clutter. Small values make the filter robust to spurious
         observations; global localization and the kidnapped robot need large ones (the
@@ -141,13 +146,22 @@ class MclSettings:
     global_localization: bool = False
     bounds: tuple[float, float, float, float] | None = None
     augmented: bool = True
-    alpha_slow: float = 0.001
-    alpha_fast: float = 0.1
+    alpha_slow: float = 0.05
+    alpha_fast: float = 0.3
     resample_threshold: float = 0.5
     min_ess: float = 0.5
-    max_stages: int = 20
+    max_stages: int = 100
     regularize: float = 0.5
-    clutter_distance: float = 6.0
+    clutter_distance: float | None = None
+
+    @property
+    def clutter(self) -> float:
+        """:attr:`clutter_distance` resolved: 6 for plain tracking, 1000 for global
+        localization or augmented MCL (particles far from the robot must feel the
+        Gaussian's slope)."""
+        if self.clutter_distance is not None:
+            return float(self.clutter_distance)
+        return 1000.0 if self.global_localization or self.augmented else 6.0
 
     def check(self) -> None:
         """Raise :class:`navbook.io.NavbookInputError` on a value out of range."""
@@ -168,7 +182,7 @@ class MclSettings:
             raise bad("max_stages", "must be an integer >= 1")
         if not (self.regularize >= 0 and math.isfinite(self.regularize)):
             raise bad("regularize", "must be >= 0")
-        if not (self.clutter_distance > 0 and math.isfinite(self.clutter_distance)):
+        if not (self.clutter > 0 and math.isfinite(self.clutter)):
             raise bad("clutter_distance", "must be a positive number")
         if self.bounds is not None:
             b = np.asarray(self.bounds, dtype=float).reshape(-1)
@@ -612,7 +626,6 @@ def update_particles(ps: ParticleSet, loglik: Callable[[NDArray[np.float64]], ND
         stages += 1
         last = stages >= settings.max_stages
         delta = remaining if last else temper(ps.logw, ll, target, remaining)
-        delta = max(delta, remaining / (settings.max_stages - stages + 1))
         w, _ = normalize_log_weights(ps.logw + delta * ll)
         remaining -= delta
         if remaining <= 1e-12 or last:
@@ -669,7 +682,7 @@ def mcl_step(ps: ParticleSet, lmap: StochasticMap, experiment: Experiment, step:
     lmap.time = t
     local = observe(experiment, step)
     def loglik(X: NDArray[np.float64]) -> NDArray[np.float64]:
-        return log_likelihood(X, local, lmap, settings.clutter_distance)
+        return log_likelihood(X, local, lmap, settings.clutter)
 
     ll_best = sum(-0.5 * float(np.linalg.slogdet(2.0 * math.pi * o.C)[1]) for o in local)
     # the report: the EKF's gate at the prior mean and covariance of the particles
@@ -689,13 +702,13 @@ def _factory(experiment: Experiment, lmap: StochasticMap, *, compat: Compat,
              rng: np.random.Generator | None = None, particles: int = 1000,
              global_localization: bool = False,
              bounds: tuple[float, float, float, float] | None = None,
-             augmented: bool = True, alpha_slow: float = 0.001, alpha_fast: float = 0.1,
-             resample_threshold: float = 0.5, min_ess: float = 0.5, max_stages: int = 20,
-             regularize: float = 0.5, clutter_distance: float = 6.0) -> Any:
+             augmented: bool = True, alpha_slow: float = 0.05, alpha_fast: float = 0.3,
+             resample_threshold: float = 0.5, min_ess: float = 0.5, max_stages: int = 100,
+             regularize: float = 0.5, clutter_distance: float | None = None) -> Any:
     settings = MclSettings(particles, bool(global_localization), bounds, bool(augmented),
                            float(alpha_slow), float(alpha_fast), float(resample_threshold),
                            float(min_ess), int(max_stages), float(regularize),
-                           float(clutter_distance))
+                           None if clutter_distance is None else float(clutter_distance))
     settings.check()
     gen = rng if rng is not None else np.random.default_rng(0)
     if not isinstance(lmap.robot, DiffDriveRobot):
