@@ -644,18 +644,54 @@ def _add_localize(subparsers: argparse._SubParsersAction) -> None:
                    help="the known map (navbook slam --save-map, or world.json)")
     p.add_argument("--compat", action="store_true",
                    help="reproduce the original's odometry quirks")
+    p.add_argument("--filter", default="ekf", metavar="ekf|ukf|pf",
+                   help="the filter: ekf (default), ukf (navbook.ukf) or pf (Monte Carlo "
+                   "localization, navbook.mcl)")
+    p.add_argument("--particles", type=int, default=None, metavar="N",
+                   help="pf: number of particles (default 1000)")
+    p.add_argument("--seed", type=int, default=0, help="pf: random seed (default 0)")
+    p.add_argument("--global", dest="global_localization", action="store_true",
+                   help="pf: start from particles uniform over the map (unknown start)")
     p.add_argument("--history", type=Path, metavar="STEPS.csv",
                    help="write one row per step (the format of navbook slam --history)")
     p.add_argument("--plot", type=Path, metavar="MAP.png",
-                   help="draw the map and the localized path")
+                   help="draw the map and the localized path (pf: and the particles at a "
+                   "few steps)")
     p.add_argument("--quiet", action="store_true", help="no summary")
     p.set_defaults(handler=_cmd_localize)
 
 
+def _localize_options(args: argparse.Namespace) -> dict:
+    from navbook.registry import Registry
+
+    pf = Registry.key(args.filter) == "pf"
+    for flag, given in (("--particles", args.particles is not None),
+                        ("--global", args.global_localization)):
+        if given and not pf:
+            raise NavbookInputError(f"{flag} needs --filter pf")
+    if args.particles is not None and args.particles < 2:
+        raise NavbookInputError(f"--particles must be >= 2, got {args.particles}")
+    if args.compat and Registry.key(args.filter) != "ekf":
+        raise NavbookInputError("--compat is the EKF's (the original's odometry "
+                                "linearisation); drop it for --filter "
+                                f"{Registry.key(args.filter)}")
+    opts: dict = {}
+    if args.particles is not None:
+        opts["particles"] = args.particles
+    if args.global_localization:
+        opts["global_localization"] = True
+    return opts
+
+
 def _cmd_localize(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    import navbook.mcl  # noqa: F401 - registers --filter pf
+    import navbook.ukf  # noqa: F401 - registers --filter ukf
     from navbook.localization import load_map, run_localization
 
     _check_steps(args)
+    opts = _localize_options(args)
     _Outputs.check("--history", args.history)
     _Outputs.check("--plot", args.plot, figure=True)
     fixed = load_map(args.map)
@@ -665,7 +701,8 @@ def _cmd_localize(args: argparse.Namespace) -> int:
     for w in caught:
         print(f"navbook: note: {w.message}", file=sys.stderr)
     res = run_localization(exp, fixed, start=args.start, steps=args.steps,
-                           compat=args.compat)
+                           compat=args.compat, filter=args.filter, options=opts,
+                           rng=np.random.default_rng(args.seed))
     out = _Outputs()
     if args.history:
         out.add("--history", args.history, res.write_history_csv)
@@ -677,6 +714,10 @@ def _cmd_localize(args: argparse.Namespace) -> int:
         fig = Figure(figsize=(8, 7))
         ax = fig.add_subplot()
         draw_map(fixed, ax=ax, axisvec=getattr(exp.params, "axisvec", None))
+        if res.filter == "pf":
+            from navbook.plotting import draw_particles
+
+            draw_particles(res.history, ax=ax)
         P = res.poses()
         if len(P):
             ax.plot(P[:, 0], P[:, 1], "-", color="tab:blue", linewidth=1, label="localized")

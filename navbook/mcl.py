@@ -81,8 +81,7 @@ from navbook.robots import (
     odometry_sensor,
 )
 from navbook.slam import innovation, match_nnsf, observe
-from navbook.stats import effective_sample_size, normalize_log_weights, \
-    systematic_resample
+from navbook.stats import effective_sample_size, normalize_log_weights, systematic_resample
 
 if TYPE_CHECKING:
     from navbook.io import Experiment, Step
@@ -149,7 +148,7 @@ class MclSettings:
     alpha_slow: float = 0.05
     alpha_fast: float = 0.3
     resample_threshold: float = 0.5
-    min_ess: float = 0.5
+    min_ess: float = 0.1
     max_stages: int = 100
     regularize: float = 0.5
     clutter_distance: float | None = None
@@ -703,7 +702,7 @@ def _factory(experiment: Experiment, lmap: StochasticMap, *, compat: Compat,
              global_localization: bool = False,
              bounds: tuple[float, float, float, float] | None = None,
              augmented: bool = True, alpha_slow: float = 0.05, alpha_fast: float = 0.3,
-             resample_threshold: float = 0.5, min_ess: float = 0.5, max_stages: int = 100,
+             resample_threshold: float = 0.5, min_ess: float = 0.1, max_stages: int = 100,
              regularize: float = 0.5, clutter_distance: float | None = None) -> Any:
     settings = MclSettings(particles, bool(global_localization), bounds, bool(augmented),
                            float(alpha_slow), float(alpha_fast), float(resample_threshold),

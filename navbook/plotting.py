@@ -1814,3 +1814,63 @@ def draw_error_bands(bands: Any, axes: Any = None, *, color: Any = "tab:blue",
 
 
 __all__.append("draw_error_bands")
+
+
+def draw_particles(history: Any, ax: Axes | None = None, steps: Any = None, n_show: int = 4,
+                   max_points: int = 2000, cmap: str = "viridis", **kw: Any) -> list[Any]:
+    """Draw the particle clouds of a Monte Carlo localization run at a few steps.
+
+    Parameters
+    ----------
+    history : sequence of navbook.mcl.ParticleStep
+        ``run_localization(..., filter="pf").history`` (steps without ``particles`` are
+        skipped).
+    ax : matplotlib Axes, optional
+        Default: the current axes.
+    steps : sequence of int, optional
+        Step numbers ``k`` to draw; default ``n_show`` steps spread over the run, the
+        first included (where a global localization starts).
+    n_show : int
+    max_points : int
+        At most this many particles per step (an even subsample), to keep files small.
+    cmap : str
+        Colours run from the first step drawn to the last.
+    **kw
+        Passed to ``ax.scatter``.
+
+    Returns
+    -------
+    list
+        One ``PathCollection`` per step drawn.
+    """
+    import matplotlib
+
+    if ax is None:
+        import matplotlib.pyplot as plt
+
+        ax = plt.gca()
+    with_particles = [h for h in history if getattr(h, "particles", None) is not None
+                      and len(h.particles)]
+    if not with_particles:
+        return []
+    if steps is None:
+        idx = np.unique(np.linspace(0, len(with_particles) - 1, max(1, n_show)).round()
+                        .astype(int))
+        chosen = [with_particles[i] for i in idx]
+    else:
+        want = {int(k) for k in steps}
+        chosen = [h for h in with_particles if h.k in want]
+    colors = matplotlib.colormaps[cmap](np.linspace(0, 1, max(len(chosen), 2)))
+    out = []
+    style = {"s": 2, "alpha": 0.5, "linewidths": 0}
+    style.update(kw)
+    for h, c in zip(chosen, colors, strict=False):
+        P = np.asarray(h.particles)
+        if len(P) > max_points:
+            P = P[np.linspace(0, len(P) - 1, max_points).astype(int)]
+        out.append(ax.scatter(P[:, 0], P[:, 1], color=c, label=f"particles, step {h.k}",
+                              **style))
+    return out
+
+
+__all__.append("draw_particles")

@@ -76,7 +76,6 @@ def test_systematic_resampling_is_unbiased_with_low_variance():
 def test_resampling_uses_only_the_passed_generator():
     w = np.full(5, 0.2)
     a = systematic_resample(w, np.random.default_rng(9))
-    np.random.seed(0)
     b = systematic_resample(w, np.random.default_rng(9))
     np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(a, np.arange(5))       # equal weights: one copy each
@@ -238,3 +237,44 @@ def test_settings_are_checked(beacons):
     assert MclSettings(augmented=False).clutter == 6.0
     assert MclSettings().clutter == 1000.0
     assert MclSettings(augmented=False, global_localization=True).clutter == 1000.0
+
+
+# ------------------------------------------------------------------ CLI and drawing
+def test_cli_localize_every_filter_writes_the_same_columns(beacons, tmp_path, capsys):
+    from navbook.cli import main
+
+    setup, _ = beacons
+    world = setup.parent / "world.json"
+    heads = []
+    for f in ("ekf", "ukf", "pf"):
+        hist = tmp_path / f"{f}.csv"
+        extra = ["--particles", "200", "--seed", "3", "--plot", str(tmp_path / "pf.png")] \
+            if f == "pf" else []
+        assert main(["localize", str(setup), "--map", str(world), "--filter", f,
+                     "--steps", "12", "--history", str(hist), "--quiet", *extra]) == 0
+        heads.append(hist.read_text().splitlines()[0])
+        assert main(["consistency", str(hist), str(setup.parent / "truth.csv")]) == 0
+    assert len(set(heads)) == 1
+    assert (tmp_path / "pf.png").stat().st_size > 1000
+    capsys.readouterr()
+    assert main(["localize", str(setup), "--map", str(world), "--filter", "ukf",
+                 "--particles", "10"]) != 0
+    assert "--particles needs --filter pf" in capsys.readouterr().err
+
+
+def test_draw_particles_returns_one_collection_per_step(beacons):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+
+    from navbook.plotting import draw_particles
+
+    setup, _ = beacons
+    res = run_localization(setup, setup.parent / "world.json", filter="pf", steps=6,
+                           options={"particles": 100})
+    ax = Figure().add_subplot()
+    arts = draw_particles(res.history, ax=ax, n_show=3)
+    assert len(arts) == 3
+    assert arts[0].get_offsets().shape == (100, 2)
+    assert draw_particles(res.history, ax=ax, steps=[2]) and len(ax.collections) == 4
