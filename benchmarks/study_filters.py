@@ -20,7 +20,8 @@ prints one table per part:
 - ``real``: on the real datasets the SLAM map of the run (``run_slam``) is the known map;
   each filter localizes against it and is compared with SLAM's own poses: mean and
   largest position difference, heading difference, and the median ratio of the filter's
-  σ to SLAM's (x, y, θ).
+  σ to SLAM's (x, y, θ). ``pf-plain`` is MCL without injection (augmented MCL's random
+  particles can win on a real run that sees two or three beacons at a time).
 """
 
 from __future__ import annotations
@@ -158,8 +159,11 @@ def part_kidnap(seeds, folder: Path, steps: int = 90, at: int = 30) -> None:
         print(f"| {label} | {len(rec)}/{len(seeds)} | {cs} |")
 
 
+REAL_FILTERS = (*FILTERS, ("pf-plain", {"particles": 1000, "augmented": False}))
+
+
 def part_real(folder: Path, names=("sjursflat-beacons", "sjursflat-lines", "bakery1",
-                                   "bakery3")) -> None:
+                                   "bakery3"), filters=REAL_FILTERS) -> None:
     from navbook.slam import run_slam
 
     print("\n## Real datasets: each filter against the SLAM map of the same run\n")
@@ -176,10 +180,10 @@ def part_real(folder: Path, names=("sjursflat-beacons", "sjursflat-lines", "bake
         slam.map.save(mp)
         Xs = np.array([h.updated[0] for h in slam.history])
         Cs = np.array([h.updated[1] for h in slam.history])
-        for fname, opts in FILTERS:
+        for fname, opts in filters:
             t0 = time.perf_counter()
             try:
-                res = run_localization(name, mp, filter=fname, options=opts,
+                res = run_localization(name, mp, filter=fname.split("-")[0], options=opts,
                                        rng=np.random.default_rng(0))
             except Exception as e:
                 print(f"| {name} | {fname} | failed: {type(e).__name__}: {str(e)[:60]} "
@@ -201,6 +205,8 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--part", default="sim,global,kidnap,real")
     ap.add_argument("--world", default="beacons")
+    ap.add_argument("--datasets", default="sjursflat-beacons,sjursflat-lines,bakery1,bakery3")
+    ap.add_argument("--filters", default="ekf,ukf,pf,pf-plain")
     args = ap.parse_args(argv)
     seeds = list(range(args.seeds))
     parts = set(args.part.split(","))
@@ -213,7 +219,9 @@ def main(argv=None) -> int:
         if "kidnap" in parts:
             part_kidnap(seeds[: max(1, len(seeds) // 2)], folder)
         if "real" in parts:
-            part_real(folder)
+            want = args.filters.split(",")
+            part_real(folder, tuple(args.datasets.split(",")),
+                      tuple(f for f in REAL_FILTERS if f[0] in want))
     return 0
 
 
