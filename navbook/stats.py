@@ -244,7 +244,7 @@ def sigma_points(x: ArrayLike, C: ArrayLike, alpha: float = 1e-3, kappa: float =
     ----------
     x : array_like, shape (n,)
     C : array_like, shape (n, n)
-        Symmetric positive definite.
+        Symmetric positive (semi-)definite.
     alpha, kappa : float
         As for :func:`merwe_weights`.
 
@@ -255,7 +255,9 @@ def sigma_points(x: ArrayLike, C: ArrayLike, alpha: float = 1e-3, kappa: float =
     Raises
     ------
     numpy.linalg.LinAlgError
-        ``C`` is not positive definite.
+        ``C`` is not positive semi-definite. A singular ``C`` (no Cholesky factor) gets
+        the rows of its eigen-decomposition instead (the points then differ from
+        filterpy's, which fails there).
     """
     xv = np.asarray(x, dtype=float).reshape(-1)
     n = xv.shape[0]
@@ -263,7 +265,16 @@ def sigma_points(x: ArrayLike, C: ArrayLike, alpha: float = 1e-3, kappa: float =
     if Cm.shape != (n, n):
         raise ValueError(f"C must have shape {(n, n)}, got {Cm.shape}")
     lam = alpha * alpha * (n + kappa) - n
-    U = np.linalg.cholesky((lam + n) * Cm).T        # upper: UᵀU = (n + λ) C
+    A = (lam + n) * Cm
+    try:
+        U = np.linalg.cholesky(A).T                 # upper: UᵀU = (n + λ) C
+    except np.linalg.LinAlgError:
+        # singular (e.g. a start pose known exactly, C = 0): rows √w_i v_iᵀ of the
+        # eigen-decomposition, also with UᵀU = (n + λ) C; an indefinite C is an error
+        w, V = np.linalg.eigh(0.5 * (A + A.T))
+        if not np.isfinite(w).all() or w.min() < -1e-9 * max(1.0, float(np.abs(w).max())):
+            raise
+        U = (V * np.sqrt(np.maximum(w, 0.0))).T
     return np.concatenate([xv[None, :], xv[None, :] + U, xv[None, :] - U])
 
 

@@ -54,6 +54,22 @@ def test_sigma_points_and_weights_are_filterpys(alpha, beta, kappa):
                                rtol=1e-12, atol=1e-12)
 
 
+def test_sigma_points_of_a_singular_covariance_still_reproduce_it():
+    """A start pose known exactly (C = 0, the bakery setups) or a rank-deficient C: no
+    Cholesky factor, but the points' weighted covariance is still C."""
+    Wm, Wc = merwe_weights(3, 1.0)
+    x = np.array([1.0, 2.0, 0.5])
+    np.testing.assert_array_equal(sigma_points(x, np.zeros((3, 3)), 1.0),
+                                  np.tile(x, (7, 1)))
+    v = np.array([1.0, -2.0, 0.5])
+    C = np.outer(v, v) + np.diag([0, 1e-2, 0])
+    m, S = unscented_transform(sigma_points(x, C, 1.0), Wm, Wc)
+    np.testing.assert_allclose(m, x, atol=1e-12)
+    np.testing.assert_allclose(S, C, atol=1e-12)
+    with pytest.raises(np.linalg.LinAlgError):
+        sigma_points(x, -np.eye(3), 1.0)
+
+
 def test_unscented_transform_is_exact_for_linear_maps():
     """For y = A x + b the transform returns A x̄ + b and A C Aᵀ exactly (any spread)."""
     rng = np.random.default_rng(2)
