@@ -20,8 +20,8 @@ prints one table per part:
 - ``real``: on the real datasets the SLAM map of the run (``run_slam``) is the known map;
   each filter localizes against it and is compared with SLAM's own poses: mean and
   largest position difference, heading difference, and the median ratio of the filter's
-  σ to SLAM's (x, y, θ). ``pf-plain`` is MCL without injection (augmented MCL's random
-  particles can win on a real run that sees two or three beacons at a time).
+  σ to SLAM's (x, y, θ). ``pf-augmented`` is MCL with injection (augmented MCL's random
+  particles can win on a real run that sees two or three features at a time).
 """
 
 from __future__ import annotations
@@ -57,7 +57,8 @@ def _errors(X, T):
     return np.hypot(*(X[:, :2] - T[:, :2]).T), np.abs(diffangleunwrap(X[:, 2], T[:, 2]))
 
 
-def part_sim(seeds, folder: Path, world: str = "beacons", steps: int = 100) -> None:
+def part_sim(seeds, folder: Path, world: str = "beacons", steps: int = 100,
+             filters=FILTERS) -> None:
     runs = []
     for s in seeds:
         run = sim.simulate(sim.shipped_world(world), steps=steps, seed=1000 + s)
@@ -67,7 +68,8 @@ def part_sim(seeds, folder: Path, world: str = "beacons", steps: int = 100) -> N
     print("| filter | RMSE position [m] | RMSE heading [rad] | ANEES | 95 % bounds of ANEES "
           "| steps inside bounds | s per run |")
     print("|---|---|---|---|---|---|---|")
-    for name, opts in FILTERS:
+    for label, opts in filters:
+        name = label.split("-")[0]
         E, P, H, secs = [], [], [], []
         for i, (setup, T) in enumerate(runs):
             t0 = time.perf_counter()
@@ -84,7 +86,7 @@ def part_sim(seeds, folder: Path, world: str = "beacons", steps: int = 100) -> N
         lo, hi = chi2_bounds(3, runs=len(seeds))
         mlo, mhi = chi2_bounds(3, runs=E.size)
         inside = np.mean((per_step >= lo) & (per_step <= hi))
-        print(f"| {name} | {np.sqrt(np.mean(np.square(P))):.4f} | "
+        print(f"| {label} | {np.sqrt(np.mean(np.square(P))):.4f} | "
               f"{np.sqrt(np.mean(np.square(H))):.5f} | {E.mean():.3f} | {mlo:.3f}..{mhi:.3f} | "
               f"{100 * inside:.1f} % | {np.mean(secs):.2f} |")
 
@@ -143,7 +145,7 @@ def part_kidnap(seeds, folder: Path, steps: int = 90, at: int = 30) -> None:
           f"{len(seeds)} seeds\n")
     print("| filter | recovered | steps to recover (median, max) |")
     print("|---|---|---|")
-    for label, opts in (("augmented MCL", {"particles": 1000}),
+    for label, opts in (("augmented MCL", {"particles": 1000, "augmented": True}),
                         ("plain MCL", {"particles": 1000, "augmented": False})):
         rec = []
         for s in seeds:
@@ -159,7 +161,7 @@ def part_kidnap(seeds, folder: Path, steps: int = 90, at: int = 30) -> None:
         print(f"| {label} | {len(rec)}/{len(seeds)} | {cs} |")
 
 
-REAL_FILTERS = (*FILTERS, ("pf-plain", {"particles": 1000, "augmented": False}))
+REAL_FILTERS = (*FILTERS, ("pf-augmented", {"particles": 1000, "augmented": True}))
 
 
 def part_real(folder: Path, names=("sjursflat-beacons", "sjursflat-lines", "bakery1",
@@ -206,20 +208,21 @@ def main(argv=None) -> int:
     ap.add_argument("--part", default="sim,global,kidnap,real")
     ap.add_argument("--world", default="beacons")
     ap.add_argument("--datasets", default="sjursflat-beacons,sjursflat-lines,bakery1,bakery3")
-    ap.add_argument("--filters", default="ekf,ukf,pf,pf-plain")
+    ap.add_argument("--filters", default="ekf,ukf,pf,pf-augmented")
     args = ap.parse_args(argv)
     seeds = list(range(args.seeds))
     parts = set(args.part.split(","))
     with tempfile.TemporaryDirectory() as d:
         folder = Path(d)
+        want = args.filters.split(",")
         if "sim" in parts:
-            part_sim(seeds, folder, args.world)
+            part_sim(seeds, folder, args.world,
+                     tuple(f for f in REAL_FILTERS if f[0] in want))
         if "global" in parts:
             part_global(seeds, folder)
         if "kidnap" in parts:
             part_kidnap(seeds[: max(1, len(seeds) // 2)], folder)
         if "real" in parts:
-            want = args.filters.split(",")
             part_real(folder, tuple(args.datasets.split(",")),
                       tuple(f for f in REAL_FILTERS if f[0] in want))
     return 0

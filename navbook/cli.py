@@ -652,6 +652,9 @@ def _add_localize(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="pf: random seed (default 0)")
     p.add_argument("--global", dest="global_localization", action="store_true",
                    help="pf: start from particles uniform over the map (unknown start)")
+    p.add_argument("--augmented", action="store_true",
+                   help="pf: augmented MCL, inject random particles when the likelihood "
+                   "drops (the kidnapped robot)")
     p.add_argument("--history", type=Path, metavar="STEPS.csv",
                    help="write one row per step (the format of navbook slam --history)")
     p.add_argument("--plot", type=Path, metavar="MAP.png",
@@ -666,7 +669,8 @@ def _localize_options(args: argparse.Namespace) -> dict:
 
     pf = Registry.key(args.filter) == "pf"
     for flag, given in (("--particles", args.particles is not None),
-                        ("--global", args.global_localization)):
+                        ("--global", args.global_localization),
+                        ("--augmented", args.augmented)):
         if given and not pf:
             raise NavbookInputError(f"{flag} needs --filter pf")
     if args.particles is not None and args.particles < 2:
@@ -680,6 +684,8 @@ def _localize_options(args: argparse.Namespace) -> dict:
         opts["particles"] = args.particles
     if args.global_localization:
         opts["global_localization"] = True
+    if args.augmented:
+        opts["augmented"] = True
     return opts
 
 

@@ -39,11 +39,12 @@ The pose is represented by ``N`` particles ``X (N, 3)`` with normalised weights
    copies with the regularised particle filter's Gaussian kernel ``N(0, h² Ĉ)`` (Musso,
    Oudjane & Le Gland 2001; ``h = regularize · (4 / (N (d + 2)))^{1/(d + 4)}``, ``Ĉ``
    the resampled cloud's covariance);
-5. **augmented MCL** (table 8.3): short- and long-term averages of the likelihood,
-   ``w_fast``, ``w_slow``; a fraction ``max(0, 1 − w_fast / w_slow)`` of the particles is
-   replaced by poses drawn uniformly over the map's extent when resampling. A step's
-   likelihood is a product over its observations, so a step that sees fewer features would
-   look less likely; the averages use its per-observation (geometric) mean instead.
+5. **augmented MCL** (table 8.3; option ``augmented``): short- and long-term averages
+   of the likelihood, ``w_fast``, ``w_slow``; a fraction ``max(0, 1 − w_fast / w_slow)``
+   of the particles is replaced by poses drawn uniformly over the map's extent when
+   resampling. A step's likelihood is a product over its observations, so a step that
+   sees fewer features would look less likely; the averages use its per-observation
+   (geometric) mean instead.
 
 The history row of a step is the particle set's weighted mean (``θ`` by
 :func:`navbook.geometry.circular_mean`) and covariance (wrapped residuals), so
@@ -117,7 +118,11 @@ class MclSettings:
     bounds : (x_min, x_max, y_min, y_max) or None
         The region of uniform particles [m]; default the map's extent.
     augmented : bool
-        Inject uniform particles when the likelihood drops (augmented MCL).
+        Inject uniform particles when the likelihood drops (augmented MCL; off by
+        default: on the real datasets, which see two or three features at a time, the
+        injected particles sometimes explain a step better than the track and the
+        estimate jumps — benchmarks/study_filters.py measures it; switch it on for the
+        kidnapped robot).
     alpha_slow, alpha_fast : float
         Smoothing factors of ``w_slow``, ``w_fast`` (``0 < α_slow ≪ α_fast < 1``). The
         defaults (0.05, 0.3) are faster than Thrun et al.'s example (0.001, 0.1): the
@@ -144,7 +149,7 @@ class MclSettings:
     particles: int = 1000
     global_localization: bool = False
     bounds: tuple[float, float, float, float] | None = None
-    augmented: bool = True
+    augmented: bool = False
     alpha_slow: float = 0.05
     alpha_fast: float = 0.3
     resample_threshold: float = 0.5
@@ -701,7 +706,7 @@ def _factory(experiment: Experiment, lmap: StochasticMap, *, compat: Compat,
              rng: np.random.Generator | None = None, particles: int = 1000,
              global_localization: bool = False,
              bounds: tuple[float, float, float, float] | None = None,
-             augmented: bool = True, alpha_slow: float = 0.05, alpha_fast: float = 0.3,
+             augmented: bool = False, alpha_slow: float = 0.05, alpha_fast: float = 0.3,
              resample_threshold: float = 0.5, min_ess: float = 0.1, max_stages: int = 100,
              regularize: float = 0.5, clutter_distance: float | None = None) -> Any:
     settings = MclSettings(particles, bool(global_localization), bounds, bool(augmented),

@@ -214,7 +214,8 @@ def test_global_localization_from_a_uniform_prior(asymmetric):
 
 def test_kidnapped_robot_is_recovered_by_augmented_mcl(asymmetric):
     setup, truth = asymmetric
-    hist = _steps(setup, {"particles": 1000}, np.random.default_rng(1), kidnap_at=30)
+    hist = _steps(setup, {"particles": 1000, "augmented": True}, np.random.default_rng(1),
+                  kidnap_at=30)
     err = _error(hist, truth)
     assert err[25:29].max() < 0.02                # tracking before
     assert err[30] > 1.0                          # lost
@@ -234,9 +235,9 @@ def test_settings_are_checked(beacons):
         with pytest.raises(NavbookInputError):
             run_localization(setup, setup.parent / "world.json", filter="pf", steps=1,
                              options=bad)
-    assert MclSettings(augmented=False).clutter == 6.0
-    assert MclSettings().clutter == 1000.0
-    assert MclSettings(augmented=False, global_localization=True).clutter == 1000.0
+    assert MclSettings().clutter == 6.0
+    assert MclSettings(augmented=True).clutter == 1000.0
+    assert MclSettings(global_localization=True).clutter == 1000.0
 
 
 # ------------------------------------------------------------------ CLI and drawing
@@ -248,8 +249,8 @@ def test_cli_localize_every_filter_writes_the_same_columns(beacons, tmp_path, ca
     heads = []
     for f in ("ekf", "ukf", "pf"):
         hist = tmp_path / f"{f}.csv"
-        extra = ["--particles", "200", "--seed", "3", "--plot", str(tmp_path / "pf.png")] \
-            if f == "pf" else []
+        extra = ["--particles", "200", "--seed", "3", "--augmented",
+                 "--plot", str(tmp_path / "pf.png")] if f == "pf" else []
         assert main(["localize", str(setup), "--map", str(world), "--filter", f,
                      "--steps", "12", "--history", str(hist), "--quiet", *extra]) == 0
         heads.append(hist.read_text().splitlines()[0])
