@@ -217,7 +217,7 @@ def main(argv=None) -> int:
         want = args.filters.split(",")
         if "sim" in parts:
             part_sim(seeds, folder, args.world,
-                     tuple(f for f in REAL_FILTERS if f[0] in want))
+                     filters=tuple(f for f in REAL_FILTERS if f[0] in want))
         if "global" in parts:
             part_global(seeds, folder)
         if "kidnap" in parts:
