@@ -1,78 +1,92 @@
-"""Localization as light as SLAM on long runs (issue 28, target 2; issue 22.9).
+"""Localization filters (navbook.ukf, navbook.mcl) on a beacon map.
 
-One 8 000-step simulated run of the built-in beacons world (``navbook.sim``), written as
-an experiment; then, each in a fresh interpreter with one BLAS thread, on that same
-experiment: ``run_slam`` and ``run_localization`` against the world's own map
-(``world.json``, the map the simulator drew from). Rows: wall time and peak memory
-(VmHWM) of each, and the ratios localize / SLAM (targets <= 1). Localization's history
-is kept as per-step summaries when :func:`navbook.localization.run_localization` takes
-``keep="summary"`` (passed when its signature has ``keep``, so this benchmark runs before
-and after that change; the note says which).
+Rows:
 
-Before (issue 28, quiet machine): localize 39 s and 232 MB, SLAM 38 s and 179 MB.
-Set ``NAVBOOK_BENCH_LOC_STEPS`` for a shorter run.
+- one Monte Carlo localization step with 1000 particles on the simulated beacon room (8
+  beacons, 4 walls as lines; sampled odometry over ten encoder increments, the likelihood
+  of every observation against every map feature of its class from every particle, the
+  annealed update, low-variance resampling when due), the observations extracted
+  beforehand; target 5 ms. Median over the steps of a converged 60-step run, so the
+  step's usual number of annealing stages is included;
+- the same step's plain particle filter part alone (sample, weigh, resample once);
+- one UKF localization step (for comparison), extraction excluded.
 """
 
 from __future__ import annotations
 
-import json
-import os
-import subprocess
-import sys
 import tempfile
+import time
 from pathlib import Path
 
+import numpy as np
+
 from benchmarks import row
-
-STEPS = int(os.environ.get("NAVBOOK_BENCH_LOC_STEPS", "8000"))
-
-_CHILD = """
-import inspect, json, sys, time
-what, setup, world = sys.argv[1], sys.argv[2], sys.argv[3]
-import navbook.sim  # registers the sim datasets and the labels association
-t0 = time.perf_counter()
-if what == "slam":
-    from navbook.slam import run_slam
-    res = run_slam(setup)
-    n, keep = res.n_steps, "summary"
-else:
-    from navbook.localization import run_localization
-    kw = {}
-    if "keep" in inspect.signature(run_localization).parameters:
-        kw["keep"] = "summary"
-    res = run_localization(setup, world, **kw)
-    n, keep = len(res.history), kw.get("keep", "full (no keep= yet)")
-secs = time.perf_counter() - t0
-hwm = [ln for ln in open("/proc/self/status") if ln.startswith("VmHWM:")]
-print(json.dumps({"seconds": secs, "rss_mb": int(hwm[0].split()[1]) / 1024, "steps": n,
-                  "keep": keep}))
-"""
+from navbook import sim
+from navbook.io import iter_steps, read_setup
+from navbook.localization import localization_map, predict_against_map
+from navbook.map import StochasticMap
+from navbook.mcl import (
+    MclSettings,
+    initial_particles,
+    log_likelihood,
+    sample_motion,
+    update_particles,
+)
+from navbook.robots import get_robot_class, odometry_readings
+from navbook.slam import match_nnsf, observe
+from navbook.stats import normalize_log_weights, systematic_resample
+from navbook.ukf import measurement_model, ukf_predict, ukf_update
 
 
-def _child(what: str, setup: Path, world: Path) -> dict:
-    env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
-    out = subprocess.run([sys.executable, "-c", _CHILD, what, str(setup), str(world)],
-                         check=True, capture_output=True, text=True, env=env, timeout=3600)
-    return json.loads(out.stdout.strip().splitlines()[-1])
+def _setup(folder: Path):
+    run = sim.simulate(sim.shipped_world("beacons"), steps=60, seed=1)
+    setup = sim.write_experiment(run, folder / "b", "simb")
+    exp = read_setup(setup)
+    fixed = StochasticMap.load(setup.parent / "world.json")
+    robot = get_robot_class(exp.robot.cls).from_settings(exp.robot)
+    steps = [(s, odometry_readings(s, 1), observe(exp, s)) for s in iter_steps(exp)]
+    return exp, fixed, robot, steps
 
 
 def run() -> list[dict]:
-    from navbook import sim
+    with tempfile.TemporaryDirectory() as d:
+        exp, fixed, robot, steps = _setup(Path(d))
+    sensor = exp.sensors[1]
+    lm = localization_map(fixed, robot)
+    settings = MclSettings(particles=1000)
+    rng = np.random.default_rng(0)
+    ps = initial_particles(lm, robot, settings, rng)
+    full, plain = [], []
+    for _, readings, local in steps:
+        def loglik(X, local=local):
+            return log_likelihood(X, local, lm, settings.clutter)
 
-    with tempfile.TemporaryDirectory(prefix="navbook-bench-loc-") as tmp:
-        run_ = sim.simulate(sim.shipped_world("beacons"), steps=STEPS, seed=1)
-        setup = sim.write_experiment(run_, Path(tmp) / "run", "run")
-        world = setup.parent / "world.json"
-        slam = _child("slam", setup, world)
-        loc = _child("localize", setup, world)
-    what = f"{STEPS}-step simulated beacons run"
+        t0 = time.perf_counter()
+        ps.X = sample_motion(ps.X, readings, lm.robot, sensor, rng)
+        update_particles(ps, loglik, len(local), settings, rng)
+        full.append(time.perf_counter() - t0)
+        X = ps.X.copy()
+        t0 = time.perf_counter()
+        X = sample_motion(X, readings, lm.robot, sensor, rng)
+        w, _ = normalize_log_weights(ps.logw + loglik(X))
+        X = X[systematic_resample(w, rng)]
+        plain.append(time.perf_counter() - t0)
+    ukf = []
+    r = robot
+    for _, readings, local in steps:
+        t0 = time.perf_counter()
+        r = ukf_predict(r, readings, sensor)
+        pred = predict_against_map(lm, r)
+        match = match_nnsf(pred, local, exp.params.alpha)
+        if match.pairings:
+            r, _ = ukf_update(r, measurement_model(lm, pred, local, match.pairings),
+                              match.pairings)
+        ukf.append(time.perf_counter() - t0)
+    ms = 1e3
     return [
-        row(f"slam, {what}, wall time", slam["seconds"], "s", note="one BLAS thread"),
-        row(f"localize, {what}, wall time", loc["seconds"], "s",
-            note=f"history keep={loc['keep']}; before: 39 s (SLAM 38 s)"),
-        row(f"slam, {what}, peak memory", slam["rss_mb"], "MB"),
-        row(f"localize, {what}, peak memory", loc["rss_mb"], "MB",
-            note="before: 232 MB (SLAM 179 MB)"),
-        row(f"localize / slam time, {what}", loc["seconds"] / slam["seconds"], "", 1.0),
-        row(f"localize / slam peak memory, {what}", loc["rss_mb"] / slam["rss_mb"], "", 1.0),
+        row("MCL step, 1000 particles, beacon map (median)", float(np.median(full[10:])) * ms,
+            "ms", 5.0),
+        row("MCL plain step (sample, weigh, resample), 1000 particles",
+            float(np.median(plain[10:])) * ms, "ms", None),
+        row("UKF localization step, beacon map", float(np.median(ukf[10:])) * ms, "ms", None),
     ]
