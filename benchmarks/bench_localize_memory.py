@@ -1,4 +1,4 @@
-"""Localization as light as SLAM on long runs: time and peak memory (issue 28, target 2; issue 22.9).
+"""Localization as light as SLAM on long runs, in time and peak memory (issue 28, target 2).
 
 One 8 000-step simulated run of the built-in beacons world (``navbook.sim``), written as
 an experiment; then, each in a fresh interpreter with one BLAS thread, on that same
