@@ -297,6 +297,15 @@ class Feature:
         """
 
     @classmethod
+    def fuse_extras(cls, kept: dict[str, Any], removed: dict[str, Any],
+                    x_f: NDArray[np.float64]) -> None:
+        """Two map features found to be one were merged: record the ``removed`` one's
+        extras in the ``kept`` one's, in place (:mod:`navbook.management`). ``x_f (dim,)``
+        is the fused state. Default: nothing (lines: the segments of both, merged along
+        the fused line).
+        """
+
+    @classmethod
     def differences(cls, x_a: ArrayLike, x_b: ArrayLike) -> dict[str, float]:
         """Named sizes of the difference between two estimates of one feature.
 
@@ -541,6 +550,16 @@ class ArLineFeature(Feature):
         if old is not None:   # merged along the updated line: a handful of segments
             seg = merge_segments(np.concatenate([old, seg]), float(x_f[0]))
         extras["endpoints"] = seg
+
+    @classmethod
+    def fuse_extras(cls, kept: dict[str, Any], removed: dict[str, Any],
+                    x_f: NDArray[np.float64]) -> None:
+        """The segments of both lines, merged along the fused line ``x_f`` (world frame)."""
+        a, b = kept.get("endpoints"), removed.get("endpoints")
+        if b is None:
+            return
+        seg = np.asarray(b) if a is None else np.concatenate([a, b])
+        kept["endpoints"] = merge_segments(seg, float(x_f[0]))
 
     @classmethod
     def differences(cls, x_a: ArrayLike, x_b: ArrayLike) -> dict[str, float]:

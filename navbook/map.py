@@ -32,7 +32,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from typing import Any
 
 import numpy as np
@@ -543,6 +543,58 @@ class StochasticMap:
             self._groups = {c: (ids, np.array(rows, dtype=np.intp).reshape(-1, c.dim))
                             for c, (ids, rows) in g.items()}
         return {c: (list(ids), idx.copy()) for c, (ids, idx) in self._groups.items()}
+
+    def remove(self, ids: Iterable[int]) -> None:
+        """Remove features from the map: their state rows and covariance rows and columns.
+
+        Toolbox counterpart: none (the original never forgets a feature). The remaining
+        entities keep their ids, their order and their joint covariance (removing a
+        Gaussian's components is marginalisation: the other blocks are unchanged).
+        ``O(n²)``.
+
+        Parameters
+        ----------
+        ids : iterable of int
+            Ids of features in the map (not the robot); each at most once.
+
+        Raises
+        ------
+        KeyError
+            An id the map does not hold.
+        ValueError
+            The robot's id, or an id given twice.
+        """
+        drop = [int(i) for i in ids]
+        if len(set(drop)) != len(drop):
+            raise ValueError(f"remove: an id is given twice in {drop}")
+        if not drop:
+            return
+        for i in drop:
+            if i not in self._by_id:
+                raise KeyError(f"map has no entity with id {i!r}")
+            if not issubclass(self._by_id[i].cls, Feature):
+                raise ValueError(f"remove: entity {i} is not a feature (the robot stays)")
+        gone = set(drop)
+        n = self._n
+        keep = np.ones(n, dtype=bool)
+        for i in drop:
+            r = self._by_id[i]
+            keep[r.start:r.start + r.dim] = False
+        k = np.flatnonzero(keep)
+        m = k.size
+        self._xb[:m] = self._xb[k]
+        self._Cb[:m, :m] = self._Cb[np.ix_(k, k)]
+        recs, pos = [], 0
+        for r in self._recs:
+            if r.id in gone:
+                del self._by_id[r.id]
+                continue
+            r.start = pos
+            pos += r.dim
+            recs.append(r)
+        self._recs = recs
+        self._n = m
+        self._groups = None
 
     # ------------------------------------------------------------------ copies, display
     def copy(self) -> StochasticMap:

@@ -52,6 +52,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+import navbook.association  # noqa: F401 - registers associate="jcbb"
+import navbook.fej  # noqa: F401 - registers jacobians="first-estimates"
+import navbook.management  # noqa: F401 - registers manage=...
 from navbook.datasets import register_simulated
 from navbook.features import ArLineFeature, PointFeature
 from navbook.geometry import compound, wrap_angle

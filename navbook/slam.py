@@ -86,6 +86,9 @@ __all__ = [
     "ASSOCIATIONS",
     "Innovation",
     "innovation",
+    "StepHooks",
+    "register_manager",
+    "MANAGERS",
 ]
 
 #: Column names of :meth:`SlamResult.write_history_csv` (the quantities of the original's
@@ -751,6 +754,9 @@ class StepResult:
     new_ids: list[int]
     innovation: Innovation | None = None
     _n_obs: int | None = field(default=None, repr=False)
+    #: What the step's hooks did (feature management: ``{"removed": [...], "merged":
+    #: [(kept, removed), ...], ...}``); ``None`` without hooks.
+    managed: dict[str, Any] | None = None
 
     @property
     def n_obs(self) -> int:
@@ -808,7 +814,8 @@ def _quiet_numerics(fn: Callable[..., Any]) -> Callable[..., Any]:
 def slam_step(m: StochasticMap, experiment: Experiment, step: Step, *,
               compat: bool | Compat = False,
               update: Literal["navbook", "original", "filterpy"] = "navbook",
-              check: bool = False, associate: Associate | None = None) -> StepResult:
+              check: bool = False, associate: Associate | None = None,
+              hooks: Sequence[StepHooks] = ()) -> StepResult:
     """Run one SLAM step (spec §8) on map ``m`` in place.
 
     Parameters
@@ -829,6 +836,10 @@ def slam_step(m: StochasticMap, experiment: Experiment, step: Step, *,
     associate : callable, optional
         ``associate(m, prediction, observations, step, alpha) -> Matching`` replaces
         :func:`match_nnsf` (see :data:`Associate`).
+    hooks : sequence of StepHooks
+        Called in order at four points of the step (:class:`StepHooks`): feature
+        management (:mod:`navbook.management`), first-estimates Jacobians
+        (:mod:`navbook.fej`). Empty: the step of spec §8.
 
     Returns
     -------
@@ -852,6 +863,8 @@ def slam_step(m: StochasticMap, experiment: Experiment, step: Step, *,
         raise ValueError("slam_step needs a map that holds the robot (see initial_map)")
     with _phase(experiment, step.k, "prediction"):
         pred, F, _ = robot.predict_step(readings, experiment.sensors[sid], compat=q)
+        for h in hooks:
+            pred, F = h.on_prediction(m, pred, F)
         t = _step_time(step, experiment)
         pred.time = m.time = t  # the map and its robot carry the master sensor's timestamp
         robot_displacement(m, pred, F)
@@ -863,6 +876,8 @@ def slam_step(m: StochasticMap, experiment: Experiment, step: Step, *,
         _finite_features("observation", local)
     with _phase(experiment, step.k, "measurement prediction"):
         prediction = predict_measurements(m)
+        for h in hooks:
+            prediction = h.on_measurements(m, prediction)
         for g in prediction.groups.values():
             _finite("the predicted measurements", g.z, g.C)
     with _phase(experiment, step.k, "matching"):
@@ -870,6 +885,8 @@ def slam_step(m: StochasticMap, experiment: Experiment, step: Step, *,
             matching = match_nnsf(prediction, local, experiment.params.alpha)
         else:
             matching = associate(m, prediction, local, step, experiment.params.alpha)
+        for h in hooks:
+            matching = h.on_matching(m, prediction, local, matching, step)
     with _phase(experiment, step.k, "update"):
         innov = innovation(m, prediction, local, matching)
         estimate(m, prediction, local, matching, method=method)
@@ -884,12 +901,19 @@ def slam_step(m: StochasticMap, experiment: Experiment, step: Step, *,
         if m.size > n0:
             _finite("the new features", m.x[n0:], m.C[n0:, :])
             _sane_covariance(m.C, symmetric=False)
+    managed = None
+    if hooks:
+        with _phase(experiment, step.k, "management"):
+            managed = {}
+            for h in hooks:
+                managed.update(h.on_step_end(m, step, local, matching, new_ids) or {})
+            _finite("the managed map", m.x, m.C)
     if check:
         with _phase(experiment, step.k, "covariance check"):
             check_map_covariance(m)
     return StepResult(step.k, t, len(readings), predicted,
                       (m.x[0:3].copy(), m.C[0:3, 0:3].copy()), local, matching, new_ids,
-                      innovation=innov)
+                      innovation=innov, managed=managed)
 
 
 def _finite(what: str, *arrays: NDArray[np.float64]) -> None:
@@ -932,6 +956,7 @@ _LIKELY = {
     "update": ("robot.C", "sensor1.kl", "sensor1.kr", "sensorN.stdrho"),
     "integration": ("robot.x", "robot.C", "sensorN.stdrho", "sensorN.xs"),
     "covariance check": ("robot.C", "sensor1.kl", "sensor1.kr", "sensorN.stdrho"),
+    "management": ("newalpha", "mergealpha", "robot.C"),
 }
 
 #: Exceptions of numpy/scipy that mean a numerical failure (a ``ValueError`` only when
@@ -1202,8 +1227,10 @@ def run_slam(experiment: Experiment | str | os.PathLike[str], start: int = 1,
              on_step: Callable[[StepResult, StochasticMap], Any] | None = None, *,
              update: Literal["navbook", "original", "filterpy"] = "navbook",
              check: bool = False,
-             associate: Associate | Literal["nnsf", "labels"] | None = None,
-             keep: Literal["summary", "full"] = "summary") -> SlamResult:
+             associate: Associate | Literal["nnsf", "labels", "jcbb"] | None = None,
+             keep: Literal["summary", "full"] = "summary",
+             manage: Any = None,
+             jacobians: Literal["current", "first-estimates"] = "current") -> SlamResult:
     """Build a stochastic map from an experiment's data (toolbox ``slam``).
 
     Parameters
@@ -1240,6 +1267,16 @@ def run_slam(experiment: Experiment | str | os.PathLike[str], start: int = 1,
         pairings, ambiguous and new observations, the robot before and after the update
         (:meth:`StepResult.summary`), a few hundred bytes a step. ``"full"``: also the
         local map and the distance and candidate matrices (which grow with the map).
+    manage : None, bool, str, dict or StepHooks
+        Feature management (:mod:`navbook.management`). ``None`` (default): what the
+        setup says (``params.manage = 1`` turns on the recommended set; without the key,
+        none: the original's map). ``True`` or ``"recommended"``: the recommended set
+        (a wider gate for new features, tentative features, merging); a dict: its
+        options (:class:`navbook.management.ManageOptions` fields); ``False``: none, whatever
+        the setup says; a :class:`StepHooks` object: used as given.
+    jacobians : {"current", "first-estimates"}
+        ``"first-estimates"``: the first-estimates Jacobian EKF (Huang, Mourikis &
+        Roumeliotis 2008, :mod:`navbook.fej`), a remedy of EKF-SLAM's inconsistency.
 
     Returns
     -------
@@ -1264,11 +1301,12 @@ def run_slam(experiment: Experiment | str | os.PathLike[str], start: int = 1,
         raise ValueError(f"keep must be 'summary' or 'full', got {keep!r}")
     m = initial_map(exp)
     assoc = _resolve_associate(associate, exp)
+    hooks = _resolve_hooks(manage, jacobians, exp)
     history: list[StepResult] = []
     k = None
     for step in io.iter_steps(exp, start=start, steps=steps):
         res = slam_step(m, exp, step, compat=q, update=update, check=check,
-                        associate=assoc)
+                        associate=assoc, hooks=hooks)
         k = step.k
         history.append(res if keep == "full" else res.summary())
         if on_step is not None:
@@ -1304,6 +1342,87 @@ def register_association(name: str, factory: Callable[[Experiment], Associate], 
                          replace: bool = False) -> None:
     """Make ``run_slam(..., associate=name)`` use ``factory(experiment)`` instead of NNSF."""
     ASSOCIATIONS.register(name, factory, replace=replace)
+
+
+# ---------------------------------------------------------------------------- hooks
+class StepHooks:
+    """Four points of :func:`slam_step` where a hook may change the step (navbook's
+    addition; the original has none). Every method's default does nothing, so a hook
+    overrides only what it needs. A hook object keeps state between steps: make one
+    per run (:func:`run_slam` does, through :data:`MANAGERS`).
+
+    - ``on_prediction(m, pred, F) -> (pred, F)``: after the robot's prediction, before
+      it enters the map (:func:`robot_displacement`);
+    - ``on_measurements(m, prediction) -> prediction``: after
+      :func:`predict_measurements`;
+    - ``on_matching(m, prediction, observations, matching, step) -> matching``: after
+      the data association, before the update;
+    - ``on_step_end(m, step, observations, matching, new_ids) -> dict or None``: after
+      the integration of new features; may change the map (remove, merge features);
+      what it returns goes to :attr:`StepResult.managed`.
+    """
+
+    def on_prediction(self, m: StochasticMap, pred: Robot, F: NDArray[np.float64]
+                      ) -> tuple[Robot, NDArray[np.float64]]:
+        return pred, F
+
+    def on_measurements(self, m: StochasticMap, prediction: MeasurementPrediction
+                        ) -> MeasurementPrediction:
+        return prediction
+
+    def on_matching(self, m: StochasticMap, prediction: MeasurementPrediction,
+                    observations: Sequence[Feature], matching: Matching, step: Step
+                    ) -> Matching:
+        return matching
+
+    def on_step_end(self, m: StochasticMap, step: Step, observations: Sequence[Feature],
+                    matching: Matching, new_ids: list[int]) -> dict[str, Any] | None:
+        return None
+
+
+#: Step hooks by name: ``factory(experiment, **options) -> StepHooks``.
+#: :mod:`navbook.management` registers ``"features"`` (feature management) and
+#: :mod:`navbook.fej` ``"first-estimates"``; :mod:`navbook.sim` imports both.
+MANAGERS: Registry[Callable[..., StepHooks]] = Registry("step hook")
+
+
+def register_manager(name: str, factory: Callable[..., StepHooks], *,
+                     replace: bool = False) -> None:
+    """Make ``run_slam(..., manage=name)`` use ``factory(experiment)``'s hooks."""
+    MANAGERS.register(name, factory, replace=replace)
+
+
+def _manager(name: str) -> Callable[..., StepHooks]:
+    try:
+        return MANAGERS.get(name)
+    except KeyError as e:
+        raise ValueError(f"manage: {e.args[0]} (registered by navbook.management and "
+                         "navbook.fej, which navbook.sim imports)") from None
+
+
+def _resolve_hooks(manage: Any, jacobians: str, exp: Experiment) -> list[StepHooks]:
+    hooks: list[StepHooks] = []
+    if manage is None:
+        flag = exp.params.extra.get("manage")
+        manage = bool(flag) if flag is not None else None
+    if manage is True:
+        manage = "recommended"
+    if isinstance(manage, StepHooks):
+        hooks.append(manage)
+    elif isinstance(manage, dict):
+        hooks.append(_manager("features")(exp, **manage))
+    elif isinstance(manage, str):
+        hooks.append(_manager("features")(exp) if manage == "recommended"
+                     else _manager(manage)(exp))
+    elif manage not in (None, False):
+        raise ValueError(f"manage must be None, a bool, a name, a dict of options or "
+                         f"StepHooks, got {manage!r}")
+    if jacobians == "first-estimates":
+        hooks.insert(0, _manager("first-estimates")(exp))
+    elif jacobians != "current":
+        raise ValueError(f"jacobians must be 'current' or 'first-estimates', got "
+                         f"{jacobians!r}")
+    return hooks
 
 
 # ---------------------------------------------------------------------------- modes

@@ -29,7 +29,7 @@ FLOORS: list[tuple[str, ...]] = [
     ("io",),
     ("datasets", "fetch", "robots", "features"),
     ("map", "extraction"),
-    ("slam", "localization", "sim", "consistency"),
+    ("slam", "association", "management", "fej", "localization", "sim", "consistency"),
     ("plotting", "widgets", "gallery", "cli", "grading", "__main__", ""),
 ]
 TOP = len(FLOORS) - 1
