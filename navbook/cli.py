@@ -436,6 +436,14 @@ def _add_slam(subparsers: argparse._SubParsersAction) -> None:
                    help=argparse.SUPPRESS)  # the default since the floor plan; kept for old scripts
     p.add_argument("--filterpy", action="store_true",
                    help="perform every EKF update through filterpy (a cross-check)")
+    p.add_argument("--manage", action="store_true",
+                   help="feature management (navbook.management): a wider gate for new "
+                   "features, tentative features, merging of duplicates")
+    p.add_argument("--associate", choices=("nnsf", "jcbb", "labels"), default=None,
+                   help="data association: nnsf (default), jcbb (joint compatibility) or "
+                   "labels (a simulated experiment's known association)")
+    p.add_argument("--fej", action="store_true",
+                   help="first-estimates Jacobian EKF (navbook.fej)")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
     p.set_defaults(handler=_cmd_slam)
 
@@ -489,7 +497,8 @@ def _cmd_slam(args: argparse.Namespace) -> int:
     try:
         res = run_slam(exp, start=args.start, steps=args.steps, compat=args.compat,
                        on_step=on_step,
-                       update="filterpy" if args.filterpy else "navbook")
+                       update="filterpy" if args.filterpy else "navbook",
+                       **_slam_options(args))
     finally:
         if bar is not None:
             bar.close()
@@ -505,6 +514,20 @@ def _cmd_slam(args: argparse.Namespace) -> int:
     if not args.quiet:
         print(res.summary())
     return 0
+
+
+def _slam_options(args: argparse.Namespace) -> dict:
+    """run_slam's keywords of --manage, --associate and --fej (none when not given)."""
+    import navbook.sim  # noqa: F401 - registers jcbb, labels and the management hooks
+
+    out: dict = {}
+    if getattr(args, "manage", False):
+        out["manage"] = True
+    if getattr(args, "associate", None):
+        out["associate"] = args.associate
+    if getattr(args, "fej", False):
+        out["jacobians"] = "first-estimates"
+    return out
 
 
 def _floor_plan_figure(m, poses, experiment, n_steps: int, infinite: bool = False):

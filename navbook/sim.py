@@ -836,6 +836,47 @@ class KnownAssociation:
         return Matching(pairings, new, dropped, nn.distances, nn.candidates, nn.gates)
 
 
+def world_features_of(m: StochasticMap, world: StochasticMap) -> dict[int, int | None]:
+    """Which world feature each map feature estimates: the nearest of its type.
+
+    Nearest in the map feature's own Mahalanobis distance (its covariance block, angles
+    unwrapped; lines compared in their visible form ``r >= 0``), so an estimate is
+    given to the world feature it is statistically closest to.
+
+    Parameters
+    ----------
+    m : StochasticMap
+        An estimated map.
+    world : StochasticMap
+        The world's features (``world.json``, :meth:`World.feature_map`).
+
+    Returns
+    -------
+    dict of int to int or None
+        ``{map feature id: world feature id}`` (``None`` when the world has no feature of
+        that type). Two map features with one world feature are duplicates.
+    """
+    out: dict[int, int | None] = {}
+    wf = [(e.id, e.cls, e.x) for e in world]
+    for e in m:
+        best, best_d = None, math.inf
+        x = e.x
+        Ci = np.linalg.pinv(e.C)
+        if issubclass(e.cls, ArLineFeature):
+            x = ArLineFeature.visible_form(x)
+        for wid, cls, wx in wf:
+            if not issubclass(e.cls, cls) and not issubclass(cls, e.cls):
+                continue
+            if issubclass(e.cls, ArLineFeature):
+                wx = ArLineFeature.visible_form(wx)
+            nu = e.cls.innovation(x, wx)
+            d = float(nu @ Ci @ nu)
+            if d < best_d:
+                best, best_d = wid, d
+        out[e.id] = best
+    return out
+
+
 def known_association(experiment: Experiment | str | os.PathLike[str]) -> KnownAssociation:
     """A :class:`KnownAssociation` for a simulated experiment (its folder or setup)."""
     return KnownAssociation(experiment)
