@@ -840,8 +840,8 @@ def world_features_of(m: StochasticMap, world: StochasticMap) -> dict[int, int |
     """Which world feature each map feature estimates: the nearest of its type.
 
     Nearest in the map feature's own Mahalanobis distance (its covariance block, angles
-    unwrapped; lines compared in their visible form ``r >= 0``), so an estimate is
-    given to the world feature it is statistically closest to.
+    unwrapped; a line in both its forms ``(α, r)`` and ``(α + π, −r)``), so an estimate
+    is given to the world feature it is statistically closest to.
 
     Parameters
     ----------
@@ -860,19 +860,18 @@ def world_features_of(m: StochasticMap, world: StochasticMap) -> dict[int, int |
     wf = [(e.id, e.cls, e.x) for e in world]
     for e in m:
         best, best_d = None, math.inf
-        x = e.x
         Ci = np.linalg.pinv(e.C)
-        if issubclass(e.cls, ArLineFeature):
-            x = ArLineFeature.visible_form(x)
+        forms = [e.x]
+        if issubclass(e.cls, ArLineFeature):   # (α, r) ≡ (α + π, −r): a line through 0
+            forms.append(np.array([e.x[0] + math.pi, -e.x[1]]))
         for wid, cls, wx in wf:
             if not issubclass(e.cls, cls) and not issubclass(cls, e.cls):
                 continue
-            if issubclass(e.cls, ArLineFeature):
-                wx = ArLineFeature.visible_form(wx)
-            nu = e.cls.innovation(x, wx)
-            d = float(nu @ Ci @ nu)
-            if d < best_d:
-                best, best_d = wid, d
+            for x in forms:
+                nu = e.cls.innovation(x, wx)
+                d = float(nu @ Ci @ nu)
+                if d < best_d:
+                    best, best_d = wid, d
         out[e.id] = best
     return out
 
