@@ -1519,6 +1519,52 @@ def extract_beacons(readings: Sequence[Any], sensor: Any, params: Any) -> list:
     return [PointFeature(int(i), x, C) for i, x, C in zip(res.ids, res.x, res.C, strict=True)]
 
 
+def extract_range_bearing(readings: Sequence[Any], sensor: Any, params: Any) -> list:
+    """Range–bearing observations of point features from one step's readings.
+
+    Toolbox counterpart: none (navbook's range–bearing sensor, :mod:`navbook.sim`). Uses
+    the *last* reading of the step, its fields ``data2`` (ranges ρ, m) and ``data3``
+    (bearings φ, rad) in the sensor frame, each measurement with the covariance
+    ``diag(stdrho², stdphi²)`` (``params.sensorN.stdrho``, ``params.sensorN.stdphi``).
+    With a sensor offset ``xs``, the measurement is moved into the robot frame:
+    ``p_R = xs ⊕ (ρ cos φ, ρ sin φ)``, ``(ρ_R, φ_R)`` its polar form, covariance by the
+    Jacobian of that map.
+
+    Returns
+    -------
+    list of navbook.features.RangeBearingFeature
+        Robot frame, ids 1, 2, … in reading order.
+    """
+    from navbook.features import RangeBearingFeature
+
+    got = _last_xy(readings, sensor, "extractrangebearing")
+    if got is None:
+        return []
+    rho, phi, _ = got
+    sr = getattr(sensor, "stdrho", None)
+    sp = (getattr(sensor, "extra", None) or {}).get("stdphi")
+    if sr is None or sp is None or not (float(sr) > 0 and float(sp) > 0):
+        raise ExtractionInputError("extractrangebearing needs sensor stdrho > 0 [m] and "
+                                   "stdphi > 0 [rad]", field="params.sensorN.stdphi")
+    Cs = np.diag([float(sr) ** 2, float(sp) ** 2])
+    xs = _sensor_xs(sensor)
+    out = []
+    for k, (r, f) in enumerate(zip(rho, phi, strict=True)):
+        z, C = np.array([r, f]), Cs
+        if np.any(xs != 0):
+            c, s_ = math.cos(xs[2]), math.sin(xs[2])
+            cf, sf = math.cos(f), math.sin(f)
+            ps = np.array([r * cf, r * sf])
+            R = np.array([[c, -s_], [s_, c]])
+            p = R @ ps + xs[:2]
+            rr = math.hypot(p[0], p[1])
+            Jp = np.array([[p[0] / rr, p[1] / rr], [-p[1] / rr ** 2, p[0] / rr ** 2]])
+            J = Jp @ R @ np.array([[cf, -r * sf], [sf, r * cf]])
+            z, C = np.array([rr, math.atan2(p[1], p[0])]), J @ Cs @ J.T
+        out.append(RangeBearingFeature(k + 1, z, C))
+    return out
+
+
 def extract_lines(readings: Sequence[Any], sensor: Any, params: Any) -> list[Any]:
     """Extract (α, r)-lines from one step's readings of a range sensor.
 
@@ -1642,6 +1688,7 @@ _REGISTRY = EXTRACTORS  # the name tests and older code use
 # params.sensorN.X). extractor_problems() reports missing ones before a run, naming
 # the setup file and the field; a user's extractor may declare ``requires`` the same way.
 extract_beacons.requires = ("beaconthreshdist", "minnpoints", "Cb")  # type: ignore[attr-defined]
+extract_range_bearing.requires = ("sensor.stdrho",)  # type: ignore[attr-defined]
 extract_lines.requires = ("windowsize", "threshfidel", "fusealpha",  # type: ignore[attr-defined]
                           "minlength", "compensa", "compensr", "cyclic", "sensor.stdrho")
 
@@ -1750,4 +1797,6 @@ for _n in ("extractlines", "extract_lines", "lines"):
     register_extractor(_n, extract_lines)
 for _n in ("extractbeacons", "extract_beacons", "beacons"):
     register_extractor(_n, extract_beacons)
+for _n in ("extractrangebearing", "extract_range_bearing", "rangebearing"):
+    register_extractor(_n, extract_range_bearing)
 del _n

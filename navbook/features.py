@@ -52,6 +52,7 @@ __all__ = [
     "PointFeature",
     "ArLineFeature",
     "register_feature",
+    "RangeBearingFeature",
     "get_feature_class",
     "feature_types",
     "FEATURE_TYPES",
@@ -488,6 +489,67 @@ class PointFeature(Feature):
         G_z = np.array([[c, -s], [s, c]])
         C_f = G_r @ Cr @ G_r.T + G_z @ Cz @ G_z.T
         return x_f, C_f, G_r
+
+
+class RangeBearingFeature(PointFeature):
+    """A point seen by a range–bearing sensor: world state ``p = (x, y)`` [m], robot-frame
+    observation ``z = (ρ, φ)`` (range [m], bearing [rad] from the robot's x axis).
+
+    Toolbox counterpart: none (the localization chapter derives this model). In a map it
+    is a point (drawn and compared as one); only its measurement model differs from
+    :class:`PointFeature`'s Cartesian one:
+    ``ρ = |d|``, ``φ = atan2(d_y, d_x)`` with ``d = Rᵀ(θ) (p − (x_r, y_r))``.
+    """
+
+    kind: ClassVar[str] = "rbpoint"
+    typename: ClassVar[str] = "range-bearing point feature"
+
+    @classmethod
+    def predict(cls, x_f: ArrayLike, x_r: ArrayLike
+                ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """``z = (ρ, φ)`` of world point ``x_f`` from pose ``x_r``; ``H = J_polar(d) ·
+        [H_r, H_m]`` of :meth:`PointFeature.predict`, with
+        ``J_polar = [[d_x/ρ, d_y/ρ], [−d_y/ρ², d_x/ρ²]]``. See :meth:`Feature.predict`."""
+        Z, Hr, Hm = cls.predict_many(np.asarray(x_f, dtype=float).reshape(1, 2), x_r)
+        return Z[0], Hr[0], Hm[0]
+
+    @classmethod
+    def predict_many(cls, X_f: ArrayLike, x_r: ArrayLike
+                     ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """Vectorised :meth:`predict`; shapes as in :meth:`Feature.predict_many`."""
+        D, Hr_c, Hm_c = PointFeature.predict_many(X_f, x_r)
+        dx, dy = D[:, 0], D[:, 1]
+        rho2 = dx * dx + dy * dy
+        rho = np.sqrt(rho2)
+        J = np.empty((D.shape[0], 2, 2))
+        J[:, 0, 0] = dx / rho
+        J[:, 0, 1] = dy / rho
+        J[:, 1, 0] = -dy / rho2
+        J[:, 1, 1] = dx / rho2
+        Z = np.stack([rho, np.arctan2(dy, dx)], axis=-1)
+        return Z, J @ Hr_c, J @ Hm_c
+
+    @classmethod
+    def integrate(cls, z: ArrayLike, C_z: ArrayLike, x_r: ArrayLike, C_r: ArrayLike
+                  ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """``p_W = x_WR ⊕ (ρ cos φ, ρ sin φ)``; ``G_z = R(θ) [[cos φ, −ρ sin φ],
+        [sin φ, ρ cos φ]]``, ``G_r`` as for :meth:`PointFeature.integrate`. See
+        :meth:`Feature.integrate`."""
+        rho, phi = (float(v) for v in np.asarray(z, dtype=float).reshape(2))
+        cp, sp = math.cos(phi), math.sin(phi)
+        Jz = np.array([[cp, -rho * sp], [sp, rho * cp]])
+        Cz = Jz @ np.asarray(C_z, dtype=float).reshape(2, 2) @ Jz.T
+        return PointFeature.integrate([rho * cp, rho * sp], Cz, x_r, C_r)
+
+    @classmethod
+    def innovation(cls, z_obs: ArrayLike, z_pred: ArrayLike) -> NDArray[np.float64]:
+        """``(ρ_obs − ρ_pred, diffangleunwrap(φ_obs, φ_pred))``, broadcasting over
+        ``(..., 2)``."""
+        zo = np.asarray(z_obs, dtype=float)
+        zp = np.asarray(z_pred, dtype=float)
+        dphi = diffangleunwrap(zo[..., 1], zp[..., 1])
+        return np.stack(np.broadcast_arrays(zo[..., 0] - zp[..., 0], np.asarray(dphi)),
+                        axis=-1)
 
 
 # ---------------------------------------------------------------------- lines

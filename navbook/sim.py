@@ -327,6 +327,9 @@ class SimConfig:
     threshfidel: float = 0.3
     fusealpha: float = 0.999
     minlength: float = 0.4
+    rbsensor: int = 0           # 1: also a range-bearing sensor of the beacons (sensor 4)
+    rbstdrho: float = 0.05      # its range noise [m]
+    rbstdphi: float = 0.02      # its bearing noise [rad]
 
     def with_fields(self, values: Mapping[str, Any], source: str = "--set") -> SimConfig:
         """A copy with ``values`` replaced; an unknown field or a bad value is an error."""
@@ -359,7 +362,8 @@ class SimConfig:
     def check(self, source: str = "settings") -> None:
         """Raise :class:`NavbookInputError` on a non-physical value."""
         for k in ("dt", "v", "w_max", "k_heading", "reach", "b", "rl", "rr", "C0",
-                  "stdrho", "anglereso", "fov", "rs", "Cb", "beaconthreshdist"):
+                  "stdrho", "anglereso", "fov", "rs", "Cb", "beaconthreshdist",
+                  "rbstdrho", "rbstdphi"):
             v = getattr(self, k)
             if not (math.isfinite(v) and v > 0):
                 raise NavbookInputError(f"must be a positive number, got {v!r}", file=None,
@@ -420,6 +424,8 @@ class Simulation:
     scan_labels: list[NDArray[np.int64]] = field(default_factory=list)
     beacon_hits: list[NDArray[np.float64]] = field(default_factory=list)
     beacon_labels: list[NDArray[np.int64]] = field(default_factory=list)
+    rb_measurements: list[NDArray[np.float64]] = field(default_factory=list)
+    rb_labels: list[NDArray[np.int64]] = field(default_factory=list)
 
     @property
     def n_steps(self) -> int:
@@ -529,6 +535,35 @@ def _beacons(pose: NDArray[np.float64], world: World, cfg: SimConfig,
     return np.concatenate(pts), np.concatenate(labs)
 
 
+def _range_bearing(pose: NDArray[np.float64], world: World, cfg: SimConfig,
+                   rng: np.random.Generator
+                   ) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    """The range-bearing sensor (at the robot's origin): ``(ρ, φ)`` of every visible
+    beacon with noise ``N(0, diag(rbstdrho², rbstdphi²))``, in bearing order, ``(k, 2)``,
+    and the beacons' world feature ids ``(k,)``. Visible as for the beacon sensor
+    (range ``rs``, field of view ``fov``, not behind a wall)."""
+    nb = len(world.beacons)
+    if nb == 0:
+        return np.zeros((0, 2)), np.zeros(0, np.int64)
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    rel = world.beacons - pose[:2]
+    local = np.column_stack([c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1]])
+    dist = np.hypot(local[:, 0], local[:, 1])
+    bearing = np.arctan2(local[:, 1], local[:, 0])
+    seen = (dist <= cfg.rs) & (dist > 1e-6)
+    if not cfg.cyclic:
+        seen &= np.abs(bearing) <= 0.5 * cfg.fov
+    if len(world.walls):
+        wd, _ = _ray_cast(pose[:2], pose[2] + bearing, world.walls)
+        seen &= ~(wd < dist - 1e-6)
+    order = [int(i) for i in np.argsort(bearing, kind="stable") if seen[i]]
+    if not order:
+        return np.zeros((0, 2)), np.zeros(0, np.int64)
+    z = np.column_stack([dist[order], bearing[order]])
+    z += rng.standard_normal(z.shape) * [cfg.rbstdrho, cfg.rbstdphi]
+    return z, np.array([len(world.walls) + 1 + i for i in order], np.int64)
+
+
 def simulate(world: World, steps: int | None = None, *, seed: int | None = 0,
              config: SimConfig | None = None,
              rng: np.random.Generator | None = None) -> Simulation:
@@ -579,6 +614,10 @@ def simulate(world: World, steps: int | None = None, *, seed: int | None = 0,
             p, lab = _beacons(pose, world, cfg, rng)
             sim.beacon_hits.append(p)
             sim.beacon_labels.append(lab)
+            if cfg.rbsensor:
+                p, lab = _range_bearing(pose, world, cfg, rng)
+                sim.rb_measurements.append(p)
+                sim.rb_labels.append(lab)
             if follow.done or (steps is None and laps > 0):
                 break
         i_before = follow.i
@@ -649,6 +688,17 @@ def _setup_text(name: str, sim: Simulation) -> str:
             "params.sensor3.extractionfnc = 'extractbeacons';",
             f"params.sensor3.xs = [{xs}];",
         ]
+    if len(w.beacons) and cfg.rbsensor:
+        lines += [
+            "params.sensor4.name = 'simulated range-bearing sensor';",
+            f"params.sensor4.datafile = '{name}.rbn';",
+            "params.sensor4.label = 'R';",
+            "params.sensor4.indexstr = '1,2,3,4:2:end,5:2:end';",
+            "params.sensor4.extractionfnc = 'extractrangebearing';",
+            f"params.sensor4.stdrho = {_num(cfg.rbstdrho)};",
+            f"params.sensor4.stdphi = {_num(cfg.rbstdphi)};",
+            "params.sensor4.xs = [0; 0; 0];",
+        ]
     lines += [
         "params.mastersensid = 2;",
         f"params.robot.name = 'simulated ({w.name})';",
@@ -702,6 +752,10 @@ def write_experiment(sim: Simulation, folder: str | os.PathLike[str],
             with open(tmp / f"{name}.bcn", "w") as f:
                 f.writelines(_scan_line("B", t, p)
                              for t, p in zip(times, sim.beacon_hits, strict=True))
+        if len(sim.world.beacons) and sim.config.rbsensor:
+            with open(tmp / f"{name}.rbn", "w") as f:
+                f.writelines(_scan_line("R", t, p)
+                             for t, p in zip(times, sim.rb_measurements, strict=True))
         (tmp / f"{name}setup.m").write_text(_setup_text(name, sim))
         with open(tmp / "truth.csv", "w", newline="") as f:
             w = csv.writer(f)
@@ -715,6 +769,8 @@ def write_experiment(sim: Simulation, folder: str | os.PathLike[str],
                 w.writerow([k + 1, 2, " ".join(map(str, sim.scan_labels[k].tolist()))])
                 if len(sim.world.beacons):
                     w.writerow([k + 1, 3, " ".join(map(str, sim.beacon_labels[k].tolist()))])
+                if len(sim.world.beacons) and sim.config.rbsensor:
+                    w.writerow([k + 1, 4, " ".join(map(str, sim.rb_labels[k].tolist()))])
         sim.world.feature_map().save(tmp / "world.json")
         sim.world.save(tmp / "world_input.json")
         cfg = asdict(sim.config)
@@ -799,9 +855,9 @@ class KnownAssociation:
         best, best_d = None, chi2inv(0.99999, type(obs).dim)
         for fid in sorted(cands):
             e = self.world.entity(fid)
-            if e.cls is not type(obs):
+            if not issubclass(type(obs), e.cls):     # a range-bearing point is a point
                 continue
-            z, _, _ = e.cls.predict(e.x, pose)
+            z, _, _ = type(obs).predict(e.x, pose)
             if issubclass(e.cls, ArLineFeature) and z[1] < 0:   # (α, −r) ≡ (α + π, r)
                 z = np.array([z[0] + math.pi, -z[1]])
             nu = e.cls.innovation(obs.x, z)
