@@ -52,6 +52,9 @@ __all__ = [
     "monte_carlo",
     "mode_table",
     "format_table",
+    "heading_monte_carlo",
+    "HeadingMonteCarlo",
+    "INCONSISTENCY_CONFIG",
 ]
 
 
@@ -390,3 +393,91 @@ def format_table(results: Sequence[MonteCarloResult]) -> str:
     fmt = "  ".join(f"{{:<{w}}}" for w in widths)
     return "\n".join([fmt.format(*head), fmt.format(*("-" * w for w in widths)),
                       *(fmt.format(*r) for r in rows)])
+
+
+# ---------------------------------------------------------------------------- heading
+#: The setting where EKF-SLAM's inconsistency shows (issue 23): the range-bearing
+#: sensor alone (:attr:`navbook.sim.SimConfig.rbsensor`), a large odometry error (the
+#: heading's above all) and many laps of the beacons world.
+INCONSISTENCY_CONFIG = {"rbsensor": 1, "kl": 1e-3, "kr": 1e-3, "rbstdrho": 0.05,
+                        "rbstdphi": 0.02, "rs": 5.0}
+
+
+@dataclass
+class HeadingMonteCarlo:
+    """The heading NEES of a Monte Carlo of SLAM runs (:func:`heading_monte_carlo`).
+
+    Attributes
+    ----------
+    jacobians : str
+        ``"current"`` (the standard EKF) or ``"first-estimates"`` (FEJ-EKF).
+    runs, steps : int
+    anees_heading : ndarray, shape (steps,)
+        Heading NEES ``e_θ² / C_θθ`` averaged over the runs, per step (χ²(N)/N).
+    anees_pose : ndarray, shape (steps,)
+        Pose NEES (3 dof) averaged over the runs, per step (χ²(3N)/N).
+    bounds_heading, bounds_pose : tuple of float
+        Two-sided 95 % bounds of the two.
+    outside_heading : float
+        Fraction of steps whose heading ANEES is above the upper bound.
+    mean_heading_last : float
+        Mean heading ANEES over the last half of the steps.
+    """
+
+    jacobians: str
+    runs: int
+    steps: int
+    anees_heading: NDArray[np.float64]
+    anees_pose: NDArray[np.float64]
+    bounds_heading: tuple[float, float]
+    bounds_pose: tuple[float, float]
+    outside_heading: float
+    mean_heading_last: float
+
+
+def heading_monte_carlo(runs: int = 20, steps: int = 1000, *,
+                        jacobians: str = "current", config: Any = None,
+                        world: str = "beacons", seed0: int = 0) -> HeadingMonteCarlo:
+    """EKF-SLAM's heading NEES over ``runs`` simulated runs with known data association.
+
+    Each run simulates ``world`` (seed ``seed0 + i``) with ``config`` (default:
+    :data:`INCONSISTENCY_CONFIG`), switches every extractor but the range-bearing
+    sensor's off, and runs SLAM with the simulator's labels (``associate="labels"``,
+    so that data association plays no part) and the given ``jacobians``
+    (:func:`navbook.slam.run_slam`). Julier & Uhlmann (2001), Bailey et al. (2006) and
+    Huang & Dissanayake (2007) predict that the standard EKF's heading NEES leaves its
+    bounds upwards (the filter is optimistic); the first-estimates Jacobian EKF
+    (Huang, Mourikis & Roumeliotis 2008, :mod:`navbook.fej`) is their remedy.
+    """
+    from navbook import io as nio
+    from navbook import sim as simmod
+    from navbook.geometry import diffangleunwrap
+    from navbook.slam import run_slam
+
+    cfg = config
+    if cfg is None:
+        cfg = simmod.SimConfig().with_fields(INCONSISTENCY_CONFIG)
+    w = simmod.shipped_world(world)
+    Eh, Ep = [], []
+    with tempfile.TemporaryDirectory(prefix="navbook-mc-") as tmp:
+        for r in range(runs):
+            run = simmod.simulate(w, steps=steps, seed=seed0 + r, config=cfg)
+            setup = simmod.write_experiment(run, Path(tmp) / f"seed{r}")
+            exp = nio.read_setup(setup)
+            off = {f"sensor{i}.extractionfnc": "" for i, s in exp.sensors.items()
+                   if s.extractionfnc and s.extractionfnc != "extractrangebearing"}
+            exp = exp.with_overrides(off)
+            res = run_slam(exp, associate="labels", jacobians=jacobians)
+            h = res.history_array()
+            k = min(len(h), len(run.truth))
+            C = h[:k, [7, 8, 9, 8, 10, 11, 9, 11, 12]].reshape(-1, 3, 3)
+            Ep.append(nees(h[:k, 4:7], C, run.truth[:k, 2:5]))
+            eth = diffangleunwrap(h[:k, 6], run.truth[:k, 4])
+            Eh.append(eth ** 2 / h[:k, 12])
+    k = min(len(a) for a in Eh)
+    ah = np.mean([a[:k] for a in Eh], axis=0)
+    ap = np.mean([a[:k] for a in Ep], axis=0)
+    bh = chi2_bounds(1, runs=runs)
+    bp = chi2_bounds(3, runs=runs)
+    return HeadingMonteCarlo(jacobians, runs, k, ah, ap, bh, bp,
+                             float(np.mean(ah > bh[1])), float(ah[k // 2:].mean()))
