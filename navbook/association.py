@@ -7,7 +7,9 @@ for every observation — as a whole: the stacked innovation ``ν_H`` of all its
 has the covariance ``S_H = H_H C H_Hᵀ + R_H`` *with* the correlations between the
 pairings (they share the robot), and the hypothesis is jointly compatible when its joint
 NIS ``ν_Hᵀ S_H⁻¹ ν_H < chi2inv(alpha, dim ν_H)``. Among the jointly compatible
-hypotheses JCBB takes one with the most pairings, the smallest joint NIS breaking ties.
+hypotheses JCBB takes one with the most pairings, the smallest joint NIS breaking ties
+(branches that can at best tie are cut once their joint NIS, which adding pairings
+never lowers, reaches the best one).
 
 The search (:func:`jcbb`) is depth first over the observations, each either paired
 with one of its individually compatible features (``d_ij < chi2inv(alpha, dim)``, the
@@ -201,34 +203,39 @@ def jcbb(m: StochasticMap, prediction: MeasurementPrediction,
             gates[dof] = chi2inv(alpha, dof)
         return gates[dof]
 
-    def search(level: int, hyp: list[int], used: set[int]) -> None:
+    def promising(k_max: int, v: float) -> bool:
+        """Whether a branch that can reach ``k_max`` pairings with a joint NIS of at
+        least ``v`` (adding pairings never lowers it) can beat the best so far."""
+        kb = len(best[0])
+        return k_max > kb or (k_max == kb and kb > 0 and v < best[1])
+
+    def search(level: int, hyp: list[int], v: float, used: set[int]) -> None:
         nonlocal nodes
         if nodes >= max_nodes:
             return
         nodes += 1
         if level == n:
-            k, bk = len(hyp), len(best[0])
-            if k > bk or (k == bk and k > 0):
-                v = jc.nis(hyp)
-                if k > bk or v < best[1]:
-                    best[0], best[1] = list(hyp), v
+            if promising(len(hyp), v):
+                best[0], best[1] = list(hyp), v
             return
         i = obs_list[level]
+        rest = n - level - 1
         for p in options[i]:
             j = pairs[p][1]
             if j in used:
                 continue
-            if len(hyp) + 1 + (n - level - 1) < len(best[0]):
+            if not promising(len(hyp) + 1 + rest, v):
                 break                           # the bound: cannot beat the best
             h2 = hyp + [p]
-            if jc.nis(h2) < gate(jc.dof(h2)):
+            v2 = jc.nis(h2)
+            if v2 < gate(jc.dof(h2)) and promising(len(h2) + rest, v2):
                 used.add(j)
-                search(level + 1, h2, used)
+                search(level + 1, h2, v2, used)
                 used.discard(j)
-        if len(hyp) + (n - level - 1) > len(best[0]):
-            search(level + 1, hyp, used)        # observation i unpaired
+        if promising(len(hyp) + rest, v):
+            search(level + 1, hyp, v, used)     # observation i unpaired
 
-    search(0, [], set())
+    search(0, [], 0.0, set())
     out = sorted(pairs[p] for p in best[0])
     return JcbbResult(out, best[1] if best[0] else 0.0, nodes, nodes < max_nodes)
 

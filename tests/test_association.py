@@ -122,3 +122,29 @@ def test_run_slam_jcbb(tmp_path):
         import navbook.io as nio
         exp = nio.read_setup(setup).with_overrides({"jcbbnodes": 0}, allow_new=True)
         run_slam(exp, associate="jcbb", steps=2)
+
+
+def test_jcbb_on_the_ambiguous_step_of_sjursflat(data_dir):
+    """Step 24 of sjursflat-lines (the data-association chapter's ambiguous step): NNSF
+    drops observations 2 and 3 (both candidates of map line 1); JCBB pairs the one that
+    is jointly compatible with the smaller joint NIS, observation 3."""
+    import navbook.datasets
+    import navbook.io as nio
+    from navbook.slam import observe, robot_displacement
+
+    exp = navbook.datasets.load("sjursflat-lines")
+    m = run_slam(exp, steps=23).map.copy()
+    step = nio.read_steps(exp, start=24, steps=1)[0]
+    robot, F, _ = m.robot.predict(step.sensors[1], exp.sensors[1].kl, exp.sensors[1].kr)
+    robot_displacement(m, robot, F)
+    local = observe(exp, step)
+    pred = predict_measurements(m)
+    nn = match_nnsf(pred, local, exp.params.alpha)
+    assert nn.ambiguous == [2, 3]
+    out = asc.match_jcbb(m, pred, local, step, exp.params.alpha)
+    assert [(p.observation, p.feature_id) for p in out.pairings] == [(0, 3), (1, 2), (3, 1)]
+    assert out.ambiguous == [2]
+    v2 = asc.joint_nis(m, pred, local, [(0, pred.ids.index(3)), (1, pred.ids.index(2)),
+                                        (2, pred.ids.index(1))])[0]
+    v3 = asc.joint_nis(m, pred, local, [(p.observation, p.feature) for p in out.pairings])[0]
+    assert v3 < v2
