@@ -15,6 +15,9 @@ Subcommands
     EKF-SLAM with NNSF (:func:`navbook.slam.run_slam`), a progress bar on stderr and a
     summary. ``--plot`` draws the floor plan (:func:`navbook.plotting.draw_floor_plan`:
     observed segments, estimated path, robot); ``--infinite`` adds the infinite lines.
+    ``--manage`` turns on feature management (:mod:`navbook.management`),
+    ``--associate nnsf|jcbb|labels`` picks the data association, ``--fej`` the
+    first-estimates Jacobian EKF (:mod:`navbook.fej`).
 ``navbook rawdata SETUP|EXPERIMENT [--start N] [--steps M] --plot RAW.png``
     The raw data as the toolbox's ``drawrawdata`` draws them; needs only the encoders.
 ``navbook grade [PATH] [-o results.json] [-e KEY]... [--batch] [--seed N] [--list]``

@@ -30,6 +30,13 @@ Three remedies, each an option of :class:`ManageOptions`, run as
 ``navbook slam SETUP --manage``) or the setup key ``params.manage = 1``; the options are
 also setup keys: ``params.newalpha``, ``params.confirm``, ``params.confirmwindow``,
 ``params.mergealpha`` (0 turns one off).
+
+The default stays the original's (no management): the book's chapters show that
+algorithm and its numbers. Measured on the simulated beacons world (seed 0, 1000 steps,
+NNSF): without management 21 map features for 12 world features (8 beacons, 4 walls)
+and 2358 pairings; with ``manage=True`` 12 features, none a duplicate, and 5742 pairings
+(what JCBB and the known association reach). Known limit: a duplicate line held in the
+other form ``(α + π, −r)`` is not merged.
 """
 
 from __future__ import annotations
