@@ -92,3 +92,14 @@ def test_run_with_first_estimates(tmp_path):
     assert np.linalg.eigvalsh(b.map.C).min() > 0
     with pytest.raises(ValueError, match="jacobians"):
         run_slam(exp, steps=2, jacobians="last")
+
+
+def test_heading_monte_carlo_small():
+    from navbook.consistency import chi2_bounds, heading_monte_carlo
+
+    r = heading_monte_carlo(2, 25, jacobians="first-estimates")
+    assert r.runs == 2 and r.steps == 25 and r.anees_heading.shape == (25,)
+    assert r.bounds_heading == chi2_bounds(1, runs=2)
+    assert r.bounds_pose == chi2_bounds(3, runs=2)
+    assert np.all(r.anees_heading >= 0) and 0 <= r.outside_heading <= 1
+    assert r.mean_heading_last == pytest.approx(r.anees_heading[12:].mean())
