@@ -13,7 +13,9 @@ Rows:
   feature was created from an observation of the same world feature
   (:meth:`navbook.sim.KnownAssociation.world_feature`).
 
-``python -m benchmarks.bench_association`` prints the same rows.
+``python -m benchmarks.bench_association`` prints the same rows. Measured (20 seeds x
+100 steps): precision 1.000 for both; recall 0.966 (NNSF) and 0.998 (JCBB). The JCBB step
+took 0.40 s on a loaded machine (19 nodes; 16 pairings where NNSF makes 3).
 """
 
 from __future__ import annotations
