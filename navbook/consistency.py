@@ -452,8 +452,9 @@ def heading_monte_carlo(runs: int = 20, steps: int = 1000, *,
     Measured (20 runs of 500 steps, seeds 0–19, :data:`INCONSISTENCY_CONFIG`; the 95 %
     bounds of the heading ANEES of 20 runs are 0.48 … 1.71): the standard EKF's heading
     ANEES is above the upper bound in 10.8 % of the steps (a consistent filter: 2.5 %),
-    mean 1.36 over the last 250 steps, and it is optimistic from the first lap on; the
-    FEJ-EKF's in 4.2 %, mean 0.88. The pose ANEES (3 dof, bounds 2.02 … 4.16) over the
+    mean 1.36 over the last 250 steps (means of the five 100-step fifths: 1.39, 1.29,
+    1.26, 1.41, 1.36); the FEJ-EKF's in 4.2 %, mean 0.88 (1.30, 1.10, 0.86, 0.92, 0.85).
+    The pose ANEES (3 dof, bounds 2.02 … 4.16) over the
     last 250 steps: 3.48 and 2.88.
     """
     from navbook import io as nio
