@@ -11,6 +11,10 @@ steps (env ``NAVBOOK_LONG_STEPS``, default 2000; ``python -m benchmarks.bench_lo
 - the final pose error in standard deviations, ``max |e_i| / σ_i`` over x, y, θ
   (target < 3);
 - seconds per step (no target: the machine decides).
+
+Measured with ``--steps 20000`` (seed 1, NNSF, ``manage=True``): beacons 5.75 -> 5.74
+pairings per step (ratio 0.998), 12 map features for 12 world features, final pose error
+0.84 σ (0.004 m); corridor 1.74 -> 1.72 (0.991), 8 for 8, 0.49 σ (0.002 m).
 """
 
 from __future__ import annotations
