@@ -18,6 +18,9 @@ Subcommands
     ``--method graph`` (:func:`navbook.graphslam.run_graph_slam`) or ``--method fastslam
     [--particles N] [--seed S]`` (:func:`navbook.fastslam.run_fastslam`) write the same
     map JSON and history columns.
+    ``--manage`` turns on feature management (:mod:`navbook.management`),
+    ``--associate nnsf|jcbb|labels`` picks the data association, ``--fej`` the
+    first-estimates Jacobian EKF (:mod:`navbook.fej`).
 ``navbook rawdata SETUP|EXPERIMENT [--start N] [--steps M] --plot RAW.png``
     The raw data as the toolbox's ``drawrawdata`` draws them; needs only the encoders.
 ``navbook grade [PATH] [-o results.json] [-e KEY]... [--batch] [--seed N] [--list]``
@@ -444,6 +447,14 @@ def _add_slam(subparsers: argparse._SubParsersAction) -> None:
                    help=argparse.SUPPRESS)  # the default since the floor plan; kept for old scripts
     p.add_argument("--filterpy", action="store_true",
                    help="perform every EKF update through filterpy (a cross-check)")
+    p.add_argument("--manage", action="store_true",
+                   help="feature management (navbook.management): a wider gate for new "
+                   "features, tentative features, merging of duplicates")
+    p.add_argument("--associate", choices=("nnsf", "jcbb", "labels"), default=None,
+                   help="data association: nnsf (default), jcbb (joint compatibility) or "
+                   "labels (a simulated experiment's known association)")
+    p.add_argument("--fej", action="store_true",
+                   help="first-estimates Jacobian EKF (navbook.fej)")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
     p.add_argument("--method", choices=("ekf", "graph", "fastslam"), default="ekf",
                    help="ekf (default), graph (graph SLAM over the EKF's pairings, "
@@ -507,7 +518,8 @@ def _cmd_slam(args: argparse.Namespace) -> int:
     try:
         res = run_slam(exp, start=args.start, steps=args.steps, compat=args.compat,
                        on_step=on_step,
-                       update="filterpy" if args.filterpy else "navbook")
+                       update="filterpy" if args.filterpy else "navbook",
+                       **_slam_options(args))
     finally:
         if bar is not None:
             bar.close()
@@ -527,9 +539,13 @@ def _cmd_slam(args: argparse.Namespace) -> int:
 
 def _cmd_slam_other(args: argparse.Namespace, exp) -> int:
     """``navbook slam --method graph|fastslam``: the same outputs as EKF-SLAM's."""
-    if args.compat or args.filterpy:
-        flag = "--compat" if args.compat else "--filterpy"
-        raise NavbookInputError(f"{flag} is a setting of EKF-SLAM only, not of "
+    ekf_only = [flag for flag, on in (("--compat", args.compat), ("--filterpy", args.filterpy),
+                                      ("--manage", getattr(args, "manage", False)),
+                                      ("--fej", getattr(args, "fej", False)),
+                                      ("--associate", getattr(args, "associate", None)))
+                if on]
+    if ekf_only:
+        raise NavbookInputError(f"{ekf_only[0]} is a setting of EKF-SLAM only, not of "
                                 f"--method {args.method}")
     if args.method == "graph":
         from navbook.graphslam import run_graph_slam
@@ -557,6 +573,20 @@ def _cmd_slam_other(args: argparse.Namespace, exp) -> int:
     if not args.quiet:
         print(res.summary())
     return 0
+
+
+def _slam_options(args: argparse.Namespace) -> dict:
+    """run_slam's keywords of --manage, --associate and --fej (none when not given)."""
+    import navbook.sim  # noqa: F401 - registers jcbb, labels and the management hooks
+
+    out: dict = {}
+    if getattr(args, "manage", False):
+        out["manage"] = True
+    if getattr(args, "associate", None):
+        out["associate"] = args.associate
+    if getattr(args, "fej", False):
+        out["jacobians"] = "first-estimates"
+    return out
 
 
 def _floor_plan_figure(m, poses, experiment, n_steps: int, infinite: bool = False):

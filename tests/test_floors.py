@@ -29,7 +29,8 @@ FLOORS: list[tuple[str, ...]] = [
     ("io",),
     ("datasets", "fetch", "robots", "features"),
     ("map", "extraction", "conformance"),
-    ("slam", "localization", "ukf", "mcl", "sim", "graphslam", "fastslam", "consistency"),
+    ("slam", "association", "management", "fej", "localization", "ukf", "mcl", "sim",
+     "graphslam", "fastslam", "consistency"),
     ("plotting", "widgets", "gallery", "cli", "grading", "__main__", ""),
 ]
 TOP = len(FLOORS) - 1
