@@ -507,6 +507,7 @@ def estimate(m: StochasticMap, prediction: MeasurementPrediction,
     if method == "filterpy":
         _cholesky_innovation(Hc @ C[np.ix_(cols, cols)] @ Hc.T + R)
         _update_filterpy(m, observations, pairings, zp, R, Hc, cols)
+        _filterpy_psd(m.C)
         return nu
     if method == "original":
         PHt = C[:, cols] @ Hc.T                     # C Hᵀ, (n, p)
@@ -567,6 +568,22 @@ def _cholesky_innovation(S: NDArray[np.float64]) -> NDArray[np.float64]:
         raise CovarianceError("the innovation covariance S = H C H^T + R of the update is "
                               f"not positive definite (smallest eigenvalue {lam:.3g})"
                               ) from None
+
+
+def _filterpy_psd(C: NDArray[np.float64], tol: float = 1e-9) -> None:
+    """Say plainly why filterpy's update failed when it leaves ``C`` indefinite.
+
+    Its Joseph form ``(I − K H) P (I − K H)ᵀ + K R Kᵀ`` (with ``K`` from ``S⁻¹``) is PSD
+    only to rounding errors that grow with the condition number of ``S``; a large
+    ``robot.C`` against a small sensor noise makes them larger than the covariance left.
+    """
+    if not C.size or not np.isfinite(C).all():
+        return
+    lam = np.linalg.eigvalsh(C)
+    if lam[0] < -tol * max(float(np.abs(C).max()), 1e-300):
+        raise CovarianceError(
+            f"filterpy's update lost positive definiteness (smallest eigenvalue "
+            f"{lam[0]:.3g}: its rounding grows with a large robot.C); drop --filterpy")
 
 
 def _update_filterpy(m: StochasticMap, observations: Sequence[Feature],
@@ -663,7 +680,7 @@ Associate = Callable[..., Matching]
 
 # ---------------------------------------------------------------------------- step 6
 def integrate_new(m: StochasticMap, observations: Sequence[Feature],
-                  new: Iterable[int]) -> list[int]:
+                  new: Iterable[int], *, symmetric: bool = True) -> list[int]:
     """Add unmatched observations to the map with the current (updated) robot.
 
     Toolbox name: ``integratenewobs``. For each new observation, in order,
@@ -680,6 +697,11 @@ def integrate_new(m: StochasticMap, observations: Sequence[Feature],
         The local map (robot frame).
     new : iterable of int
         Positions of the observations to add.
+    symmetric : bool
+        Symmetrise ``C_ff`` (``(C_ff + C_ffᵀ)/2``: the product ``G C Gᵀ`` is symmetric
+        only to rounding, and with a large robot covariance that rounding outlives the
+        covariance's shrinking, issue 22). ``False`` keeps the original's arithmetic bit
+        for bit (compatibility mode).
 
     Returns
     -------
@@ -692,6 +714,8 @@ def integrate_new(m: StochasticMap, observations: Sequence[Feature],
         cls = type(obs)
         x_r, C = m.x[0:3].copy(), m.C
         x_f, C_f, G_r = cls.integrate(obs.x, obs.C, x_r, C[0:3, 0:3])
+        if symmetric:
+            C_f = (C_f + C_f.T) / 2
         cross = G_r @ C[0:3, :]
         extras = obs.world_extras(x_r)     # the type's own extras (lines: segments)
         f = cls.from_state(None, x_f, C_f, extras)
@@ -880,7 +904,7 @@ def slam_step(m: StochasticMap, experiment: Experiment, step: Step, *,
     _merge_observations(m, local, matching.pairings)
     with _phase(experiment, step.k, "integration"):
         n0 = m.size
-        new_ids = integrate_new(m, local, matching.new)
+        new_ids = integrate_new(m, local, matching.new, symmetric=method != "original")
         if m.size > n0:
             _finite("the new features", m.x[n0:], m.C[n0:, :])
             _sane_covariance(m.C, symmetric=False)
@@ -919,7 +943,8 @@ def _sane_covariance(C: NDArray[np.float64], *, symmetric: bool, tol: float = 1e
         asym = float(np.abs(C - C.T).max(initial=0.0))
         if asym > tol * max(float(np.abs(C).max(initial=0.0)), 1e-300):
             raise CovarianceError(f"the map covariance is no longer symmetric: "
-                                  f"max |C - C^T| = {asym:.3g}")
+                                  f"max |C - C^T| = {asym:.3g} (the original's C - K H C; "
+                                  "a large robot.C amplifies it: drop --compat)")
 
 
 #: The settings that most likely cause a numerical failure in each phase of a step.
