@@ -39,14 +39,20 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from navbook.features import Feature, get_feature_class
-from navbook.io.errors import NavbookInputError
-from navbook.io.files import read_text
+from navbook.io.errors import NavbookInputError, excerpt
+from navbook.io.files import parse_json, read_text
 from navbook.robots import DiffDriveRobot, Robot, get_robot_class  # noqa: F401
 
 __all__ = ["StochasticMap", "MapEntry", "MapFileError"]
 
 FORMAT = "navbook-map"
 VERSION = 1
+#: Largest |coordinate| (m, rad, or a line's r in m) of a map loaded from a file: the
+#: setups' bound on ``robot.x``. A feature at 1e15 m makes every innovation covariance
+#: lose all its digits (the matching then fails in LinAlgError).
+MAX_COORDINATE = 1e6
+#: Largest |covariance entry| of a loaded map (m², rad²): the setups' bound on ``robot.C``.
+MAX_VARIANCE = 1e8
 
 
 class MapFileError(NavbookInputError):
@@ -658,12 +664,7 @@ class StochasticMap:
         """
         name = os.fspath(path)
         text = read_text(path, MapFileError)
-        try:
-            d = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise MapFileError(f"not valid JSON (column {exc.colno}): {exc.msg}",
-                               file=name, line=exc.lineno) from None
-        return cls.from_dict(d, source=name)
+        return cls.from_dict(parse_json(text, name, MapFileError), source=name)
 
     @classmethod
     def from_dict(cls, d: Any, source: str = "<dict>") -> StochasticMap:
@@ -676,30 +677,28 @@ class StochasticMap:
             raise fail("<top>", "expected a JSON object")
         fmt = d.get("format", FORMAT)
         if fmt != FORMAT:
-            raise fail("format", f"expected {FORMAT!r}, got {fmt!r}")
+            raise fail("format", f"expected {FORMAT!r}, got {excerpt(repr(fmt))}")
         for key in ("state", "covariance", "entities"):
             if key not in d:
                 raise fail(key, "missing")
-        try:
-            x = np.asarray(d["state"], dtype=float)
-        except (TypeError, ValueError):
-            raise fail("state", "must be a list of numbers") from None
-        if x.ndim != 1:
-            raise fail("state", f"must be a flat list of numbers, got shape {x.shape}")
+        x = _number_array(d["state"], 1, fail, "state", "a flat list of numbers")
         n = x.shape[0]
-        try:
-            C = np.asarray(d["covariance"], dtype=float)
-        except (TypeError, ValueError):
-            raise fail("covariance", "must be a list of rows of numbers") from None
+        C = _number_array(d["covariance"], 2, fail, "covariance",
+                          f"{n} rows of {n} numbers (the state has {n} elements)")
         if C.shape != (n, n):
             raise fail("covariance", f"must be {n} rows of {n} numbers (the state has {n} "
                        f"elements), got shape {C.shape}")
-        if not (np.isfinite(x).all() and np.isfinite(C).all()):
-            raise fail("state/covariance", "must be finite numbers")
+        _check_loaded(x, C, fail)
         ents = d["entities"]
         if not isinstance(ents, list):
             raise fail("entities", "must be a list")
-        m = cls(str(d.get("name", "global map")), float(d.get("time", 0.0)))
+        t = d.get("time", 0.0)
+        if isinstance(t, bool) or not isinstance(t, (int, float)) or not _finite_float(t):
+            raise fail("time", f"must be a finite number (s), got {excerpt(repr(t))}")
+        name = d.get("name", "global map")
+        if not isinstance(name, str):
+            raise fail("name", f"must be a string, got {excerpt(repr(name))}")
+        m = cls(name, float(t))
         m._xb, m._Cb, m._n = x.copy(), C.copy(), n
         pos = 0
         for k, e in enumerate(ents):
@@ -716,23 +715,34 @@ class StochasticMap:
                 if k != 0:
                     raise fail(f"{where}.type", "the robot must be the first entity")
             else:
+                if not isinstance(kind, str) or len(kind) > 80:
+                    raise fail(f"{where}.type", f"unknown entity type {excerpt(repr(kind))}")
                 try:
                     ecls = get_feature_class(kind)
                 except (KeyError, TypeError) as exc:  # UnknownNameError is a KeyError
-                    raise fail(f"{where}.type", str(exc)) from None
+                    raise fail(f"{where}.type", excerpt(exc.args[0] if exc.args else exc,
+                                                        200)) from None
             eid = e.get("id")
-            if isinstance(eid, bool) or not isinstance(eid, int):
-                raise fail(f"{where}.id", f"must be an integer, got {eid!r}")
+            if isinstance(eid, bool) or not isinstance(eid, int) or abs(eid) >= 2**63:
+                raise fail(f"{where}.id", f"must be an integer, got {excerpt(repr(eid))}")
             if eid in m._by_id:
                 raise fail(f"{where}.id", f"duplicate id {eid}")
             idx = e.get("index")
             want = list(range(pos, pos + ecls.dim))
             if idx != want:
-                raise fail(f"{where}.index", f"a {kind} with dim {ecls.dim} following the "
-                           f"previous entities must have index {want}, got {idx!r}")
+                raise fail(f"{where}.index", f"a {kind!r} entity with dim {ecls.dim} following the "
+                           f"previous entities must have index {excerpt(want)}, got "
+                           f"{excerpt(repr(idx))}")
             extras = e.get("extras", {})
             if not isinstance(extras, dict):
                 raise fail(f"{where}.extras", "must be an object")
+            bad = _nonfinite(extras)
+            if bad is not None:
+                raise fail(f"{where}.extras.{excerpt(bad)}", "must be finite numbers")
+            unknown = _unknown_extras(ecls, extras)
+            if unknown:
+                raise fail(f"{where}.extras", f"unknown key {excerpt(repr(unknown))} for a "
+                           f"{kind!r} entity")
             try:
                 if issubclass(ecls, Robot):
                     probe = ecls(x=x[pos:pos + 3], C=C[pos:pos + 3, pos:pos + 3], id=eid,
@@ -742,8 +752,8 @@ class StochasticMap:
                     probe = ecls.from_state(eid, x[pos:pos + ecls.dim],
                                             C[pos:pos + ecls.dim, pos:pos + ecls.dim], extras)
                     extras = dict(probe.extras())
-            except (TypeError, ValueError) as exc:
-                raise fail(f"{where}.extras", str(exc)) from None
+            except (TypeError, ValueError, OverflowError) as exc:
+                raise fail(f"{where}.extras", excerpt(exc, 160)) from None
             rec = _Rec(eid, ecls, pos, ecls.dim, extras)
             m._recs.append(rec)
             m._by_id[eid] = rec
@@ -752,3 +762,99 @@ class StochasticMap:
             raise fail("entities", f"cover {pos} state elements, but the state has {n}")
         return m
 
+
+def _finite_float(v: float) -> bool:
+    try:
+        return bool(np.isfinite(float(v)))
+    except OverflowError:          # an integer of 400 digits
+        return False
+
+
+def _number_array(v: Any, ndim: int, fail: Any, field: str, what: str
+                  ) -> NDArray[np.float64]:
+    """``v`` (JSON) as a float array of ``ndim`` dimensions, or ``fail(field, ...)``."""
+    try:
+        a = np.asarray(v, dtype=float)
+    except OverflowError:           # 1 followed by 400 zeros
+        raise fail(field, "holds a number too large for a float") from None
+    except (TypeError, ValueError):  # a string, null, rows of different lengths
+        raise fail(field, f"must be {what}") from None
+    if a.ndim != ndim and not (ndim == 2 and a.size == 0):
+        raise fail(field, f"must be {what}, got shape {a.shape}")
+    return a.reshape(a.shape if a.ndim == ndim else (0, 0))
+
+
+def _check_loaded(x: NDArray[np.float64], C: NDArray[np.float64], fail: Any) -> None:
+    """A loaded state within :data:`MAX_COORDINATE`, a covariance symmetric positive
+    semi-definite (relative tolerance 1e-9) within :data:`MAX_VARIANCE`."""
+    for key, a, bound in (("state", x, MAX_COORDINATE), ("covariance", C, MAX_VARIANCE)):
+        bad = np.argwhere(~np.isfinite(a) | (np.abs(a) > bound))
+        if bad.size:
+            i = tuple(int(j) for j in bad[0])
+            where = "".join(f"[{j}]" for j in i)
+            raise fail(f"{key}{where}", f"must be a finite number of magnitude at most "
+                       f"{bound:g}, got {float(a[i]):.6g}")
+    if not C.size:
+        return
+    scale = max(float(np.abs(C).max()), 1e-300)
+    asym = np.abs(C - C.T)
+    if float(asym.max()) > 1e-9 * scale:
+        i, j = (int(k) for k in np.unravel_index(int(np.argmax(asym)), asym.shape))
+        raise fail(f"covariance[{i}][{j}]", f"the covariance must be symmetric: "
+                   f"C[{i}][{j}] = {C[i, j]:.6g} but C[{j}][{i}] = {C[j, i]:.6g}")
+    d = np.diagonal(C)
+    if float(d.min()) < 0:
+        i = int(np.argmin(d))
+        raise fail(f"covariance[{i}][{i}]", f"a variance must not be negative, got "
+                   f"{d[i]:.6g}")
+    import scipy.linalg
+
+    Cs = (C + C.T) / 2
+    Cs[np.diag_indices_from(Cs)] += 1e-9 * scale
+    try:
+        scipy.linalg.cholesky(Cs, lower=True, check_finite=False, overwrite_a=True)
+    except np.linalg.LinAlgError:
+        lam = float(np.linalg.eigvalsh((C + C.T) / 2)[0])
+        raise fail("covariance", f"the covariance must be positive semi-definite (smallest "
+                   f"eigenvalue {lam:.3g})") from None
+
+
+def _unknown_extras(ecls: type, extras: dict[str, Any]) -> str | None:
+    """The first key of ``extras`` that ``ecls`` does not take (a robot's constructor
+    keywords other than ``x``, ``C``, ``id``; a feature's :meth:`Feature.from_state`
+    keywords), or ``None`` when it takes them all (or any keyword)."""
+    import inspect
+
+    init = ecls.__init__
+    try:
+        params = inspect.signature(init).parameters.values()
+    except (TypeError, ValueError):
+        return None
+    if any(p.kind is p.VAR_KEYWORD for p in params):
+        return None
+    names = {p.name for p in params if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)}
+    names -= {"self", "x", "C", "id"}
+    for k in extras:
+        if k not in names:
+            return str(k)
+    return None
+
+
+def _nonfinite(v: Any, path: str = "", depth: int = 0) -> str | None:
+    """The path (``formtype``, ``endpoints[0][1]``) of the first non-finite number in a
+    JSON value, or ``None``."""
+    if isinstance(v, float):
+        return None if np.isfinite(v) else (path or "<value>")
+    if depth > 64:
+        return None
+    if isinstance(v, dict):
+        for k, w in v.items():
+            p = _nonfinite(w, f"{path}.{k}" if path else str(k), depth + 1)
+            if p is not None:
+                return p
+    elif isinstance(v, list):
+        for i, w in enumerate(v):
+            p = _nonfinite(w, f"{path}[{i}]", depth + 1)
+            if p is not None:
+                return p
+    return None

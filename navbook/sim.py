@@ -56,7 +56,7 @@ from navbook.datasets import register_simulated
 from navbook.features import ArLineFeature, PointFeature
 from navbook.geometry import compound, wrap_angle
 from navbook.io.errors import NavbookInputError
-from navbook.io.files import read_csv_rows, read_numeric_csv, read_text
+from navbook.io.files import parse_json, read_csv_rows, read_numeric_csv, read_text
 from navbook.map import StochasticMap
 from navbook.robots import DiffDriveRobot, odometry_step
 from navbook.slam import register_association
@@ -243,11 +243,7 @@ def read_world(path: str | os.PathLike[str]) -> World:
     """
     src = os.fspath(path)
     text = read_text(path, WorldFileError)
-    try:
-        d = json.loads(text)
-    except json.JSONDecodeError as e:
-        raise WorldFileError(f"not valid JSON (column {e.colno}): {e.msg}", file=src,
-                             line=e.lineno) from None
+    d = parse_json(text, src, WorldFileError)
     return world_from_dict(d, src, name=None if isinstance(d, dict) and d.get("name")
                            else Path(src).stem)
 

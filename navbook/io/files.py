@@ -11,8 +11,10 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 import math
 import os
+import re
 import stat
 from collections.abc import Sequence
 from os import PathLike
@@ -22,8 +24,8 @@ from numpy.typing import NDArray
 
 from navbook.io.errors import NavbookInputError, excerpt
 
-__all__ = ["MAX_TEXT_BYTES", "file_problem", "read_text", "read_csv_rows",
-           "read_numeric_csv"]
+__all__ = ["MAX_TEXT_BYTES", "MAX_JSON_DEPTH", "file_problem", "read_text", "parse_json",
+           "read_csv_rows", "read_numeric_csv"]
 
 #: Largest map, world, history or truth file read (bytes); a 10 000-step history is ~2 MB.
 MAX_TEXT_BYTES = 64 << 20
@@ -120,3 +122,50 @@ def read_numeric_csv(path: str | PathLike, header: Sequence[str],
         i = int(np.flatnonzero(np.diff(out[:, 0]) <= 0)[0]) + 3
         raise error("steps must increase", file=name, line=i, field="step")
     return out
+
+
+#: Deepest JSON nesting a map (or world) file may have; a map needs 4.
+MAX_JSON_DEPTH = 64
+
+
+_JSON_STRING = re.compile(r'"(?:[^"\\\n]|\\.)*"')
+_NOT_BRACKET = re.compile(r"[^\[\]{}]+")
+
+
+def _json_too_deep(text: str, limit: int = MAX_JSON_DEPTH) -> bool:
+    """Whether ``text`` nests JSON arrays and objects deeper than ``limit``.
+
+    Strings removed, the brackets' running depth in chunks with numpy (linear time,
+    bounded memory), so that ``json.loads`` never meets a 100 000-deep nesting (a
+    RecursionError, or a stack overflow).
+    """
+    if text.count("[") + text.count("{") <= limit:
+        return False
+    br = _NOT_BRACKET.sub("", _JSON_STRING.sub("", text)).encode("ascii")
+    depth = 0
+    for i in range(0, len(br), 1 << 20):
+        a = np.frombuffer(br, dtype=np.uint8, count=min(1 << 20, len(br) - i), offset=i)
+        d = np.cumsum(np.where((a == 91) | (a == 123), 1, -1).astype(np.int32)) + depth
+        if d.size and int(d.max()) > limit:
+            return True
+        depth = int(d[-1]) if d.size else depth
+    return False
+
+
+def parse_json(text: str, name: str, error: type[NavbookInputError]) -> object:
+    """``json.loads`` for input files: nesting at most :data:`MAX_JSON_DEPTH` deep (no
+    RecursionError), every failure an ``error`` naming the file and line. ``NaN`` and
+    ``Infinity`` parse to floats, so that the caller's check of the field names it.
+    """
+    if _json_too_deep(text):
+        raise error(f"not valid here: JSON nested more than {MAX_JSON_DEPTH} levels deep",
+                    file=name)
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise error(f"not valid JSON (column {exc.colno}): {exc.msg}",
+                    file=name, line=exc.lineno) from None
+    except ValueError as exc:        # an integer of more than 4300 digits
+        raise error(f"not valid JSON: {excerpt(exc)}", file=name) from None
+    except RecursionError:
+        raise error("not valid here: JSON nested too deeply", file=name) from None
