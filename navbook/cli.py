@@ -767,6 +767,55 @@ def _one_line(exc: BaseException) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``navbook`` command; returns the exit status (2 for bad input)."""
+    saved = sys.stdout, sys.stderr
+    _guard_streams()
+    try:
+        return _main(argv)
+    finally:
+        sys.stdout, sys.stderr = saved
+
+
+class _Tolerant:
+    """A standard stream whose failures (closed, broken pipe) do not stop a run: the
+    first ``OSError`` or ``ValueError`` of ``write``/``flush`` switches it to
+    ``os.devnull`` for good (issue 22: ``2>&-`` made the progress bar kill the run)."""
+
+    def __init__(self, stream) -> None:
+        self._stream = stream
+
+    def _fallback(self) -> None:
+        self._stream = open(os.devnull, "w")  # noqa: SIM115 (lives as long as the run)
+
+    def write(self, text: str) -> int:
+        try:
+            return self._stream.write(text)
+        except (OSError, ValueError):
+            self._fallback()
+            return len(text)
+
+    def flush(self) -> None:
+        try:
+            self._stream.flush()
+        except (OSError, ValueError):
+            self._fallback()
+
+    def __getattr__(self, name: str):
+        return getattr(self._stream, name)
+
+
+def _guard_streams() -> None:
+    """Closed standard streams (``>&-``: Python sets them to ``None``) become
+    ``os.devnull``; stderr (notes, errors, the progress bar) is made :class:`_Tolerant`.
+    stdout stays as it is, so that a closed pipe still ends ``navbook import | head``."""
+    if sys.stdout is None:
+        sys.stdout = open(os.devnull, "w")  # noqa: SIM115
+    if sys.stderr is None:
+        sys.stderr = open(os.devnull, "w")  # noqa: SIM115
+    if not isinstance(sys.stderr, _Tolerant):
+        sys.stderr = _Tolerant(sys.stderr)
+
+
+def _main(argv: Sequence[str] | None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)

@@ -159,7 +159,55 @@ def read_history(path: str | os.PathLike[str]) -> History:
 
     a = read_numeric_csv(path, HISTORY_HEADER, HistoryFileError)
     C = a[:, [7, 8, 9, 8, 10, 11, 9, 11, 12]].reshape(-1, 3, 3)
+    name = os.fspath(path)
+    bad = _bad_poses(a[:, 4:7])
+    if bad is not None:
+        raise HistoryFileError(f"the pose must be finite, at most {MAX_POSE:g} m (rad) "
+                               "from the origin", file=name, line=bad + 2, field="x, y, theta")
+    bad, why = _bad_covariances(C)
+    if bad is not None:
+        raise HistoryFileError(f"the covariance {why}", file=name, line=bad + 2,
+                               field="Cxx..Cthetatheta")
     return History(a[:, 0].astype(np.int64), a[:, 4:7].copy(), C)
+
+
+#: Largest |x|, |y|, |θ| of a history or truth pose (m, rad): the setups' bound on
+#: ``robot.x``; beyond it the NEES overflows.
+MAX_POSE = 1e6
+#: Largest variance of a history's covariance (m², rad²).
+MAX_POSE_VARIANCE = 1e12
+
+
+def _bad_poses(x: NDArray[np.float64]) -> int | None:
+    """The first row of ``x (n, 3)`` not finite or beyond :data:`MAX_POSE`, or None."""
+    bad = np.flatnonzero(~(np.isfinite(x) & (np.abs(x) <= MAX_POSE)).all(axis=1))
+    return int(bad[0]) if bad.size else None
+
+
+def _bad_covariances(C: NDArray[np.float64], tol: float = 1e-9
+                     ) -> tuple[int | None, str]:
+    """The first of the covariances ``C (n, 3, 3)`` that is not finite, not symmetric,
+    larger than :data:`MAX_POSE_VARIANCE` or not positive semi-definite (relative
+    tolerance ``tol``), and why; ``(None, "")`` when all are fine."""
+    if not C.size:
+        return None, ""
+    fin = np.isfinite(C).all(axis=(1, 2))
+    if not fin.all():
+        return int(np.flatnonzero(~fin)[0]), "holds NaN or inf"
+    big = (np.abs(C) > MAX_POSE_VARIANCE).any(axis=(1, 2))
+    if big.any():
+        return int(np.flatnonzero(big)[0]), f"holds an entry beyond {MAX_POSE_VARIANCE:g}"
+    scale = np.maximum(np.abs(C).max(axis=(1, 2)), 1e-300)
+    asym = np.abs(C - C.transpose(0, 2, 1)).max(axis=(1, 2)) > tol * scale
+    if asym.any():
+        return int(np.flatnonzero(asym)[0]), "is not symmetric"
+    lam = np.linalg.eigvalsh((C + C.transpose(0, 2, 1)) / 2)[:, 0]
+    neg = lam < -tol * scale
+    if neg.any():
+        i = int(np.flatnonzero(neg)[0])
+        return i, (f"is not positive semi-definite (smallest eigenvalue "
+                   f"{float(lam[i]):.3g})")
+    return None, ""
 
 
 # ---------------------------------------------------------------------------- one run
@@ -211,8 +259,33 @@ def _verdict(mean: float, lo: float, hi: float) -> str:
 
 def check_arrays(steps: ArrayLike, x_est: ArrayLike, C_est: ArrayLike,
                  x_true: ArrayLike) -> ConsistencyReport:
-    """:class:`ConsistencyReport` from arrays (steps ``(n,)``, poses, covariances)."""
-    e = nees(x_est, C_est, x_true)
+    """:class:`ConsistencyReport` from arrays (steps ``(n,)``, poses ``(n, 3)``,
+    covariances ``(n, 3, 3)``, true poses ``(n, 3)``).
+
+    Raises
+    ------
+    navbook.io.NavbookInputError
+        Arrays of other shapes or of different lengths, a pose not finite or beyond
+        :data:`MAX_POSE`, a covariance not finite or not symmetric positive
+        semi-definite (naming its row, 0-based).
+    """
+    st = _real_array(steps, "steps", (-1,))
+    xe = _real_array(x_est, "x_est", (-1, 3))
+    Ce = _real_array(C_est, "C_est", (-1, 3, 3))
+    xt = _real_array(x_true, "x_true", (-1, 3))
+    lens = {"steps": len(st), "x_est": len(xe), "C_est": len(Ce), "x_true": len(xt)}
+    if len(set(lens.values())) > 1:
+        raise NavbookInputError("the arrays must have one row per step, got "
+                                + ", ".join(f"{k}: {v}" for k, v in lens.items()))
+    for what, a in (("x_est", xe), ("x_true", xt)):
+        bad = _bad_poses(a)
+        if bad is not None:
+            raise NavbookInputError(f"row {bad}: the pose must be finite, at most "
+                                    f"{MAX_POSE:g} from the origin", field=what)
+    bad, why = _bad_covariances(Ce)
+    if bad is not None:
+        raise NavbookInputError(f"row {bad}: the covariance {why}", field="C_est")
+    e = nees(xe, Ce, xt)
     n = len(e)
     if n == 0:
         raise NavbookInputError("no steps to compare")
@@ -220,8 +293,35 @@ def check_arrays(steps: ArrayLike, x_est: ArrayLike, C_est: ArrayLike,
     mb = chi2_bounds(3, runs=n)
     inside = float(np.mean((e >= b[0]) & (e <= b[1])))
     mean = float(np.mean(e))
-    return ConsistencyReport(np.asarray(steps, dtype=np.int64).reshape(-1), e, mean, b,
-                             inside, mb, _verdict(mean, *mb))
+    return ConsistencyReport(st.astype(np.int64), e, mean, b, inside, mb,
+                             _verdict(mean, *mb))
+
+
+def _real_array(a: ArrayLike, name: str, shape: tuple[int, ...]) -> NDArray[np.float64]:
+    """``a`` as a real float array of ``shape`` (``-1`` the number of steps), or a
+    :class:`NavbookInputError` saying what it is instead."""
+    from navbook.io.errors import excerpt
+
+    try:
+        arr = np.asarray(a)
+        if np.iscomplexobj(arr):
+            raise NavbookInputError("must be real numbers, got complex ones", field=name)
+        arr = arr.astype(float)
+    except (TypeError, ValueError, OverflowError) as exc:
+        if isinstance(exc, NavbookInputError):
+            raise
+        raise NavbookInputError(f"must be an array of numbers of shape "
+                                f"{_shape_text(shape)} ({excerpt(exc)})",
+                                field=name) from None
+    if arr.ndim != len(shape) or any(w != -1 and w != g
+                                     for w, g in zip(shape, arr.shape, strict=True)):
+        raise NavbookInputError(f"must have shape {_shape_text(shape)}, got "
+                                f"{tuple(arr.shape)}", field=name)
+    return arr
+
+
+def _shape_text(shape: tuple[int, ...]) -> str:
+    return "(" + ", ".join("n" if w == -1 else str(w) for w in shape) + ")"
 
 
 def check(history: str | os.PathLike[str] | History,

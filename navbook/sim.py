@@ -734,9 +734,15 @@ def read_truth(path: str | os.PathLike[str]) -> NDArray[np.float64]:
     Raises
     ------
     TruthFileError
-        Wrong header, a row that is not five finite numbers, steps not increasing.
+        Wrong header, a row that is not five finite numbers, steps not increasing, a
+        time or pose beyond ±1e6 (s, m, rad; the NEES would overflow).
     """
-    return read_numeric_csv(path, TRUTH_HEADER, TruthFileError)
+    a = read_numeric_csv(path, TRUTH_HEADER, TruthFileError)
+    bad = np.flatnonzero((np.abs(a[:, 1:5]) > 1e6).any(axis=1))
+    if bad.size:
+        raise TruthFileError("time and pose must be at most 1e6 (s, m, rad) in size",
+                             file=os.fspath(path), line=int(bad[0]) + 2, field="row")
+    return a
 
 
 def read_labels(path: str | os.PathLike[str]) -> dict[tuple[int, int], NDArray[np.int64]]:

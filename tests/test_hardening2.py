@@ -151,3 +151,132 @@ def test_deep_world_file_is_an_error(tmp_path):
     (tmp_path / "w.json").write_text("[" * 100000 + "]" * 100000)
     with pytest.raises(WorldFileError, match="nested"):
         read_world(tmp_path / "w.json")
+
+
+# ------------------------------------------------------------------ 6. closed streams
+def _navbook(args, *, close=(), cwd=None, timeout=120):
+    """Run ``python -m navbook ARGS`` in a child with the file descriptors ``close``
+    closed (as the shell's ``>&-``, ``2>&-``)."""
+    import os
+    import subprocess
+    import sys
+
+    def pre():
+        for fd in close:
+            os.close(fd)
+
+    return subprocess.run([sys.executable, "-m", "navbook", *map(str, args)], cwd=cwd,
+                          preexec_fn=pre, capture_output=not close, timeout=timeout,
+                          env={**os.environ, "MPLBACKEND": "Agg"})
+
+
+@pytest.mark.parametrize("close", [(1,), (2,), (1, 2)])
+def test_closed_standard_streams_still_write_the_files(small_run, tmp_path, close):
+    setup, _ = small_run
+    out = tmp_path / "m.json"
+    r = _navbook(["slam", setup, "--steps", "2", "--save-map", out], close=close)
+    assert r.returncode == 0
+    assert json.loads(out.read_text())["format"] == "navbook-map"
+    r = _navbook(["slam", setup, "--steps", "2", "--quiet"], close=close)
+    assert r.returncode == 0
+
+
+def test_error_with_closed_stdout_is_exit_2(tmp_path):
+    r = _navbook(["slam", tmp_path / "nosuch.m", "--steps", "2"], close=(1,))
+    assert r.returncode == 2
+
+
+def test_broken_pipes_do_not_stop_the_run(small_run, tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    setup, _ = small_run
+    out = tmp_path / "m.json"
+    p = subprocess.Popen([sys.executable, "-m", "navbook", "slam", str(setup),
+                          "--save-map", str(out)], stdout=subprocess.PIPE,
+                         stderr=subprocess.STDOUT, env={**os.environ, "MPLBACKEND": "Agg"})
+    p.stdout.close()                       # the reader is gone before the first byte
+    assert p.wait(timeout=120) in (0, 120)
+    assert out.is_file()
+
+
+# ------------------------------------------------------------------ 5. consistency input
+@pytest.fixture(scope="module")
+def history_csv(small_run, tmp_path_factory):
+    setup, _ = small_run
+    out = tmp_path_factory.mktemp("hist") / "h.csv"
+    navbook.run_slam(setup).write_history_csv(out)
+    return out
+
+
+def _history_edit(src: Path, dst: Path, fn) -> Path:
+    import csv
+
+    rows = list(csv.reader(src.open()))
+    fn(rows[0], rows[1:])
+    with dst.open("w", newline="") as f:
+        csv.writer(f).writerows(rows)
+    return dst
+
+
+def _all_variances(h, rows, v="-1"):
+    for r in rows:
+        for c in ("Cxx", "Cyy", "Cthetatheta"):
+            r[h.index(c)] = v
+
+
+HISTORY_CASES = {
+    "negative": (_all_variances, 2, "positive semi-definite"),
+    "indefinite": (lambda h, rows: rows[2].__setitem__(h.index("Cxy"), "10"), 4,
+                   "positive semi-definite"),
+    "huge_x": (lambda h, rows: rows[1].__setitem__(h.index("x"), "1e308"), 3, "pose"),
+    "asymmetric_big": (lambda h, rows: _all_variances(h, rows, "1e300"), 2, "beyond"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(HISTORY_CASES))
+def test_consistency_refuses_bad_covariances_naming_the_row(small_run, history_csv,
+                                                            tmp_path, case):
+    from navbook.consistency import HistoryFileError, check
+
+    setup, _ = small_run
+    fn, line, words = HISTORY_CASES[case]
+    bad = _history_edit(history_csv, tmp_path / "h.csv", fn)
+    with pytest.raises(HistoryFileError, match=words) as ei:
+        check(bad, setup.parent / "truth.csv")
+    assert ei.value.line == line
+    check(history_csv, setup.parent / "truth.csv")        # the original is fine
+
+
+def test_consistency_refuses_files_that_are_not_text(small_run, tmp_path, capsys):
+    from navbook import cli
+
+    setup, _ = small_run
+    f = tmp_path / "environ"
+    f.write_bytes(b"HOME=/root\x00PATH=/bin\x00")
+    assert cli.main(["consistency", str(f), str(setup.parent / "truth.csv")]) == 2
+    err = capsys.readouterr().err
+    assert "NUL" in err and "HOME" not in err and "PATH" not in err
+
+
+def test_check_arrays_explains_bad_shapes_and_values():
+    from navbook.consistency import check_arrays
+    from navbook.io import NavbookInputError
+
+    x = np.zeros((4, 3))
+    C = np.tile(np.eye(3), (4, 1, 1))
+    assert check_arrays(np.arange(1, 5), x, C, x).verdict == "pessimistic"
+    with pytest.raises(NavbookInputError, match="one row per step"):
+        check_arrays(np.arange(1, 4), x, C, x)
+    with pytest.raises(NavbookInputError, match="shape"):
+        check_arrays(np.arange(1, 5), x, C[:, :2], x)
+    with pytest.raises(NavbookInputError, match="complex"):
+        check_arrays(np.arange(1, 5), x + 1j, C, x)
+    C2 = C.copy()
+    C2[2] = -np.eye(3)
+    with pytest.raises(NavbookInputError, match="row 2"):
+        check_arrays(np.arange(1, 5), x, C2, x)
+    with pytest.raises(NavbookInputError, match="row 1"):
+        check_arrays(np.arange(1, 5), np.array([[0, 0, 0], [1e308, 0, 0], [0] * 3, [0] * 3]),
+                     C, x)

@@ -77,9 +77,14 @@ def read_text(path: str | PathLike, error: type[NavbookInputError], *,
     if len(data) > max_bytes:
         raise error(f"is too large (more than {max_bytes:,} bytes)", file=name)
     try:
-        return data.decode("utf-8-sig")
+        text = data.decode("utf-8-sig")
     except UnicodeDecodeError:
         raise error("is not UTF-8 text", file=name) from None
+    nul = text.find("\0")
+    if nul >= 0:
+        raise error("is not a text file (holds a NUL byte)", file=name,
+                    line=text.count("\n", 0, nul) + 1)
+    return text
 
 
 def read_csv_rows(path: str | PathLike, header: Sequence[str],
@@ -118,6 +123,11 @@ def read_numeric_csv(path: str | PathLike, header: Sequence[str],
             raise error(f"expected {n} finite numbers, got {excerpt(','.join(r), 60)!r}",
                         file=name, line=i + 2, field="row") from None
         out[i] = vals
+    odd = np.flatnonzero((out[:, 0] != np.round(out[:, 0])) | (out[:, 0] < 0)
+                         | (out[:, 0] > 1e12))
+    if odd.size:
+        raise error("the step must be a whole number in 0..1e12", file=name,
+                    line=int(odd[0]) + 2, field="step")
     if len(out) > 1 and (np.diff(out[:, 0]) <= 0).any():
         i = int(np.flatnonzero(np.diff(out[:, 0]) <= 0)[0]) + 3
         raise error("steps must increase", file=name, line=i, field="step")
