@@ -42,6 +42,7 @@ import hashlib
 import json
 import math
 import os
+import re
 import shutil
 import tempfile
 from collections.abc import Mapping, Sequence
@@ -55,7 +56,7 @@ from numpy.typing import NDArray
 from navbook.datasets import register_simulated
 from navbook.features import ArLineFeature, PointFeature
 from navbook.geometry import compound, wrap_angle
-from navbook.io.errors import NavbookInputError
+from navbook.io.errors import NavbookInputError, excerpt
 from navbook.io.files import parse_json, read_csv_rows, read_numeric_csv, read_text
 from navbook.map import StochasticMap
 from navbook.robots import DiffDriveRobot, odometry_step
@@ -229,8 +230,39 @@ def world_from_dict(d: Any, source: str = "<dict>", name: str | None = None) -> 
     else:
         d0 = path[1] - path[0]
         s = np.array([path[0, 0], path[0, 1], math.atan2(d0[1], d0[0]) % (2 * math.pi)])
-    nm = name or str(d.get("name") or Path(source).stem or "world")
-    return World(walls, beacons, path, s, nm)
+    nm = name or d.get("name") or Path(source).stem or "world"
+    return World(walls, beacons, path, s, _world_name(nm, source))
+
+
+#: Longest world name (characters).
+MAX_NAME = 80
+
+
+def _world_name(nm: Any, source: str) -> str:
+    """A world name: a string of at most :data:`MAX_NAME` printable characters (it goes
+    into the setup file written, quoted, and into file names, made safe by
+    :func:`file_stem`)."""
+    if not isinstance(nm, str):
+        raise WorldFileError(f"must be a string, got {excerpt(repr(nm))}", file=source,
+                             field="name")
+    if len(nm) > MAX_NAME or not nm.isprintable() or not nm.strip():
+        raise WorldFileError(f"must be 1 to {MAX_NAME} printable characters, got "
+                             f"{excerpt(repr(nm))}", file=source, field="name")
+    return nm
+
+
+def file_stem(name: str) -> str:
+    """``name`` made safe as a file name stem: letters, digits, ``_``, ``-`` and ``.``
+    kept (others become ``_``), at most 60 characters."""
+    stem = re.sub(r"[^A-Za-z0-9_.-]", "_", name)[:60].lstrip(".")
+    return stem or "world"
+
+
+def _mstr(text: str) -> str:
+    """``text`` as a MATLAB string literal of a setup file (``'`` doubled, control
+    characters as ``?``): a name can never become code."""
+    clean = "".join(c if c.isprintable() else "?" for c in text)
+    return "'" + clean.replace("'", "''") + "'"
 
 
 def read_world(path: str | os.PathLike[str]) -> World:
@@ -612,18 +644,19 @@ def _setup_text(name: str, sim: Simulation) -> str:
     lo = np.vstack([w.walls[:, 0:2], w.walls[:, 2:4], w.beacons, w.path]).min(axis=0) - 1
     hi = np.vstack([w.walls[:, 0:2], w.walls[:, 2:4], w.beacons, w.path]).max(axis=0) + 1
     lines = [
-        f"% navbook simulation of world '{w.name}', seed {sim.seed}: {sim.n_steps} steps.",
+        f"% navbook simulation of world {_mstr(w.name)}, seed {sim.seed}: "
+        f"{sim.n_steps} steps.",
         "% Noise parameters are those simulated; no systematic errors, so compensa =",
         "% compensr = 0. Written by navbook.sim; the true poses are in truth.csv.",
         "params.sensor1.name = 'simulated wheel encoders';",
-        f"params.sensor1.datafile = '{name}.enc';",
+        f"params.sensor1.datafile = {_mstr(name + '.enc')};",
         "params.sensor1.label = 'E';",
         "params.sensor1.isrelative = 1;",
         "params.sensor1.indexstr = '1,2,3,4';",
         f"params.sensor1.kl = {_num(cfg.kl)};",
         f"params.sensor1.kr = {_num(cfg.kr)};",
         "params.sensor2.name = 'simulated laser';",
-        f"params.sensor2.datafile = '{name}.scn';",
+        f"params.sensor2.datafile = {_mstr(name + '.scn')};",
         "params.sensor2.label = 'S';",
         "params.sensor2.indexstr = '1,2,3,4:2:end,5:2:end';",
         f"params.sensor2.rs = {_num(cfg.rs)};",
@@ -636,7 +669,7 @@ def _setup_text(name: str, sim: Simulation) -> str:
     if len(w.beacons):
         lines += [
             "params.sensor3.name = 'simulated beacon reflections';",
-            f"params.sensor3.datafile = '{name}.bcn';",
+            f"params.sensor3.datafile = {_mstr(name + '.bcn')};",
             "params.sensor3.label = 'B';",
             "params.sensor3.indexstr = '1,2,3,4:2:end,5:2:end';",
             "params.sensor3.extractionfnc = 'extractbeacons';",
@@ -644,7 +677,7 @@ def _setup_text(name: str, sim: Simulation) -> str:
         ]
     lines += [
         "params.mastersensid = 2;",
-        f"params.robot.name = 'simulated ({w.name})';",
+        f"params.robot.name = {_mstr(f'simulated ({w.name})')};",
         "params.robot.class = 'robotdd';",
         "params.robot.formtype = 0;",
         f"params.robot.b = {_num(cfg.b)};",
@@ -680,7 +713,7 @@ def write_experiment(sim: Simulation, folder: str | os.PathLike[str],
     end, so nothing is half-written.
     """
     folder = Path(folder)
-    name = name or f"sim{sim.world.name}"
+    name = file_stem(name or f"sim{sim.world.name}")
     folder.parent.mkdir(parents=True, exist_ok=True)
     if folder.exists() and (not folder.is_dir() or any(folder.iterdir())):
         raise NavbookInputError("exists and is not an empty folder", file=str(folder))

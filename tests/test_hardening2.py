@@ -280,3 +280,38 @@ def test_check_arrays_explains_bad_shapes_and_values():
     with pytest.raises(NavbookInputError, match="row 1"):
         check_arrays(np.arange(1, 5), np.array([[0, 0, 0], [1e308, 0, 0], [0] * 3, [0] * 3]),
                      C, x)
+
+
+# ------------------------------------------------------------------ 4. names become code
+@pytest.mark.parametrize("name", ["evil'; params.robot.b = 50; %", "it''s % a \"name\"",
+                                  "é ü 中 – ok"])
+def test_world_names_are_quoted_in_the_setup(tmp_path, name):
+    from navbook.io import read_setup
+    from navbook.sim import shipped_world, simulate, write_experiment
+
+    w = shipped_world("beacons")
+    d = w.to_dict()
+    d["name"] = name
+    (tmp_path / "w.json").write_text(json.dumps(d))
+    from navbook.sim import read_world
+
+    world = read_world(tmp_path / "w.json")
+    setup = write_experiment(simulate(world, 3, seed=1), tmp_path / "run")
+    exp = read_setup(setup)
+    assert exp.robot.b == 0.4 and exp.robot.name == f"simulated ({name})"
+    assert setup.parent == tmp_path / "run" and "'" not in setup.name
+
+
+@pytest.mark.parametrize("name", ["a\nparams.robot.b = 50;", "x" * 5000, "", 7, "\x00"])
+def test_world_names_that_cannot_be_names_are_refused(tmp_path, name):
+    from navbook.sim import WorldFileError, read_world, shipped_world
+
+    d = shipped_world("beacons").to_dict()
+    d["name"] = name
+    (tmp_path / "w.json").write_text(json.dumps(d))
+    if name == "":                               # no name: the file's stem
+        assert read_world(tmp_path / "w.json").name == "w"
+        return
+    with pytest.raises(WorldFileError, match="field name") as ei:
+        read_world(tmp_path / "w.json")
+    assert len(str(ei.value)) < 200 + len(str(tmp_path))
