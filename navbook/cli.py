@@ -625,10 +625,36 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
              else sim.shipped_world(spec))
     cfg = sim.SimConfig().with_fields(_parse_set(args.set))
     run = sim.simulate(world, steps=args.steps, seed=args.seed, config=cfg)
-    setup = sim.write_experiment(run, args.dir, f"sim{world.name}")
+    if run.note:
+        print(f"navbook: note: {run.note}", file=sys.stderr)
+    with _terminate_cleanly():
+        setup = sim.write_experiment(run, args.dir, f"sim{world.name}")
     print(f"{run.n_steps} steps of world {world.name!r} (seed {args.seed}) written to "
           f"{args.dir}: {setup.name}, truth.csv, world.json, labels.csv")
     return 0
+
+
+class _terminate_cleanly:
+    """``with _terminate_cleanly():`` turns SIGTERM (``kill PID``) into ``SystemExit``
+    inside the block, so that a writer's cleanup (``finally``, ``except``) runs."""
+
+    def __enter__(self) -> None:
+        import signal
+
+        def stop(signum, frame):
+            raise SystemExit(128 + signum)
+
+        try:
+            self.old = signal.signal(signal.SIGTERM, stop)
+        except ValueError:                       # not the main thread
+            self.old = None
+
+    def __exit__(self, *exc) -> bool:
+        import signal
+
+        if self.old is not None:
+            signal.signal(signal.SIGTERM, self.old)
+        return False
 
 
 @subcommand

@@ -17,7 +17,7 @@ Map files are JSON::
 
     {"format": "navbook-map", "version": 1, "name": "global map", "time": 0.0,
      "state": [...],                       # n numbers
-     "covariance": [[...], ...],           # n rows of n numbers
+     "covariance": [[...], ...],           # n rows of n numbers, or "zero"
      "entities": [{"type": "robotdd", "id": 0, "index": [0, 1, 2],
                    "extras": {"name": "Piggy", "rl": 0.2, ...}},
                   {"type": "point", "id": 101, "index": [3, 4], "extras": {}}, ...]}
@@ -51,6 +51,8 @@ VERSION = 1
 #: setups' bound on ``robot.x``. A feature at 1e15 m makes every innovation covariance
 #: lose all its digits (the matching then fails in LinAlgError).
 MAX_COORDINATE = 1e6
+#: Longest state of a loaded map (its dense covariance is 2 GB).
+MAX_LOADED_STATE = 16384
 #: Largest |covariance entry| of a loaded map (m², rad²): the setups' bound on ``robot.C``.
 MAX_VARIANCE = 1e8
 
@@ -683,8 +685,15 @@ class StochasticMap:
                 raise fail(key, "missing")
         x = _number_array(d["state"], 1, fail, "state", "a flat list of numbers")
         n = x.shape[0]
-        C = _number_array(d["covariance"], 2, fail, "covariance",
-                          f"{n} rows of {n} numbers (the state has {n} elements)")
+        if n > MAX_LOADED_STATE:
+            raise fail("state", f"has {n} elements: a map of more than {MAX_LOADED_STATE} "
+                       f"(a {8 * MAX_LOADED_STATE ** 2 / 2**30:.0f} GB covariance) is not "
+                       "loaded")
+        if isinstance(d["covariance"], str) and d["covariance"] == "zero":
+            C = np.zeros((n, n))              # a map of exactly known features
+        else:
+            C = _number_array(d["covariance"], 2, fail, "covariance",
+                              f"{n} rows of {n} numbers (the state has {n} elements)")
         if C.shape != (n, n):
             raise fail("covariance", f"must be {n} rows of {n} numbers (the state has {n} "
                        f"elements), got shape {C.shape}")

@@ -382,25 +382,34 @@ class SimConfig:
         return cfg
 
     def check(self, source: str = "settings") -> None:
-        """Raise :class:`NavbookInputError` on a non-physical value."""
-        for k in ("dt", "v", "w_max", "k_heading", "reach", "b", "rl", "rr", "C0",
-                  "stdrho", "anglereso", "fov", "rs", "Cb", "beaconthreshdist"):
+        """Raise :class:`NavbookInputError` on a value outside its range.
+
+        The simulator's own fields against :data:`SIM_LIMITS`; every field that becomes a
+        setting of the experiment written (``b`` → ``params.robot.b``, ``C0`` →
+        ``params.robot.C``, ``windowsize``, ...) against the very checks that reading that
+        setup and :func:`navbook.slam.check_slam` make, so that ``simulate`` never writes
+        an experiment ``slam`` rejects. Also the rays per scan (:data:`MAX_RAYS`).
+        """
+        for k, (lo, hi) in SIM_LIMITS.items():
             v = getattr(self, k)
-            if not (math.isfinite(v) and v > 0):
-                raise NavbookInputError(f"must be a positive number, got {v!r}", file=None,
-                                        field=f"{source} {k}")
+            if not (math.isfinite(v) and lo < v <= hi) and not (k == "reach" and v == lo):
+                raise NavbookInputError(f"must lie in ({lo:g}, {hi:g}], got {v!r}",
+                                        file=None, field=f"{source} {k}")
         for k in ("kl", "kr"):
             v = getattr(self, k)
             if not (math.isfinite(v) and v >= 0):
                 raise NavbookInputError(f"must be >= 0, got {v!r}", file=None,
                                         field=f"{source} {k}")
-        for k in ("scan_every", "beacon_hits", "minnpoints"):
-            if getattr(self, k) < 1:
-                raise NavbookInputError("must be >= 1", file=None, field=f"{source} {k}")
-        if self.fov > 2 * math.pi + 1e-12:
-            raise NavbookInputError("must be at most 2π", file=None, field=f"{source} fov")
-        if not 0 < self.alpha < 1:
-            raise NavbookInputError("must lie in (0, 1)", file=None, field=f"{source} alpha")
+        if not (math.isfinite(self.anglereso) and self.anglereso > 0):
+            raise NavbookInputError(f"must be a positive number, got {self.anglereso!r}",
+                                    file=None, field=f"{source} anglereso")
+        n = self.fov / self.anglereso
+        if n > MAX_RAYS:
+            raise NavbookInputError(
+                f"gives {n:.3g} rays per scan over the field of view {self.fov:.3g} rad; "
+                f"at most {MAX_RAYS} (anglereso >= {self.fov / MAX_RAYS:.3g})", file=None,
+                field=f"{source} anglereso")
+        _check_as_setup(self, source)
 
     @property
     def cyclic(self) -> bool:
@@ -414,6 +423,71 @@ class SimConfig:
             return -math.pi + self.anglereso * np.arange(n)
         n = int(math.floor(self.fov / self.anglereso + 1e-9)) + 1
         return -0.5 * self.fov + self.anglereso * np.arange(n)
+
+
+#: Ranges ``(low, high]`` of the simulator's own fields (units as in :class:`SimConfig`);
+#: ``reach`` may equal its low end. The fields written into the setup are checked as
+#: that setup is (:func:`_check_as_setup`).
+SIM_LIMITS: dict[str, tuple[float, float]] = {
+    "dt": (1e-4, 10.0), "scan_every": (0, 1000), "v": (0.0, 10.0), "w_max": (0.0, 20.0),
+    "k_heading": (0.0, 100.0), "reach": (1e-3, 100.0), "fov": (0.0, 2 * math.pi + 1e-12),
+    "beacon_hits": (0, 1000), "C0": (0.0, 1e8), "Cb": (0.0, 1e8),
+}
+#: Most rays per laser scan.
+MAX_RAYS = 36000
+#: Largest simulation: ray-wall intersections over the run, encoder readings, points
+#: (scan points and beacon hits) written.
+MAX_WORK = 1e9
+MAX_ENCODER_READINGS = 2_000_000
+MAX_POINTS = 20_000_000
+
+#: Setup fields the simulator writes -> its own field (for the messages).
+_SETUP_TO_SIM = {"robot.b": "b", "robot.rl": "rl", "robot.rr": "rr", "robot.C": "C0",
+                 "robot.x": "start", "sensor1.kl": "kl", "sensor1.kr": "kr",
+                 "sensor2.rs": "rs", "sensor2.anglereso": "anglereso",
+                 "sensor2.stdrho": "stdrho", "sensor2.xs": "xs", "sensor3.xs": "xs"}
+
+
+def _check_as_setup(cfg: SimConfig, source: str) -> None:
+    """Write the setup of a probe simulation with ``cfg`` (one wall, one beacon), read it
+    back as ``slam`` would, and turn a complaint into one about the simulation field."""
+    from navbook.io import Experiment
+    from navbook.io.errors import SetupFileError
+    from navbook.io.matlab import parse_matlab_setup
+    from navbook.slam import check_slam
+
+    w = World(np.array([[0.0, -1.0, 0.0, 1.0]]), np.array([[1.0, 0.0]]),
+              np.array([[2.0, 0.0], [3.0, 0.0]]), np.array([2.0, 0.0, 0.0]), "probe")
+    probe = Simulation(w, cfg, 0, np.zeros((0, 3)), np.zeros((0, 5)))
+    try:
+        parsed = parse_matlab_setup(_setup_text("probe", probe), "<probe>")
+        check_slam(Experiment.from_dict(parsed.fields, check_files=False))
+    except SetupFileError as e:
+        f = (e.field or "").removeprefix("params.")
+        sim_field = _SETUP_TO_SIM.get(f, f)
+        raise NavbookInputError(f"{e.reason} (it becomes params.{f} of the setup written)",
+                                file=None, field=f"{source} {sim_field}") from None
+
+
+def _run_limits(world: World, cfg: SimConfig) -> tuple[float, int]:
+    """``(cost of one step in ray-wall intersections and points, most steps within
+    :data:`MAX_WORK`, :data:`MAX_ENCODER_READINGS` and :data:`MAX_POINTS`)``."""
+    rays = cfg.fov / cfg.anglereso + 1
+    nw, nb = len(world.walls), len(world.beacons)
+    work = rays * max(nw, 1) + nb * (nw + cfg.beacon_hits)
+    points = rays + nb * cfg.beacon_hits
+    most = min(MAX_WORK / work, MAX_ENCODER_READINGS / cfg.scan_every, MAX_POINTS / points)
+    return work, int(min(most, MAX_STEPS))
+
+
+def _estimated_steps(world: World, cfg: SimConfig) -> int:
+    """Steps to drive the path once: its length at ``v``, its turns at ``w_max``."""
+    d = np.diff(world.path, axis=0)
+    length = float(np.hypot(d[:, 0], d[:, 1]).sum())
+    heading = np.arctan2(d[:, 1], d[:, 0])
+    turns = float(np.abs(wrap_angle(np.diff(heading))).sum()) if len(heading) > 1 else 0.0
+    per_step = cfg.dt * cfg.scan_every
+    return int(math.ceil((length / cfg.v + turns / cfg.w_max) / per_step)) + 2
 
 
 # ---------------------------------------------------------------------------- the run
@@ -445,6 +519,8 @@ class Simulation:
     scan_labels: list[NDArray[np.int64]] = field(default_factory=list)
     beacon_hits: list[NDArray[np.float64]] = field(default_factory=list)
     beacon_labels: list[NDArray[np.int64]] = field(default_factory=list)
+    #: Why the run has fewer steps than asked for (an open path ended), else "".
+    note: str = ""
 
     @property
     def n_steps(self) -> int:
@@ -464,6 +540,8 @@ class _Follower:
     def command(self, pose: NDArray[np.float64]) -> tuple[float, float]:
         """``(s_l, s_r)`` commanded for the next period [m]."""
         cfg = self.cfg
+        if self.done:                          # the end of an open path: stand still
+            return 0.0, 0.0
         for _ in range(len(self.path) + 1):
             tgt = self.path[self.i]
             dx, dy = tgt[0] - pose[0], tgt[1] - pose[1]
@@ -494,6 +572,15 @@ def _ray_cast(origin: NDArray[np.float64], angles: NDArray[np.float64],
     n = angles.size
     if len(walls) == 0 or n == 0:
         return np.full(n, np.inf), np.zeros(n, np.int64)
+    chunk = max(1, (1 << 18) // n)              # walls per pass: (n, chunk) temporaries
+    if len(walls) > chunk:                      # of at most 2 MB each
+        dist, lab = np.full(n, np.inf), np.zeros(n, np.int64)
+        for j0 in range(0, len(walls), chunk):
+            dj, lj = _ray_cast(origin, angles, walls[j0:j0 + chunk])
+            closer = dj < dist
+            dist[closer] = dj[closer]
+            lab[closer] = lj[closer] + j0
+        return dist, lab
     d = np.stack([np.cos(angles), np.sin(angles)], axis=1)         # (n, 2)
     p1 = walls[:, 0:2]
     e = walls[:, 2:4] - p1                                         # (W, 2)
@@ -510,6 +597,18 @@ def _ray_cast(origin: NDArray[np.float64], angles: NDArray[np.float64],
     return dist, lab
 
 
+def _walls_within(origin: NDArray[np.float64], walls: NDArray[np.float64],
+                  rs: float) -> NDArray[np.intp]:
+    """Indices of the walls that come within ``rs`` of ``origin`` (the others cannot be
+    hit by a ray of the laser's range); ``O(walls)``."""
+    if len(walls) == 0:
+        return np.zeros(0, np.intp)
+    p1, e = walls[:, 0:2], walls[:, 2:4] - walls[:, 0:2]
+    t = np.clip(((origin - p1) * e).sum(axis=1) / (e * e).sum(axis=1), 0.0, 1.0)
+    d = np.hypot(*(p1 + t[:, None] * e - origin).T)
+    return np.flatnonzero(d <= rs * (1 + 1e-9) + 1e-9)
+
+
 def _sensor_pose(pose: NDArray[np.float64], xs: Sequence[float]) -> NDArray[np.float64]:
     return np.asarray(compound(pose, np.asarray(xs, dtype=float)), dtype=float).reshape(3)
 
@@ -518,7 +617,10 @@ def _laser(pose: NDArray[np.float64], world: World, cfg: SimConfig,
            rng: np.random.Generator) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
     sp = _sensor_pose(pose, cfg.xs)
     a = cfg.ray_angles()
-    dist, lab = _ray_cast(sp[:2], sp[2] + a, world.walls)
+    near = _walls_within(sp[:2], world.walls, cfg.rs)
+    dist, lab = _ray_cast(sp[:2], sp[2] + a, world.walls[near])
+    if near.size:
+        lab = np.where(lab > 0, near[np.maximum(lab - 1, 0)] + 1, 0)
     rho = dist + cfg.stdrho * rng.standard_normal(a.size)
     keep = np.isfinite(dist) & (dist <= cfg.rs) & (rho > 0)
     rho, a = rho[keep], a[keep]
@@ -582,6 +684,16 @@ def simulate(world: World, steps: int | None = None, *, seed: int | None = 0,
     if steps is not None and steps > MAX_STEPS:
         raise NavbookInputError(f"must be at most {MAX_STEPS}, got {steps}", file=None,
                                 field="--steps")
+    work, most = _run_limits(world, cfg)
+    want = steps if steps is not None else _estimated_steps(world, cfg)
+    if want > most:
+        what = f"{want} steps" if steps is not None else f"about {want} steps (the path)"
+        raise NavbookInputError(
+            f"{what} would cost too much: {work:.3g} ray-wall intersections and points "
+            f"a step, {cfg.scan_every} encoder readings a step; at most {most} steps "
+            "with these settings (fewer walls, a coarser anglereso, fewer beacon_hits "
+            "or a smaller scan_every)", file=None,
+            field="--steps" if steps is not None else "path")
     rng = rng if rng is not None else np.random.default_rng(seed)
     pose = world.start + math.sqrt(cfg.C0) * rng.standard_normal(3)
     pose[2] %= 2 * math.pi
@@ -591,7 +703,7 @@ def simulate(world: World, steps: int | None = None, *, seed: int | None = 0,
     sim = Simulation(world, cfg, seed, np.zeros((0, 3)), np.zeros((0, 5)))
     enc: list[tuple[float, float, float]] = []
     truth: list[tuple[float, ...]] = []
-    limit = steps if steps is not None else MAX_STEPS
+    limit = steps if steps is not None else most
     laps = 0
     while len(truth) < limit:
         t = round(t_i * cfg.dt, 9)
@@ -619,9 +731,12 @@ def simulate(world: World, steps: int | None = None, *, seed: int | None = 0,
         pose = odometry_step(pose, tl, tr, cfg.b)
         t_i += 1
     if steps is None and not (follow.done or laps > 0):
-        raise NavbookInputError(f"the robot did not finish the path within {MAX_STEPS} steps "
+        raise NavbookInputError(f"the robot did not finish the path within {limit} steps "
                                 "(is a waypoint unreachable?); give --steps", file=None,
                                 field="path")
+    if steps is not None and len(truth) < steps:
+        sim.note = (f"the open path ends after {len(truth)} of the {steps} steps asked for "
+                    "(a path whose last point is its first is driven again)")
     sim.enc = np.array(enc, dtype=float).reshape(-1, 3)
     sim.truth = np.array(truth, dtype=float).reshape(-1, 5)
     return sim
@@ -709,15 +824,19 @@ def write_experiment(sim: Simulation, folder: str | os.PathLike[str],
     Files (see the module docstring): ``<name>setup.m``, ``<name>.enc``, ``<name>.scn``,
     ``<name>.bcn`` (when the world has beacons), ``truth.csv``, ``world.json``,
     ``labels.csv``, ``world_input.json`` (the world as simulated) and ``simconfig.json``.
-    Everything is written into a temporary folder beside ``folder`` and moved in at the
-    end, so nothing is half-written.
+    Everything is written into a temporary folder beside ``folder``
+    (``.<folder>.navbook-tmp-<pid>-…``) and moved in at the end, so nothing is
+    half-written; it is removed on any error or interruption, and one that a killed
+    process left behind is removed by the next write beside it.
     """
     folder = Path(folder)
     name = file_stem(name or f"sim{sim.world.name}")
     folder.parent.mkdir(parents=True, exist_ok=True)
     if folder.exists() and (not folder.is_dir() or any(folder.iterdir())):
         raise NavbookInputError("exists and is not an empty folder", file=str(folder))
-    tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", dir=folder.parent))
+    _remove_stale(folder)
+    tmp = Path(tempfile.mkdtemp(prefix=f"{_tmp_prefix(folder)}{os.getpid()}-",
+                                dir=folder.parent))
     try:
         with open(tmp / f"{name}.enc", "w") as f:
             f.writelines(f"E {_num(t)} {_num(a)} {_num(b)}\n" for t, a, b in sim.enc)
@@ -741,7 +860,7 @@ def write_experiment(sim: Simulation, folder: str | os.PathLike[str],
                 w.writerow([k + 1, 2, " ".join(map(str, sim.scan_labels[k].tolist()))])
                 if len(sim.world.beacons):
                     w.writerow([k + 1, 3, " ".join(map(str, sim.beacon_labels[k].tolist()))])
-        sim.world.feature_map().save(tmp / "world.json")
+        _write_world_map(sim.world, tmp / "world.json")
         sim.world.save(tmp / "world_input.json")
         cfg = asdict(sim.config)
         cfg["seed"] = sim.seed
@@ -753,6 +872,64 @@ def write_experiment(sim: Simulation, folder: str | os.PathLike[str],
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return folder / f"{name}setup.m"
+
+
+def _tmp_prefix(folder: Path) -> str:
+    return f".{folder.name[:60]}.navbook-tmp-"
+
+
+def _remove_stale(folder: Path) -> None:
+    """Remove the temporary folders of :func:`write_experiment` beside ``folder`` whose
+    process is gone (killed before it could clean up)."""
+    prefix = _tmp_prefix(folder)
+    try:
+        entries = list(os.scandir(folder.parent))
+    except OSError:
+        return
+    for e in entries:
+        if not e.name.startswith(prefix) or not e.is_dir(follow_symlinks=False):
+            continue
+        pid = e.name[len(prefix):].split("-", 1)[0]
+        if not pid.isdigit():
+            continue
+        try:
+            os.kill(int(pid), 0)
+            continue                             # its writer is still running
+        except ProcessLookupError:
+            pass
+        except (PermissionError, OverflowError, OSError):
+            continue
+        shutil.rmtree(e.path, ignore_errors=True)
+
+
+def _write_world_map(world: World, path: Path) -> None:
+    """``world.feature_map().save(path)`` with ``"covariance": "zero"`` (the true map's
+    covariance is zero) and one entity at a time: memory and file linear in the world's
+    size (a dense zero covariance of 20 000 walls would be 12.8 GB)."""
+    robot = DiffDriveRobot("truth", world.start, np.zeros((3, 3)))
+    lines = world.wall_lines()
+    state = [*world.start.tolist(), *lines.ravel().tolist(), *world.beacons.ravel().tolist()]
+    dumps = json.dumps
+    with open(path, "w", encoding="utf-8") as f:
+        f.write("{\n")
+        f.write(f' "format": "navbook-map",\n "version": 1,\n'
+                f' "name": {dumps(f"{world.name} (true features)")},\n "time": 0.0,\n')
+        f.write(f' "state": {dumps(state, allow_nan=False)},\n "covariance": "zero",\n')
+        f.write(' "entities": [\n')
+        f.write("  " + dumps({"type": robot.kind, "id": 0, "index": [0, 1, 2],
+                              "extras": robot.params()}))
+        pos, fid = 3, 1
+        for w in world.walls:
+            f.write(",\n  " + dumps({"type": ArLineFeature.kind, "id": fid,
+                                     "index": [pos, pos + 1],
+                                     "extras": {"endpoints": [[[float(w[0]), float(w[1])],
+                                                               [float(w[2]), float(w[3])]]]}}))
+            pos, fid = pos + 2, fid + 1
+        for _ in world.beacons:
+            f.write(",\n  " + dumps({"type": PointFeature.kind, "id": fid,
+                                     "index": [pos, pos + 1], "extras": {}}))
+            pos, fid = pos + 2, fid + 1
+        f.write("\n ]\n}\n")
 
 
 class TruthFileError(NavbookInputError):
@@ -795,6 +972,36 @@ def read_labels(path: str | os.PathLike[str]) -> dict[tuple[int, int], NDArray[n
 
 
 # ---------------------------------------------------------------------------- known DA
+class _WorldFeatures:
+    """The features of a ``world.json`` by id, without its covariance (which may be
+    ``"zero"`` or dense): ``entity(fid)`` gives ``.cls`` and ``.x``. Linear in the
+    file's size, so a world of 20 000 walls needs no 12.8 GB covariance."""
+
+    def __init__(self, path: Path) -> None:
+        from navbook.features import get_feature_class
+        from navbook.map import MapFileError
+
+        src = os.fspath(path)
+        d = parse_json(read_text(path, MapFileError), src, MapFileError)
+        try:
+            x = np.asarray(d["state"], dtype=float)
+            self._by_id: dict[int, tuple[type, NDArray[np.float64]]] = {}
+            for k, e in enumerate(d["entities"]):
+                if k == 0:
+                    continue                     # the robot
+                cls = get_feature_class(e["type"])
+                idx = [int(i) for i in e["index"]]
+                self._by_id[int(e["id"])] = (cls, x[idx])
+        except (KeyError, TypeError, ValueError, IndexError, OverflowError) as exc:
+            raise MapFileError(f"not a world map ({excerpt(exc)})", file=src) from None
+
+    def entity(self, fid: int) -> Any:
+        from types import SimpleNamespace
+
+        cls, x = self._by_id[fid]
+        return SimpleNamespace(cls=cls, x=x)
+
+
 class KnownAssociation:
     """Pair observations with map features by the simulator's labels (not NNSF).
 
@@ -817,8 +1024,23 @@ class KnownAssociation:
         self._seen: dict[int, set[int]] = {}
         for (kk, _sid), ids in self.labels.items():
             self._seen.setdefault(kk, set()).update(int(i) for i in ids if i > 0)
-        self.world = StochasticMap.load(folder / "world.json")
+        self.world = _WorldFeatures(folder / "world.json")
         self.to_map: dict[int, int] = {}      # world feature id -> map feature id
+        self._map: Any = None                 # weak reference to the map of this run
+
+    def reset(self) -> None:
+        """Forget the map ids of a previous run. Done by itself when it is called with
+        another map than before (a new ``run_slam``), so one object can serve many runs
+        and each gives what a fresh one would."""
+        self.to_map = {}
+        self._map = None
+
+    def _follow(self, m: StochasticMap) -> None:
+        import weakref
+
+        if self._map is None or self._map() is not m:
+            self.to_map = {}
+            self._map = weakref.ref(m)
 
     def world_feature(self, k: int, obs: Any) -> int | None:
         """The world feature id observation ``obs`` of step ``k`` comes from, or None."""
@@ -846,6 +1068,7 @@ class KnownAssociation:
                  observations: Sequence[Any], step: Step, alpha: float) -> Matching:
         from navbook.slam import Matching, Pairing, match_nnsf
 
+        self._follow(m)
         nn = match_nnsf(prediction, observations, alpha)      # for the distance table
         pos = {fid: j for j, fid in enumerate(prediction.ids)}
         pairings, new, dropped = [], [], []

@@ -315,3 +315,134 @@ def test_world_names_that_cannot_be_names_are_refused(tmp_path, name):
     with pytest.raises(WorldFileError, match="field name") as ei:
         read_world(tmp_path / "w.json")
     assert len(str(ei.value)) < 200 + len(str(tmp_path))
+
+
+# ------------------------------------------------------------------ 3. world JSON, simulate
+def _world(tmp_path, d, name="w.json"):
+    from navbook.sim import read_world
+
+    (tmp_path / name).write_text(json.dumps(d))
+    return read_world(tmp_path / name)
+
+
+def test_a_short_open_path_ends_the_run_cleanly_saying_so(tmp_path):
+    from navbook.sim import simulate, write_experiment
+
+    w = _world(tmp_path, {"path": [[0, 0], [0.05, 0]]})
+    run = simulate(w, 20, seed=1)
+    assert 1 <= run.n_steps < 20 and "open path" in run.note
+    w = _world(tmp_path, {"path": [[0, 0], [2, 0]], "walls": [[-1, -1, 3, -1]]}, "o.json")
+    run = simulate(w, 200, seed=1)
+    assert run.n_steps < 200 and "open path" in run.note
+    setup = write_experiment(run, tmp_path / "run")
+    navbook.run_slam(setup)                      # what was written is a usable experiment
+
+
+def test_a_closed_path_is_driven_again(tmp_path):
+    from navbook.sim import shipped_world, simulate
+
+    w = shipped_world("beacons")
+    once = simulate(w, seed=2).n_steps
+    run = simulate(w, 2 * once + 5, seed=2)
+    assert run.n_steps == 2 * once + 5 and run.note == ""
+
+
+@pytest.mark.parametrize("setting", [
+    {"b": 1e300}, {"dt": 1e300}, {"windowsize": 4}, {"fusealpha": 5}, {"minlength": -1},
+    {"C0": 1e300}, {"stdrho": 1e9}, {"alpha": 1}, {"xs": (1e9, 0, 0)}, {"Cb": 1e-300},
+    {"rs": 1e300}, {"v": 1e300}, {"w_max": 1e300}, {"reach": 1e300}, {"kl": 1e300},
+    {"anglereso": 1e-7}, {"beacon_hits": 10**8}, {"scan_every": 10**8}, {"rl": 1e-300},
+])
+def test_every_simulation_setting_is_checked_as_the_setup_it_writes(setting):
+    from navbook.io import NavbookInputError
+    from navbook.sim import SimConfig
+
+    with pytest.raises(NavbookInputError) as ei:
+        SimConfig().with_fields(setting)
+    assert f"--set {next(iter(setting))}" in str(ei.value)
+
+
+def test_the_cost_of_a_simulation_is_refused_before_it_starts():
+    from navbook.io import NavbookInputError
+    from navbook.sim import SimConfig, shipped_world, simulate
+
+    cfg = SimConfig().with_fields({"anglereso": 1e-4, "beacon_hits": 1000})
+    with pytest.raises(NavbookInputError, match="at most .* steps"):
+        simulate(shipped_world("corridor"), 20000, config=cfg)
+
+
+def test_twenty_thousand_walls_in_memory_proportional_to_size(tmp_path):
+    import subprocess
+    import sys
+
+    rng = np.random.default_rng(1)
+    x, y = rng.uniform(-20, 20, 20000), rng.uniform(3, 40, 20000)
+    walls = np.column_stack([x, y, x + 0.5, y + 0.2]).round(3).tolist()
+    (tmp_path / "w.json").write_text(json.dumps(
+        {"name": "many", "walls": walls, "path": [[0, 0], [6, 0], [6, 2], [0, 2], [0, 0]]}))
+    code = (
+        "import resource, sys, navbook.sim as s\n"
+        "w = s.read_world(sys.argv[1])\n"
+        "setup = s.write_experiment(s.simulate(w, 5, seed=1), sys.argv[2])\n"
+        "a = s.known_association(setup)\n"
+        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\n")
+    r = subprocess.run([sys.executable, "-c", code, str(tmp_path / "w.json"),
+                        str(tmp_path / "run")], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    assert int(r.stdout.split()[-1]) < 400_000           # KB: no dense 40 003² covariance
+    size = (tmp_path / "run" / "world.json").stat().st_size
+    assert size < 5_000_000
+    from navbook.map import StochasticMap
+
+    assert json.loads((tmp_path / "run" / "world.json").read_text())["covariance"] == "zero"
+    small = tmp_path / "small"
+    from navbook.sim import shipped_world, simulate, write_experiment
+
+    write_experiment(simulate(shipped_world("beacons"), 3, seed=1), small)
+    m = StochasticMap.load(small / "world.json")
+    assert len(m) == 12 and not m.C.any()
+
+
+def test_stale_temporary_folders_are_removed_and_errors_leave_none(tmp_path, monkeypatch):
+    from navbook import sim
+
+    stale = tmp_path / ".run.navbook-tmp-999999999-abc"
+    stale.mkdir()
+    (stale / "big.scn").write_text("x")
+    run = sim.simulate(sim.shipped_world("beacons"), 3, seed=1)
+    sim.write_experiment(run, tmp_path / "run")
+    assert not stale.exists()
+
+    def boom(*a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(sim, "_write_world_map", boom)
+    with pytest.raises(KeyboardInterrupt):
+        sim.write_experiment(run, tmp_path / "run2")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
+
+
+def test_a_killed_simulate_leaves_no_temporary_folder(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    code = (
+        "import sys, time, navbook.sim as s\n"
+        "run = s.simulate(s.shipped_world('beacons'), 3, seed=1)\n"
+        "orig = s._write_world_map\n"
+        "def slow(*a):\n"
+        "    orig(*a); print('writing', flush=True); time.sleep(60)\n"
+        "s._write_world_map = slow\n"
+        "from navbook.cli import _terminate_cleanly\n"
+        "with _terminate_cleanly():\n"
+        "    s.write_experiment(run, sys.argv[1])\n")
+    p = subprocess.Popen([sys.executable, "-c", code, str(tmp_path / "run")],
+                         stdout=subprocess.PIPE, text=True)
+    assert p.stdout.readline().strip() == "writing"
+    os.kill(p.pid, signal.SIGTERM)
+    p.wait(timeout=60)
+    time.sleep(0.1)
+    assert list(tmp_path.iterdir()) == []
