@@ -25,7 +25,7 @@ from __future__ import annotations
 import csv
 import os
 import time as _time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -154,13 +154,27 @@ class LocalizationStep:
     n_readings: int
     predicted: tuple[NDArray[np.float64], NDArray[np.float64]]
     updated: tuple[NDArray[np.float64], NDArray[np.float64]]
-    observations: list[Feature]
+    observations: list[Feature] | None
     matching: Matching
     innovation: Innovation
+    _n_obs: int | None = field(default=None, repr=False)
 
     @property
     def n_obs(self) -> int:
-        return len(self.observations)
+        if self.observations is not None:
+            return len(self.observations)
+        return int(self._n_obs or 0)
+
+    def summary(self) -> LocalizationStep:
+        """A copy without the local map and the ``(n_obs, n_features)`` distance and
+        candidate matrices (the counts, pairings, poses and innovation are kept): what
+        :func:`run_localization` keeps per step by default, as SLAM does."""
+        if self.observations is None:
+            return self
+        out = object.__new__(type(self))
+        out.__dict__.update(self.__dict__, observations=None,
+                            matching=self.matching.summary(), _n_obs=len(self.observations))
+        return out
 
     @property
     def n_matched(self) -> int:
@@ -284,8 +298,8 @@ def run_localization(experiment: Experiment | str | os.PathLike[str],
                      map: StochasticMap | str | os.PathLike[str],
                      start: int = 1, steps: int | None = None,
                      compat: bool | Compat = False, overrides: dict[str, Any] | None = None,
-                     on_step: Callable[[LocalizationStep, StochasticMap], Any] | None = None
-                     ) -> LocalizationResult:
+                     on_step: Callable[[LocalizationStep, StochasticMap], Any] | None = None,
+                     *, keep: str = "summary") -> LocalizationResult:
     """EKF localization of an experiment against a fixed map.
 
     Parameters
@@ -297,6 +311,11 @@ def run_localization(experiment: Experiment | str | os.PathLike[str],
     start, steps, compat, overrides, on_step
         As for :func:`navbook.slam.run_slam`. The robot starts at the setup's
         ``params.robot.x``, ``params.robot.C``.
+    keep : {"summary", "full"}
+        As for :func:`navbook.slam.run_slam`: ``"summary"`` keeps per step the counts,
+        pairings, poses and innovation (:meth:`LocalizationStep.summary`), ``"full"``
+        also the local map and the distance matrices; ``on_step`` always sees the full
+        step.
 
     Returns
     -------
@@ -318,13 +337,15 @@ def run_localization(experiment: Experiment | str | os.PathLike[str],
     if not isinstance(fixed, StochasticMap):
         raise NavbookInputError(f"map must be a StochasticMap or a JSON file, got "
                                 f"{type(fixed).__name__}")
+    if keep not in ("summary", "full"):
+        raise ValueError(f"keep must be 'summary' or 'full', got {keep!r}")
     q = Compat.resolve(compat)
     robot = get_robot_class(exp.robot.cls).from_settings(exp.robot)
     lmap = localization_map(fixed, robot)
     history: list[LocalizationStep] = []
     for step in io.iter_steps(exp, start=start, steps=steps):
         res = localization_step(lmap, exp, step, compat=q)
-        history.append(res)
+        history.append(res if keep == "full" else res.summary())
         if on_step is not None:
             on_step(res, lmap)
     return LocalizationResult(lmap, history, exp, q, _time.perf_counter() - t0)

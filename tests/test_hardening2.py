@@ -446,3 +446,37 @@ def test_a_killed_simulate_leaves_no_temporary_folder(tmp_path):
     p.wait(timeout=60)
     time.sleep(0.1)
     assert list(tmp_path.iterdir()) == []
+
+
+# ------------------------------------------------------------------ 9. state between runs
+def test_one_known_association_serves_two_runs_like_fresh_ones():
+    from navbook.datasets import load
+    from navbook.sim import known_association
+
+    exp = load("sim-beacons")
+    shared = known_association(exp)
+    first = navbook.run_slam(exp, steps=60, associate=shared)
+    second = navbook.run_slam(exp, steps=60, associate=shared)
+    fresh = navbook.run_slam(exp, steps=60, associate=known_association(exp))
+    assert len(second.map) == len(fresh.map) == len(first.map)
+    assert np.array_equal(second.map.x, fresh.map.x)
+    assert np.array_equal(second.map.C, fresh.map.C)
+
+
+def test_localization_keeps_summaries_unless_asked(small_run):
+    import pickle
+
+    from navbook.localization import run_localization
+
+    setup, _ = small_run
+    world = setup.parent / "world.json"
+    seen = []
+    short = run_localization(setup, world, on_step=lambda s, m: seen.append(s))
+    full = run_localization(setup, world, keep="full")
+    assert all(s.observations is None for s in short.history)
+    assert all(s.observations is not None for s in seen)     # on_step sees the full step
+    assert np.array_equal(short.history_array(), full.history_array())
+    assert [s.n_obs for s in short.history] == [s.n_obs for s in full.history]
+    assert len(pickle.dumps(short.history)) < len(pickle.dumps(full.history))
+    with pytest.raises(ValueError, match="keep"):
+        run_localization(setup, world, keep="all")
