@@ -769,7 +769,8 @@ class _Parser(argparse.ArgumentParser):
     """An argument parser whose usage errors are one line, like every navbook error."""
 
     def error(self, message: str):  # type: ignore[override]
-        self.exit(2, f"navbook: error: {self.prog}: {message} (see '{self.prog} --help')\n")
+        self.exit(2, f"navbook: error: {_one_line(f'{self.prog}: {message}')} (see "
+                  f"'{_one_line(self.prog)} --help')\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -788,7 +789,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _one_line(exc: BaseException) -> str:
-    return " ".join(str(exc).split())
+    from navbook.io.errors import short_message
+
+    return short_message(exc)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -869,7 +872,7 @@ def _main(argv: Sequence[str] | None) -> int:
     except OSError as e:  # an input that cannot be read (permissions, a folder, ...)
         _flush_quietly()
         where = f"{e.filename}: " if getattr(e, "filename", None) else ""
-        print(f"navbook: error: {where}{e.strerror or _one_line(e)}", file=sys.stderr)
+        print(f"navbook: error: {_one_line(f'{where}{e.strerror or e}')}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("navbook: interrupted", file=sys.stderr)

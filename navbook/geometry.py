@@ -27,26 +27,63 @@ __all__ = [
     "setangletorange",
     "wrap_angle",
     "fold_once",
+    "real_array",
 ]
 
 TWO_PI = 2.0 * np.pi
 
 
+def real_array(x: ArrayLike, name: str) -> NDArray[np.float64]:
+    """``x`` as a float array, refusing what ``np.asarray(x, dtype=float)`` would cast
+    silently (complex numbers lose their imaginary part) or report obscurely (a ragged
+    list: "setting an array element with a sequence").
+
+    Raises
+    ------
+    TypeError
+        Complex numbers, or values that are not numbers (strings, objects).
+    ValueError
+        Rows of different lengths.
+    """
+    if isinstance(x, np.ndarray) and x.dtype == np.float64:
+        return x
+    try:
+        a = np.asarray(x)
+    except ValueError:
+        raise ValueError(f"{name} must be a regular array of numbers (rows of equal "
+                         "length), got a ragged sequence") from None
+    if a.dtype.kind == "c":
+        raise TypeError(f"{name} must be real numbers, got complex ones")
+    if a.dtype.kind not in "biuf":
+        try:
+            a = a.astype(float)
+        except (TypeError, ValueError):
+            raise TypeError(f"{name} must be numbers, got an array of "
+                            f"{a.dtype.name}") from None
+        return a
+    return a.astype(float, copy=False)
+
+
+def _real_scalar(v: object, name: str) -> None:
+    if isinstance(v, complex | np.complexfloating):
+        raise TypeError(f"{name} must be a real number, got a complex one")
+
+
 def _as_poses(x: ArrayLike, name: str) -> NDArray[np.float64]:
     """Return ``x`` as a float array of shape ``(..., 3)``, or raise ``ValueError``."""
-    a = np.asarray(x, dtype=float)
+    a = real_array(x, name)
     if a.ndim == 0 or a.shape[-1] != 3:
         raise ValueError(
             f"{name} must be a pose of shape (3,) or a stack of shape (..., 3), "
             f"got shape {a.shape}"
         )
     if np.isnan(a).any():
-        raise ValueError(f"{name} contains NaN: {a!r}")
+        raise ValueError(f"{name} contains NaN")
     return a
 
 
 def _as_angles(a: ArrayLike, name: str) -> NDArray[np.float64]:
-    arr = np.asarray(a, dtype=float)
+    arr = real_array(a, name)
     if np.isnan(arr).any():
         raise ValueError(f"{name} contains NaN")
     return arr
@@ -78,7 +115,7 @@ def fold_once(theta: ArrayLike, *, half_open: bool = True) -> NDArray[np.float64
     """
     if isinstance(theta, float):  # the odometry calls this once per encoder reading
         return _fold_once_scalar(theta, half_open)
-    t = np.asarray(theta, dtype=float)
+    t = real_array(theta, "theta")
     up = t + TWO_PI
     if half_open:
         up = np.where(up >= TWO_PI, 0.0, up)
@@ -236,6 +273,8 @@ def setangletorange(a: ArrayLike, m: float = 0.0) -> NDArray[np.float64] | float
     """
     if (isinstance(a, float) and isinstance(m, float | int)) or (np.ndim(a) == 0
                                                                   and np.ndim(m) == 0):
+        _real_scalar(a, "a")
+        _real_scalar(m, "m")
         return _setangletorange_scalar(float(a), float(m))
     arr = _as_angles(a, "a")
     out = np.where(np.isinf(arr), arr, _wrap_array(arr, m))
@@ -276,6 +315,8 @@ def diffangleunwrap(a1: ArrayLike, a2: ArrayLike) -> NDArray[np.float64] | float
     """
     if (isinstance(a1, float) and isinstance(a2, float)) or (np.ndim(a1) == 0
                                                               and np.ndim(a2) == 0):
+        _real_scalar(a1, "a1")
+        _real_scalar(a2, "a2")
         return _diffangleunwrap_scalar(float(a1), float(a2))
     x1 = _as_angles(a1, "a1")
     x2 = _as_angles(a2, "a2")

@@ -12,6 +12,8 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from navbook.geometry import real_array
+
 __all__ = ["chi2inv", "mahalanobis", "meanwm", "check_covariance"]
 
 # scipy is imported inside the functions that use it: ``import scipy.stats`` alone costs
@@ -91,7 +93,7 @@ def check_covariance(C: ArrayLike, n: int | None = None, name: str = "C",
         If ``C`` is not square (of size ``n``), contains NaN or inf, is not symmetric
         or is not positive semi-definite.
     """
-    a = np.asarray(C, dtype=float)
+    a = real_array(C, name)
     if a.ndim != 2 or a.shape[0] != a.shape[1] or (n is not None and a.shape[0] != n):
         want = f"({n}, {n})" if n is not None else "(n, n)"
         raise ValueError(f"{name} must be a covariance matrix of shape {want}, got shape {a.shape}")
@@ -99,9 +101,15 @@ def check_covariance(C: ArrayLike, n: int | None = None, name: str = "C",
         raise ValueError(f"{name} contains NaN or inf")
     scale = max(float(np.abs(a).max(initial=0.0)), 1e-300)
     if not np.allclose(a, a.T, rtol=0.0, atol=tol * scale):
-        raise ValueError(f"{name} is not symmetric: {a.tolist()}")
-    if a.size and np.linalg.eigvalsh(a).min() < -tol * scale:
-        raise ValueError(f"{name} is not positive semi-definite: {a.tolist()}")
+        d = np.abs(a - a.T)
+        i, j = (int(k) for k in np.unravel_index(int(np.argmax(d)), d.shape))
+        raise ValueError(f"{name} is not symmetric: {name}[{i}, {j}] = {a[i, j]:.6g} but "
+                         f"{name}[{j}, {i}] = {a[j, i]:.6g}")
+    if a.size:
+        lam = float(np.linalg.eigvalsh(a).min())
+        if lam < -tol * scale:
+            raise ValueError(f"{name} ({a.shape[0]}x{a.shape[0]}) is not positive "
+                             f"semi-definite: smallest eigenvalue {lam:.3g}")
     return a
 
 
@@ -128,8 +136,8 @@ def mahalanobis(nu: ArrayLike, S: ArrayLike) -> float:
     ValueError
         On mismatched shapes, NaN input, or an ``S`` that is not positive definite.
     """
-    v = np.asarray(nu, dtype=float)
-    M = np.asarray(S, dtype=float)
+    v = real_array(nu, "nu")
+    M = real_array(S, "S")
     if v.ndim != 1 or M.shape != (v.size, v.size):
         raise ValueError(f"nu must have shape (n,) and S shape (n, n); got {v.shape} and {M.shape}")
     if np.isnan(v).any() or np.isnan(M).any():
@@ -139,7 +147,10 @@ def mahalanobis(nu: ArrayLike, S: ArrayLike) -> float:
     try:
         cf = cho_factor(M, lower=True, check_finite=True)
     except np.linalg.LinAlgError as exc:
-        raise ValueError(f"S is not positive definite: {M.tolist()}") from exc
+        lam = float(np.linalg.eigvalsh((M + M.T) / 2).min()) if np.isfinite(M).all() else None
+        what = "holds inf" if lam is None else f"smallest eigenvalue {lam:.3g}"
+        raise ValueError(f"S ({M.shape[0]}x{M.shape[0]}) is not positive definite: "
+                         f"{what}") from exc
     return float(v @ cho_solve(cf, v))
 
 

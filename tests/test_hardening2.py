@@ -480,3 +480,104 @@ def test_localization_keeps_summaries_unless_asked(small_run):
     assert len(pickle.dumps(short.history)) < len(pickle.dumps(full.history))
     with pytest.raises(ValueError, match="keep"):
         run_localization(setup, world, keep="all")
+
+
+# ------------------------------------------------------------------ 7. messages
+LONG = "k" * 3000
+
+
+def _longest_run(text: str) -> int:
+    return max((len(w) for w in text.split()), default=0)
+
+
+@pytest.mark.parametrize("argv", [
+    ["slam", "SETUP", "--set", f"{LONG}=1"],
+    ["slam", "SETUP", "--set", f"alpha={LONG}"],
+    ["simulate", "OUT", "--world", "beacons", "--set", f"{LONG}=1"],
+    [LONG],
+    ["slam", "SETUP", "--compat", f"--{LONG}"],
+    ["datasets", "--root", f"/{LONG}"],
+    ["slam", LONG],
+    ["localize", "SETUP", "--map", f"/{LONG}/m.json"],
+    ["slam", "SETUP", "--save-map", f"/{LONG}/m.json"],
+])
+def test_no_message_echoes_more_than_an_excerpt(small_run, tmp_path, capsys, argv):
+    from navbook import cli
+
+    setup, _ = small_run
+    argv = [str(setup) if a == "SETUP" else str(tmp_path / "o") if a == "OUT" else a
+            for a in argv]
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("navbook: error:") and err.count("\n") == 1
+    assert _longest_run(err) <= 120 and len(err) < 1000
+
+
+def test_a_long_world_name_does_not_show_the_temporary_folder(tmp_path, capsys):
+    from navbook import cli
+    from navbook.sim import shipped_world
+
+    d = shipped_world("beacons").to_dict()
+    d["name"] = "n" * 5000
+    (tmp_path / "w.json").write_text(json.dumps(d))
+    assert cli.main(["simulate", str(tmp_path / "run"), "--world", str(tmp_path / "w.json"),
+                     "--steps", "2"]) == 2
+    err = capsys.readouterr().err
+    assert "navbook-tmp" not in err and _longest_run(err) <= 120
+    assert list(tmp_path.iterdir()) == [tmp_path / "w.json"]
+
+
+def test_matrices_are_not_printed_in_messages():
+    from navbook.stats import check_covariance, mahalanobis
+
+    C = np.eye(300)
+    C[0, 1] = 0.5
+    with pytest.raises(ValueError) as ei:
+        check_covariance(C)
+    assert len(str(ei.value)) < 200 and "C[0, 1]" in str(ei.value)
+    with pytest.raises(ValueError) as ei:
+        check_covariance(-np.eye(300))
+    assert len(str(ei.value)) < 200 and "eigenvalue" in str(ei.value)
+    with pytest.raises(ValueError) as ei:
+        mahalanobis(np.ones(300), -np.eye(300))
+    assert len(str(ei.value)) < 200
+
+
+def test_geometry_refuses_complex_and_ragged_input():
+    from navbook.geometry import (
+        compound,
+        diffangleunwrap,
+        icompound,
+        j1comp,
+        setangletorange,
+        wrap_angle,
+    )
+
+    with pytest.raises(TypeError, match="complex"):
+        compound([1 + 1j, 0, 0], [0, 0, 0])
+    with pytest.raises(TypeError, match="complex"):
+        icompound(np.array([1, 2, 3], dtype=complex))
+    with pytest.raises(TypeError, match="complex"):
+        j1comp([0, 0, 0], [0, 0, 1j])
+    with pytest.raises(TypeError, match="complex"):
+        setangletorange(np.complex128(1 + 2j))
+    with pytest.raises(TypeError, match="complex"):
+        wrap_angle([1j, 2])
+    with pytest.raises(TypeError, match="complex"):
+        diffangleunwrap(1j, 0.5)
+    with pytest.raises(ValueError, match="ragged"):
+        compound([[0, 0, 0], [1, 2]], [0, 0, 0])
+    with pytest.raises(TypeError, match="numbers"):
+        compound(["a", "b", "c"], [0, 0, 0])
+    assert np.allclose(compound([1, 2, 0.5], [1, 0, 0]),
+                       [1 + np.cos(0.5), 2 + np.sin(0.5), 0.5])
+
+
+def test_map_extras_unknown_to_the_robot_are_named(small_run, tmp_path):
+    from navbook.map import MapFileError, StochasticMap
+
+    _, good = small_run
+    bad = _edited(good, tmp_path / "m.json", _set(["entities", 0, "extras", "wheels"], 3))
+    with pytest.raises(MapFileError, match="unknown key 'wheels'") as ei:
+        StochasticMap.load(bad)
+    assert "unexpected keyword" not in str(ei.value)

@@ -13,6 +13,7 @@ from os import PathLike
 
 __all__ = [
     "excerpt",
+    "short_message",
     "NavbookInputError",
     "SetupFileError",
     "IndexStringError",
@@ -50,18 +51,41 @@ def excerpt(text: object, limit: int = EXCERPT_LIMIT) -> str:
     return s
 
 
+#: A run of non-blank characters longer than this in a message is taken for echoed input
+#: and shortened to an :func:`excerpt` of :data:`EXCERPT_LIMIT` characters.
+RUN_LIMIT = 120
+#: Longest message (characters); the rest becomes `` ...``.
+MESSAGE_LIMIT = 1000
+
+
+def short_message(text: object) -> str:
+    """A message made safe to print: one line, every run of non-blank characters longer
+    than :data:`RUN_LIMIT` (a 3 000-character ``--root``, a 200 000-character key of a
+    map file, a whole matrix) replaced by its :func:`excerpt`, at most
+    :data:`MESSAGE_LIMIT` characters. The one helper every error message of navbook
+    goes through (:class:`NavbookInputError`, the command line's handlers)."""
+    s = str(text)
+    if len(s) > 20 * MESSAGE_LIMIT:          # never split a huge text
+        s = s[: 10 * MESSAGE_LIMIT] + " ... " + s[-MESSAGE_LIMIT:]
+    words = s.split()
+    out = " ".join(excerpt(w) if len(w) > RUN_LIMIT else w for w in words)
+    if len(out) > MESSAGE_LIMIT:
+        out = out[: MESSAGE_LIMIT - 4] + " ..."
+    return out
+
+
 def where(kind: str, file: str | PathLike | None, line: int | None, field: str | None) -> str:
     """Return the location prefix ``"<kind> <file>, line <n>, field <f>"`` of a message."""
     parts = []
     if file is not None:
-        shown = excerpt(file, 200)  # a file name is user input too
+        shown = excerpt(file, RUN_LIMIT)  # a file name is user input too
         parts.append(f"{kind} {shown}" if kind else shown)
     elif kind:
         parts.append(kind)
     if line is not None:
         parts.append(f"line {line}")
     if field is not None:
-        parts.append(f"field {field}")
+        parts.append(f"field {excerpt(field)}")     # a field name can be input too
     return ", ".join(parts)
 
 
@@ -101,7 +125,7 @@ class NavbookInputError(ValueError):
         self.reason = message
         prefix = where(self.kind, self.file, line, field)
         text = f"{prefix}: {message}" if prefix else message
-        super().__init__(" ".join(text.split("\n")))
+        super().__init__(short_message(text))
 
 
 class SetupFileError(NavbookInputError):
