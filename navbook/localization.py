@@ -337,6 +337,11 @@ def run_localization(experiment: Experiment | str | os.PathLike[str],
     if not isinstance(fixed, StochasticMap):
         raise NavbookInputError(f"map must be a StochasticMap or a JSON file, got "
                                 f"{type(fixed).__name__}")
+    if isinstance(map, StochasticMap):          # built in code: a file's checks
+        from navbook.map import _check_loaded
+
+        _check_loaded(fixed.x, fixed.C,
+                      lambda f, msg: MapFileError(msg, field=f, kind="map"))
     if keep not in ("summary", "full"):
         raise ValueError(f"keep must be 'summary' or 'full', got {keep!r}")
     q = Compat.resolve(compat)

@@ -581,3 +581,15 @@ def test_map_extras_unknown_to_the_robot_are_named(small_run, tmp_path):
     with pytest.raises(MapFileError, match="unknown key 'wheels'") as ei:
         StochasticMap.load(bad)
     assert "unexpected keyword" not in str(ei.value)
+
+
+def test_localization_refuses_a_map_in_code_with_a_feature_at_1e15(small_run):
+    from navbook.localization import run_localization
+    from navbook.map import MapFileError, StochasticMap
+
+    setup, good = small_run
+    m = StochasticMap.load(good)
+    e = next(e for e in m if e.cls.kind == "point")
+    m.x[e.slice] = [1e15, 1e15]
+    with pytest.raises(MapFileError, match=r"state\[\d+\]"):
+        run_localization(setup, m, steps=3)
