@@ -38,6 +38,7 @@ All randomness comes from one :class:`numpy.random.Generator` (``seed``).
 from __future__ import annotations
 
 import csv
+import functools
 import hashlib
 import json
 import math
@@ -449,6 +450,16 @@ _SETUP_TO_SIM = {"robot.b": "b", "robot.rl": "rl", "robot.rr": "rr", "robot.C": 
 
 
 def _check_as_setup(cfg: SimConfig, source: str) -> None:
+    """:func:`_check_setup_text`, remembered for the last 64 (hashable) configurations
+    (a Monte-Carlo run checks the same one for every seed)."""
+    try:
+        hash(cfg)
+    except TypeError:                       # a list given for xs
+        return _check_setup_text(cfg, source)
+    return _check_setup_cached(cfg, source)
+
+
+def _check_setup_text(cfg: SimConfig, source: str) -> None:
     """Write the setup of a probe simulation with ``cfg`` (one wall, one beacon), read it
     back as ``slam`` would, and turn a complaint into one about the simulation field."""
     from navbook.io import Experiment
@@ -467,6 +478,9 @@ def _check_as_setup(cfg: SimConfig, source: str) -> None:
         sim_field = _SETUP_TO_SIM.get(f, f)
         raise NavbookInputError(f"{e.reason} (it becomes params.{f} of the setup written)",
                                 file=None, field=f"{source} {sim_field}") from None
+
+
+_check_setup_cached = functools.lru_cache(maxsize=64)(_check_setup_text)
 
 
 def _run_limits(world: World, cfg: SimConfig) -> tuple[float, int]:

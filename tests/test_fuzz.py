@@ -581,8 +581,10 @@ def run_new_cases(work: Path, seed: int, n: int) -> list[dict]:
         inputs = {"m.json", "w.json", "x.csv"}
         left = sorted(p.name for p in case.iterdir() if p.name not in inputs)
         results.append({"case": k, "setup": fam, "kind": kind, "certain": certain, "rc": rc,
-                        "crash": crash, "err": err, "seconds": seconds, "left": left,
+                        "crash": crash, "err": err[:1200], "seconds": seconds, "left": left,
                         "mutated": None, "cmd": fam})
+        with open(work / "progress.jsonl", "a") as log:   # partial results of a long run
+            log.write(json.dumps(results[-1]) + "\n")
         import shutil
 
         shutil.rmtree(case, ignore_errors=True)
@@ -623,14 +625,27 @@ def _new_problems(r: dict) -> list[str]:
     return bad
 
 
-def _run_new(tmp_path: Path, n: int, timeout: float) -> tuple[list[dict], int]:
+def _run_new(tmp_path: Path, n: int, timeout: float, jobs: int = 1
+             ) -> tuple[list[dict], int]:
+    """``n`` cases in ``jobs`` child processes (seeds ``NEW_SEED + j``); the results and
+    the largest peak memory of a child."""
     env = dict(os.environ, MPLBACKEND="Agg", OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1")
-    proc = subprocess.run([sys.executable, __file__, "--new", str(NEW_SEED), str(n),
-                           str(tmp_path)], capture_output=True, text=True, timeout=timeout,
-                          env=env)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    got = json.loads(proc.stdout.strip().splitlines()[-1])
-    return got["results"], got["peak_bytes"]
+    share = [n // jobs + (j < n % jobs) for j in range(jobs)]
+    procs = []
+    for j in range(jobs):
+        (tmp_path / f"job{j}").mkdir()
+        procs.append(subprocess.Popen(
+            [sys.executable, __file__, "--new", str(NEW_SEED + j), str(share[j]),
+             str(tmp_path / f"job{j}")], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+            text=True, env=env))
+    results, peak = [], 0
+    for p in procs:
+        out, err = p.communicate(timeout=timeout)
+        assert p.returncode == 0, err[-3000:]
+        got = json.loads(out.strip().splitlines()[-1])
+        results += got["results"]
+        peak = max(peak, got["peak_bytes"])
+    return results, peak
 
 
 def _check_new(results: list[dict], peak: int, n: int) -> dict[str, int]:
@@ -654,11 +669,13 @@ def test_fuzzed_new_inputs_end_in_a_clean_error_or_a_run(tmp_path):
 @pytest.mark.fuzz_long
 def test_fuzz_long_run(tmp_path):
     """The opt-in long run: ``NAVBOOK_FUZZ_CASES=10000 pytest tests/test_fuzz.py -m
-    fuzz_long -s`` (prints the counts)."""
+    fuzz_long -s`` (prints the counts; ``NAVBOOK_FUZZ_JOBS=N`` splits it over N child
+    processes of different seeds; each child logs its cases to ``progress.jsonl``)."""
     n = int(os.environ.get("NAVBOOK_FUZZ_CASES", "0"))
     if n <= 0:
         pytest.skip("set NAVBOOK_FUZZ_CASES to run the long fuzz")
-    results, peak = _run_new(tmp_path, n, 20 * n + 600)
+    jobs = int(os.environ.get("NAVBOOK_FUZZ_JOBS", "1"))
+    results, peak = _run_new(tmp_path, n, 20 * n + 600, jobs)
     counts = _check_new(results, peak, n)
     slowest = max(r["seconds"] for r in results)
     print(f"\nfuzz (issue 22): {counts}; peak {peak / 1e6:.0f} MB; slowest case "
