@@ -623,6 +623,9 @@ class ArLineFeature(Feature):
         """
         zo = np.asarray(z_obs, dtype=float)
         zp = np.asarray(z_pred, dtype=float)
+        if zo.ndim == 0 or zp.ndim == 0 or zo.shape[-1] != 2 or zp.shape[-1] != 2:
+            raise ValueError(f"z_obs and z_pred must have shape (..., 2), got {zo.shape} "
+                             f"and {zp.shape}")
         da = diffangleunwrap(zo[..., 0], zp[..., 0])
         dr = zo[..., 1] - zp[..., 1]
         return np.stack(np.broadcast_arrays(np.asarray(da), dr), axis=-1)

@@ -67,6 +67,8 @@ def real_array(x: ArrayLike, name: str) -> NDArray[np.float64]:
 def _real_scalar(v: object, name: str) -> None:
     if isinstance(v, complex | np.complexfloating):
         raise TypeError(f"{name} must be a real number, got a complex one")
+    if isinstance(v, str | bytes | np.str_ | np.bytes_):
+        raise TypeError(f"{name} must be a number, got a string")
 
 
 def _as_poses(x: ArrayLike, name: str) -> NDArray[np.float64]:

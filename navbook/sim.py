@@ -189,10 +189,12 @@ def _matrix(d: Mapping[str, Any], key: str, cols: int, source: str, *,
     rows = []
     for i, row in enumerate(v):
         ok = (isinstance(row, list) and len(row) == cols
-              and all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in row))
+              and all(isinstance(c, (int, float)) and not isinstance(c, bool)
+                      and abs(c) <= 1e6 for c in row))      # also inf, NaN, 1e400 as int
         if not ok or not all(math.isfinite(c) for c in row):
-            shown = json.dumps(row)[:60]
-            raise WorldFileError(f"must be {cols} finite numbers, got {shown}",
+            shown = excerpt(json.dumps(row), 60)
+            raise WorldFileError(f"must be {cols} finite numbers of at most 1e6 (m), got "
+                                 f"{shown}",
                                  file=source, field=f"{key}[{i}]")
         rows.append([float(c) for c in row])
     if len(rows) < min_rows:
@@ -375,7 +377,7 @@ class SimConfig:
                     out[k] = int(float(v))
                 else:
                     out[k] = float(v)
-            except (TypeError, ValueError):
+            except (TypeError, ValueError, OverflowError):
                 raise NavbookInputError(f"must be like {cur!r}, got {str(v)[:40]!r}",
                                         file=None, field=f"{source} {k}") from None
         cfg = replace(self, **out)

@@ -46,8 +46,12 @@ def chi2inv(p: float | ArrayLike, dof: int) -> float | NDArray[np.float64]:
     ValueError
         If ``p`` is outside (0, 1) or NaN, or ``dof`` is not a positive integer.
     """
-    if isinstance(dof, bool) or int(dof) != dof or dof < 1:
-        raise ValueError(f"dof must be a positive integer, got {dof!r}")
+    try:
+        ok = not isinstance(dof, bool) and int(dof) == dof and dof >= 1
+    except (TypeError, ValueError, OverflowError):   # inf, NaN, a string, an array
+        ok = False
+    if not ok:
+        raise ValueError(f"dof must be a positive integer, got {str(dof)[:40]}")
     if np.ndim(p) == 0:
         return _chi2inv_scalar(float(p), int(dof))
     arr = np.asarray(p, dtype=float)

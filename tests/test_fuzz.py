@@ -616,7 +616,8 @@ def _new_problems(r: dict) -> list[str]:
     last = lines[-1]
     if not last.startswith("navbook: error: "):
         bad.append(f"no error line: {err[:300]!r}")
-    if max((len(w) for w in last.split()), default=0) > 120 or len(last) > 1000:
+    if fam != "api" and (max((len(w) for w in last.split()), default=0) > 120
+                         or len(last) > 1000):   # numpy's own messages may quote input
         bad.append(f"the error echoes too much ({len(last)} characters)")
     names = {"map": ("map file",), "world": ("world file",),
              "csv": ("history file", "truth file"), "set": ("--set", "world")}.get(fam)
