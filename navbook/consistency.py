@@ -64,7 +64,12 @@ class HistoryFileError(NavbookInputError):
 # ---------------------------------------------------------------------------- maths
 def pose_errors(x_est: ArrayLike, x_true: ArrayLike) -> NDArray[np.float64]:
     """``x̂ − x`` per row, the angle wrapped into ``[−π, π)``; ``(n, 3)``."""
-    e = np.asarray(x_est, dtype=float).reshape(-1, 3) - np.asarray(x_true, float).reshape(-1, 3)
+    a = np.asarray(x_est, dtype=float).reshape(-1, 3)
+    b = np.asarray(x_true, dtype=float).reshape(-1, 3)
+    if a.shape != b.shape:
+        raise ValueError(f"x_est and x_true must have the same number of poses, got "
+                         f"{len(a)} and {len(b)}")
+    e = a - b
     e[:, 2] = np.mod(e[:, 2] + math.pi, 2 * math.pi) - math.pi
     return e
 
@@ -88,6 +93,9 @@ def nees(x_est: ArrayLike, C_est: ArrayLike, x_true: ArrayLike) -> NDArray[np.fl
     """
     e = pose_errors(x_est, x_true)
     C = np.asarray(C_est, dtype=float).reshape(-1, 3, 3)
+    if len(C) != len(e):
+        raise ValueError(f"C_est must hold one (3, 3) covariance per pose: {len(e)} poses, "
+                         f"{len(C)} covariances")
     out = np.full(len(e), np.inf)
     for k in range(len(e)):
         try:
@@ -367,10 +375,14 @@ class ErrorBands:
 def error_bands(steps: ArrayLike, x_est: ArrayLike, C_est: ArrayLike,
                 x_true: ArrayLike) -> ErrorBands:
     """The pose error and ±3σ of each component per step (see :class:`ErrorBands`)."""
-    C = np.asarray(C_est, dtype=float).reshape(-1, 3, 3)
+    st = _real_array(steps, "steps", (-1,))
+    C = _real_array(C_est, "C_est", (-1, 3, 3))
+    err = pose_errors(x_est, x_true)
+    if not (len(st) == len(C) == len(err)) or not np.isfinite(st).all():
+        raise NavbookInputError(f"the arrays must have one row per step, got steps: "
+                                f"{len(st)}, C_est: {len(C)}, poses: {len(err)}")
     sd = np.sqrt(np.clip(np.diagonal(C, axis1=1, axis2=2), 0, None))
-    return ErrorBands(np.asarray(steps, dtype=np.int64).reshape(-1),
-                      pose_errors(x_est, x_true), 3 * sd)
+    return ErrorBands(st.astype(np.int64), err, 3 * sd)
 
 
 # ---------------------------------------------------------------------------- Monte Carlo

@@ -51,7 +51,7 @@ def chi2inv(p: float | ArrayLike, dof: int) -> float | NDArray[np.float64]:
     except (TypeError, ValueError, OverflowError):   # inf, NaN, a string, an array
         ok = False
     if not ok:
-        raise ValueError(f"dof must be a positive integer, got {str(dof)[:40]}")
+        raise ValueError(f"dof must be a positive integer, got {' '.join(str(dof).split())[:40]}")
     if np.ndim(p) == 0:
         return _chi2inv_scalar(float(p), int(dof))
     arr = np.asarray(p, dtype=float)

@@ -630,7 +630,8 @@ def _run_new(tmp_path: Path, n: int, timeout: float, jobs: int = 1
              ) -> tuple[list[dict], int]:
     """``n`` cases in ``jobs`` child processes (seeds ``NEW_SEED + j``); the results and
     the largest peak memory of a child."""
-    env = dict(os.environ, MPLBACKEND="Agg", OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1")
+    env = dict(os.environ, MPLBACKEND="Agg", OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1",
+               NAVBOOK_DATA=str(tmp_path / "no-data"))   # 'datasets --verify' hashes no GB
     share = [n // jobs + (j < n % jobs) for j in range(jobs)]
     procs = []
     for j in range(jobs):
