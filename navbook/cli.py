@@ -750,10 +750,36 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
              else sim.shipped_world(spec))
     cfg = sim.SimConfig().with_fields(_parse_set(args.set))
     run = sim.simulate(world, steps=args.steps, seed=args.seed, config=cfg)
-    setup = sim.write_experiment(run, args.dir, f"sim{world.name}")
+    if run.note:
+        print(f"navbook: note: {run.note}", file=sys.stderr)
+    with _terminate_cleanly():
+        setup = sim.write_experiment(run, args.dir, f"sim{world.name}")
     print(f"{run.n_steps} steps of world {world.name!r} (seed {args.seed}) written to "
           f"{args.dir}: {setup.name}, truth.csv, world.json, labels.csv")
     return 0
+
+
+class _terminate_cleanly:
+    """``with _terminate_cleanly():`` turns SIGTERM (``kill PID``) into ``SystemExit``
+    inside the block, so that a writer's cleanup (``finally``, ``except``) runs."""
+
+    def __enter__(self) -> None:
+        import signal
+
+        def stop(signum, frame):
+            raise SystemExit(128 + signum)
+
+        try:
+            self.old = signal.signal(signal.SIGTERM, stop)
+        except ValueError:                       # not the main thread
+            self.old = None
+
+    def __exit__(self, *exc) -> bool:
+        import signal
+
+        if self.old is not None:
+            signal.signal(signal.SIGTERM, self.old)
+        return False
 
 
 @subcommand
@@ -915,7 +941,8 @@ class _Parser(argparse.ArgumentParser):
     """An argument parser whose usage errors are one line, like every navbook error."""
 
     def error(self, message: str):  # type: ignore[override]
-        self.exit(2, f"navbook: error: {self.prog}: {message} (see '{self.prog} --help')\n")
+        self.exit(2, f"navbook: error: {_one_line(f'{self.prog}: {message}')} (see "
+                  f"'{_one_line(self.prog)} --help')\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -934,11 +961,62 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _one_line(exc: BaseException) -> str:
-    return " ".join(str(exc).split())
+    from navbook.io.errors import short_message
+
+    return short_message(exc)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``navbook`` command; returns the exit status (2 for bad input)."""
+    saved = sys.stdout, sys.stderr
+    _guard_streams()
+    try:
+        return _main(argv)
+    finally:
+        sys.stdout, sys.stderr = saved
+
+
+class _Tolerant:
+    """A standard stream whose failures (closed, broken pipe) do not stop a run: the
+    first ``OSError`` or ``ValueError`` of ``write``/``flush`` switches it to
+    ``os.devnull`` for good (issue 22: ``2>&-`` made the progress bar kill the run)."""
+
+    def __init__(self, stream) -> None:
+        self._stream = stream
+
+    def _fallback(self) -> None:
+        self._stream = open(os.devnull, "w")  # noqa: SIM115 (lives as long as the run)
+
+    def write(self, text: str) -> int:
+        try:
+            return self._stream.write(text)
+        except (OSError, ValueError):
+            self._fallback()
+            return len(text)
+
+    def flush(self) -> None:
+        try:
+            self._stream.flush()
+        except (OSError, ValueError):
+            self._fallback()
+
+    def __getattr__(self, name: str):
+        return getattr(self._stream, name)
+
+
+def _guard_streams() -> None:
+    """Closed standard streams (``>&-``: Python sets them to ``None``) become
+    ``os.devnull``; stderr (notes, errors, the progress bar) is made :class:`_Tolerant`.
+    stdout stays as it is, so that a closed pipe still ends ``navbook import | head``."""
+    if sys.stdout is None:
+        sys.stdout = open(os.devnull, "w")  # noqa: SIM115
+    if sys.stderr is None:
+        sys.stderr = open(os.devnull, "w")  # noqa: SIM115
+    if not isinstance(sys.stderr, _Tolerant):
+        sys.stderr = _Tolerant(sys.stderr)
+
+
+def _main(argv: Sequence[str] | None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
@@ -966,7 +1044,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except OSError as e:  # an input that cannot be read (permissions, a folder, ...)
         _flush_quietly()
         where = f"{e.filename}: " if getattr(e, "filename", None) else ""
-        print(f"navbook: error: {where}{e.strerror or _one_line(e)}", file=sys.stderr)
+        print(f"navbook: error: {_one_line(f'{where}{e.strerror or e}')}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("navbook: interrupted", file=sys.stderr)

@@ -12,6 +12,8 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from navbook.geometry import real_array
+
 __all__ = ["chi2inv", "mahalanobis", "meanwm", "check_covariance", "merwe_weights",
            "sigma_points", "unscented_transform", "effective_sample_size",
            "normalize_log_weights", "systematic_resample"]
@@ -46,8 +48,12 @@ def chi2inv(p: float | ArrayLike, dof: int) -> float | NDArray[np.float64]:
     ValueError
         If ``p`` is outside (0, 1) or NaN, or ``dof`` is not a positive integer.
     """
-    if isinstance(dof, bool) or int(dof) != dof or dof < 1:
-        raise ValueError(f"dof must be a positive integer, got {dof!r}")
+    try:
+        ok = not isinstance(dof, bool) and int(dof) == dof and dof >= 1
+    except (TypeError, ValueError, OverflowError):   # inf, NaN, a string, an array
+        ok = False
+    if not ok:
+        raise ValueError(f"dof must be a positive integer, got {' '.join(str(dof).split())[:40]}")
     if np.ndim(p) == 0:
         return _chi2inv_scalar(float(p), int(dof))
     arr = np.asarray(p, dtype=float)
@@ -93,7 +99,7 @@ def check_covariance(C: ArrayLike, n: int | None = None, name: str = "C",
         If ``C`` is not square (of size ``n``), contains NaN or inf, is not symmetric
         or is not positive semi-definite.
     """
-    a = np.asarray(C, dtype=float)
+    a = real_array(C, name)
     if a.ndim != 2 or a.shape[0] != a.shape[1] or (n is not None and a.shape[0] != n):
         want = f"({n}, {n})" if n is not None else "(n, n)"
         raise ValueError(f"{name} must be a covariance matrix of shape {want}, got shape {a.shape}")
@@ -101,9 +107,15 @@ def check_covariance(C: ArrayLike, n: int | None = None, name: str = "C",
         raise ValueError(f"{name} contains NaN or inf")
     scale = max(float(np.abs(a).max(initial=0.0)), 1e-300)
     if not np.allclose(a, a.T, rtol=0.0, atol=tol * scale):
-        raise ValueError(f"{name} is not symmetric: {a.tolist()}")
-    if a.size and np.linalg.eigvalsh(a).min() < -tol * scale:
-        raise ValueError(f"{name} is not positive semi-definite: {a.tolist()}")
+        d = np.abs(a - a.T)
+        i, j = (int(k) for k in np.unravel_index(int(np.argmax(d)), d.shape))
+        raise ValueError(f"{name} is not symmetric: {name}[{i}, {j}] = {a[i, j]:.6g} but "
+                         f"{name}[{j}, {i}] = {a[j, i]:.6g}")
+    if a.size:
+        lam = float(np.linalg.eigvalsh(a).min())
+        if lam < -tol * scale:
+            raise ValueError(f"{name} ({a.shape[0]}x{a.shape[0]}) is not positive "
+                             f"semi-definite: smallest eigenvalue {lam:.3g}")
     return a
 
 
@@ -130,8 +142,8 @@ def mahalanobis(nu: ArrayLike, S: ArrayLike) -> float:
     ValueError
         On mismatched shapes, NaN input, or an ``S`` that is not positive definite.
     """
-    v = np.asarray(nu, dtype=float)
-    M = np.asarray(S, dtype=float)
+    v = real_array(nu, "nu")
+    M = real_array(S, "S")
     if v.ndim != 1 or M.shape != (v.size, v.size):
         raise ValueError(f"nu must have shape (n,) and S shape (n, n); got {v.shape} and {M.shape}")
     if np.isnan(v).any() or np.isnan(M).any():
@@ -141,7 +153,10 @@ def mahalanobis(nu: ArrayLike, S: ArrayLike) -> float:
     try:
         cf = cho_factor(M, lower=True, check_finite=True)
     except np.linalg.LinAlgError as exc:
-        raise ValueError(f"S is not positive definite: {M.tolist()}") from exc
+        lam = float(np.linalg.eigvalsh((M + M.T) / 2).min()) if np.isfinite(M).all() else None
+        what = "holds inf" if lam is None else f"smallest eigenvalue {lam:.3g}"
+        raise ValueError(f"S ({M.shape[0]}x{M.shape[0]}) is not positive definite: "
+                         f"{what}") from exc
     return float(v @ cho_solve(cf, v))
 
 
