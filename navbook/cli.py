@@ -108,19 +108,29 @@ def _add_datasets(subparsers: argparse._SubParsersAction) -> None:
         description="List the CAS experiments (setup file, data files present and verified, "
         "the number of steps the data provide) and every data file: verified, modified, "
         "unverified or missing, and where it was found. The data folder is the first that "
-        "exists of: --root, $NAVBOOK_DATA, the repository's data/cas/, the user data folder. "
-        "'navbook datasets fetch' downloads the missing files and verifies them.",
+        "exists of: --root, $NAVBOOK_DATA, the repository's data/cas/ (in a checkout), the "
+        "user data folder. 'navbook datasets fetch' downloads the missing files and verifies "
+        "them; 'navbook datasets fetch --from DIR' copies them from a folder (offline).",
+        usage="navbook datasets [-h] [--root DIR] [--no-steps]\n"
+              "       navbook datasets fetch [NAME ...] [--from URL|DIR] [--to DIR] [--book]",
     )
-    p.add_argument("--root", help="data folder (default: the lookup above)")
+    p.add_argument("--root", metavar="DIR", help="data folder (default: the lookup above)")
     p.add_argument("--no-steps", action="store_true", help="do not count steps (faster)")
     p.set_defaults(handler=_cmd_datasets)
-    sub = p.add_subparsers(title="actions", metavar="fetch")
+    sub = p.add_subparsers(title="actions (optional)", metavar="fetch")
     f = sub.add_parser(
         "fetch", help="download the missing data files and verify them",
+        prog="navbook datasets fetch",
         description="Download (or copy) the CAS toolbox's data files that are missing and "
-        "verify each against data/SHA256SUMS and data/GITBLOBSUMS before it is kept: written "
+        "verify each against the hashes navbook records (navbook/data/SHA256SUMS and "
+        "GITBLOBSUMS) before it is kept: written "
         "to a temporary name, verified, renamed; a file that fails is deleted and the others "
         "are kept. Files already in place and verified are not downloaded again.",
+        epilog="Exit status: 0 when every requested file is verified in place; 3 (partial) "
+        "when the source lacks some files (e.g. a copy without atrium/atrium.scn) and every "
+        "other file is verified and kept, each absent file named with what it is needed "
+        "for; 2 for any other failure. Offline: 'navbook datasets fetch --from DIR' with a "
+        "folder holding atrium/ bakery/ sjursflat/ testdata/.",
     )
     f.add_argument("names", nargs="*", metavar="NAME",
                    help="experiments (bakery1, atrium, ...) or files (bakery/bakery1map.tif); "
@@ -135,6 +145,10 @@ def _add_datasets(subparsers: argparse._SubParsersAction) -> None:
     f.add_argument("--retries", type=int, default=2,
                    help="further attempts per file after a network error (default 2)")
     f.add_argument("--no-progress", action="store_true", help="no progress bars")
+    f.add_argument("--book", action="store_true",
+                   help="the files the book needs (all but atrium/atrium.scn); what "
+                   "'make book' runs: nothing is fetched when they are all verified in place")
+    f.add_argument("--quiet", action="store_true", help="no line per file, only the summary")
     f.set_defaults(handler=_cmd_datasets_fetch)
 
 
@@ -145,7 +159,9 @@ def _cmd_datasets(args: argparse.Namespace) -> int:
     tried = datasets.lookup_order(args.root)
     found = next(((p, why) for p, why in tried if p.is_dir()), None)
     print("data folder: " + (f"{found[0]} ({found[1]})" if found else
-                             "none found; 'navbook datasets fetch' downloads the data"))
+                             "none found; 'navbook datasets fetch' downloads the data, "
+                             "'navbook datasets fetch --from DIR' copies them from a folder "
+                             "(offline)"))
     print("looked in: " + "; ".join(f"{why}: {p}" + ("" if p.is_dir() else " (absent)")
                                     for p, why in tried))
     table = []
@@ -203,15 +219,25 @@ def _print_table(head: tuple[str, ...], table: list[tuple[str, ...]]) -> None:
 def _cmd_datasets_fetch(args: argparse.Namespace) -> int:
     from navbook import fetch
 
-    rels = fetch.files_for(args.names)  # an unknown name fails here, before any output
+    names = [*args.names, *(fetch.book_files() if args.book else ())]
+    rels = fetch.files_for(names)  # an unknown name fails here, before any output
     dest, why = (Path(args.dest), "--to") if args.dest else fetch.default_destination()
     source = args.source or fetch.default_source()
-    print(f"fetching {len(rels)} files from {source}\ninto {dest} ({why})", flush=True)
-    report = fetch.fetch(args.names, source=source, dest=dest, retries=args.retries,
-                         progressbar=not args.no_progress and sys.stderr.isatty(),
-                         log=lambda line: print(line, flush=True))
-    print(f"{len(report.fetched)} fetched, {len(report.present)} already present; all "
-          f"{len(report.fetched) + len(report.present)} verified in {dest}")
+    n = len(rels)
+    if not args.quiet and rels:
+        print(f"fetching {n} file{'s' if n != 1 else ''} from {source}\ninto {dest} ({why})",
+              flush=True)
+    try:
+        report = fetch.fetch(names, source=source, dest=dest, retries=args.retries,
+                             progressbar=not args.no_progress and sys.stderr.isatty(),
+                             log=None if args.quiet else lambda line: print(line, flush=True))
+    except fetch.DatasetFetchIncomplete as e:
+        print(f"navbook: partial: {' '.join(str(e).split())}", file=sys.stderr)
+        return fetch.EXIT_PARTIAL
+    got, had = len(report.fetched), len(report.present)
+    print(f"{got} fetched, {had} already present: "
+          + (f"the file is verified in {dest}" if n == 1 else
+             f"all {n} files are verified in {dest}"))
     return 0
 
 

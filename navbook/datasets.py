@@ -6,16 +6,17 @@
 ['atrium', 'bakery1', 'bakery3', 'sjursflat-beacons', 'sjursflat-lines', 'testdata']
 
 Where the files are looked for, in this order: the ``root`` argument, the environment
-variable ``NAVBOOK_DATA``, the git-ignored folder ``data/cas/`` of the repository, the
-user data folder (:func:`user_data_folder`, e.g. ``~/.local/share/navbook/cas``, where
+variable ``NAVBOOK_DATA``, the git-ignored folder ``data/cas/`` of the repository (only
+when navbook runs from a checkout of it), the user data folder (:func:`user_data_folder`, e.g. ``~/.local/share/navbook/cas``, where
 ``navbook datasets fetch`` puts them); the first that is a folder is used. Each holds the
 toolbox's ``data`` folders ``atrium/``, ``bakery/``, ``sjursflat/``, ``testdata/``. The
 files are distributed with the toolbox under the GNU GPL (cas.kth.se/toolbox, openslam.org
 project "cas-rnt"; a copy of its ``toolbox/data/`` folder is in the GitHub repository
 ``MichaelBeechan/SLAM-for-Matlab``; :mod:`navbook.fetch` downloads them from there).
 
-Two lists in the repository identify them: ``data/SHA256SUMS`` (SHA-256, ``sha256sum``
-format) and ``data/GITBLOBSUMS`` (git blob ids, the SHA-1 ``git hash-object`` computes).
+Two lists shipped in the package identify them, read with :mod:`importlib.resources`:
+``navbook/data/SHA256SUMS`` (SHA-256, ``sha256sum`` format) and ``navbook/data/GITBLOBSUMS``
+(git blob ids, the SHA-1 ``git hash-object`` computes).
 Every recorded hash of a file must match, else the file is refused; ``atrium.scn`` is
 known only by its git blob id. A file with no recorded hash at all is accepted with a
 note (a :class:`DatasetNoteWarning` and ``Experiment.notes``).
@@ -25,6 +26,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+from importlib import resources
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -52,6 +54,7 @@ __all__ = [
     "git_blob_sha1",
     "mismatch",
     "user_data_folder",
+    "checkout_data_folder",
     "lookup_order",
     "status",
     "FileStatus",
@@ -65,8 +68,9 @@ __all__ = [
 ]
 
 _REPO = Path(__file__).resolve().parent.parent
-CHECKSUM_FILE = _REPO / "data" / "SHA256SUMS"
-BLOB_FILE = _REPO / "data" / "GITBLOBSUMS"
+#: The hash lists, package data (in a wheel as in a checkout): ``importlib.resources``.
+CHECKSUM_FILE = resources.files("navbook") / "data" / "SHA256SUMS"
+BLOB_FILE = resources.files("navbook") / "data" / "GITBLOBSUMS"
 SOURCE_HINT = (
     "run 'navbook datasets fetch' to download and verify the CAS Robot Navigation Toolbox "
     "data (folder toolbox/data/ of the GitHub repository MichaelBeechan/SLAM-for-Matlab), "
@@ -97,6 +101,9 @@ class Dataset:
     reference_steps : int or None
         Steps of the reference run of the original toolbox (``reference/README.md``).
     description : str
+    map_image : str or None
+        The original toolbox's final map of the experiment (an image in ``folder``, drawn
+        by the book's datasets chapter; not needed to run the experiment).
     """
 
     name: str
@@ -105,6 +112,7 @@ class Dataset:
     files: tuple[str, ...]
     reference_steps: int | None
     description: str
+    map_image: str | None = None
 
     @property
     def all_files(self) -> tuple[str, ...]:
@@ -116,17 +124,18 @@ DATASETS: dict[str, Dataset] = {
     d.name: d
     for d in (
         Dataset("atrium", "atrium", "atriumsetup.m", ("atrium.cnt", "atrium.scn"), None,
-                "KTH atrium, Nomad Scout + SICK LMS200, lines, scans downsampled by 5"),
+                "KTH atrium, Nomad Scout + SICK LMS200, lines, scans downsampled by 5",
+                "atriummap.tif"),
         Dataset("bakery1", "bakery", "bakery1setup.m", ("bakery1.cnt", "bakery1.scn"), 156,
-                "former bakery, 360-degree scans, poor odometry, lines"),
+                "former bakery, 360-degree scans, poor odometry, lines", "bakery1map.tif"),
         Dataset("bakery3", "bakery", "bakery3setup.m", ("bakery3.cnt", "bakery3.scn"), 72,
-                "former bakery, a loop through a corridor, lines"),
+                "former bakery, a loop through a corridor, lines", "bakery3map.tif"),
         Dataset("sjursflat-beacons", "sjursflat", "sjursflatbeaconsetup.m",
                 ("sjursflat.enc", "sjursflat.scn", "sjursflat.bcn"), 280,
-                "Sjur's flat, SmartRob 2, beacon (point) SLAM"),
+                "Sjur's flat, SmartRob 2, beacon (point) SLAM", "sjursflatbeaconmap.tif"),
         Dataset("sjursflat-lines", "sjursflat", "sjursflatlinesetup.m",
                 ("sjursflat.enc", "sjursflat.scn"), 280,
-                "Sjur's flat, SmartRob 2, line SLAM"),
+                "Sjur's flat, SmartRob 2, line SLAM", "sjursflatlinemap.tif"),
         Dataset("testdata", "testdata", None,
                 ("testdata.enc", "testdata.scn", "testdata.imu"), 4,
                 "the toolbox's import test data (labels ENC, LASER, BEACON, IMU)"),
@@ -198,6 +207,15 @@ def _canonical(name: str) -> str:
     return key
 
 
+def checkout_data_folder() -> Path | None:
+    """The repository's ``data/cas/`` when navbook runs from a checkout, else ``None``.
+
+    A checkout is recognised by the ``pyproject.toml`` beside the package; an installed
+    copy (a wheel in ``site-packages``) has none, and its lookup skips this folder.
+    """
+    return _REPO / "data" / "cas" if (_REPO / "pyproject.toml").is_file() else None
+
+
 def _candidates(root: str | PathLike | None) -> list[tuple[Path, str]]:
     if root is not None:
         return [(Path(root), "the root argument")]
@@ -205,7 +223,9 @@ def _candidates(root: str | PathLike | None) -> list[tuple[Path, str]]:
     env = os.environ.get("NAVBOOK_DATA")
     if env:
         out.append((Path(env), "NAVBOOK_DATA"))
-    out.append((_REPO / "data" / "cas", "the repository's data/cas/"))
+    repo = checkout_data_folder()
+    if repo is not None:
+        out.append((repo, "the repository's data/cas/"))
     out.append((user_data_folder(), "the user data folder"))
     return out
 
@@ -253,7 +273,7 @@ def data_root(root: str | PathLike | None = None) -> Path:
     raise DatasetNotFoundError(f"no dataset folder found (looked in {looked}); {SOURCE_HINT}")
 
 
-def _read_sums(path: Path, hexlen: int) -> dict[str, str]:
+def _read_sums(path: Path | resources.abc.Traversable, hexlen: int) -> dict[str, str]:
     """``{"folder/file": hex}`` from a ``sha256sum``-style list (``#`` starts a comment)."""
     out: dict[str, str] = {}
     try:
@@ -273,8 +293,8 @@ def _read_sums(path: Path, hexlen: int) -> dict[str, str]:
 def checksums() -> dict[str, str]:
     """The recorded SHA-256 of each dataset file, ``{"sjursflat/sjursflat.enc": hex}``.
 
-    Read from ``data/SHA256SUMS`` of the repository (``sha256sum`` format); empty when
-    that file is not available (an installed copy without the repository).
+    Read from the package data ``navbook/data/SHA256SUMS`` (``sha256sum`` format); empty
+    when that file is not available (a broken installation).
     """
     return _read_sums(CHECKSUM_FILE, 64)
 
@@ -282,9 +302,10 @@ def checksums() -> dict[str, str]:
 def blob_ids() -> dict[str, str]:
     """The recorded git blob id of each dataset file, ``{"atrium/atrium.scn": hex}``.
 
-    Read from ``data/GITBLOBSUMS`` (``sha1sum`` layout, but each hash is the SHA-1 of
-    ``b"blob <size>\\0" + content``, as ``git hash-object`` prints it): the ids of the files
-    at the pinned commit of the toolbox's GitHub copy. Empty when the file is not available.
+    Read from the package data ``navbook/data/GITBLOBSUMS`` (``sha1sum`` layout, but each
+    hash is the SHA-1 of ``b"blob <size>\\0" + content``, as ``git hash-object`` prints it):
+    the ids of the files at the pinned commit of the toolbox's GitHub copy. Empty when the
+    file is not available.
     """
     return _read_sums(BLOB_FILE, 40)
 
@@ -337,7 +358,7 @@ def mismatch(path: str | PathLike, rel: str, *, sums: dict[str, str] | None = No
     -------
     str or None
         ``None`` when every recorded hash matches; else what differs, e.g. ``"SHA-256 is
-        …, expected … (data/SHA256SUMS)"``.
+        …, expected … (navbook/data/SHA256SUMS)"``.
 
     Raises
     ------
@@ -353,11 +374,11 @@ def mismatch(path: str | PathLike, rel: str, *, sums: dict[str, str] | None = No
     if rel in sums:
         got = sha256(path)
         if got != sums[rel]:
-            return f"SHA-256 is {got}, expected {sums[rel]} (data/SHA256SUMS)"
+            return f"SHA-256 is {got}, expected {sums[rel]} (navbook/data/SHA256SUMS)"
     if rel in blobs:
         got = git_blob_sha1(path)
         if got != blobs[rel]:
-            return f"git blob id is {got}, expected {blobs[rel]} (data/GITBLOBSUMS)"
+            return f"git blob id is {got}, expected {blobs[rel]} (navbook/data/GITBLOBSUMS)"
     return None
 
 
@@ -369,7 +390,7 @@ def _verify(ds: Dataset, root: Path, file: str, sums: dict[str, str],
     blobs = {} if blobs is None else blobs
     if rel not in sums and rel not in blobs:
         if not sums and not blobs:
-            return f"{rel}: not verified (data/SHA256SUMS is not available)"
+            return f"{rel}: not verified (navbook/data/SHA256SUMS is not available)"
         return (f"{rel}: accepted without verification (its checksum is unknown to navbook; "
                 "make sure it is the toolbox's original file)")
     try:
@@ -416,8 +437,8 @@ def load(name: str, *, root: str | PathLike | None = None, verify: bool = True) 
     root : path-like, optional
         Data folder (default: ``NAVBOOK_DATA``, else ``data/cas/`` of the repository).
     verify : bool
-        Check every file against its recorded hashes (``data/SHA256SUMS``,
-        ``data/GITBLOBSUMS``).
+        Check every file against its recorded hashes (``navbook/data/SHA256SUMS``,
+        ``navbook/data/GITBLOBSUMS``).
 
     Returns
     -------
@@ -585,8 +606,8 @@ def file_status(root: str | PathLike | None = None) -> list[FileStatus]:
     Returns
     -------
     list of FileStatus
-        Sorted by ``rel``: the files of ``data/SHA256SUMS`` and ``data/GITBLOBSUMS`` and
-        those of every experiment.
+        Sorted by ``rel``: the files of ``navbook/data/SHA256SUMS`` and
+        ``navbook/data/GITBLOBSUMS`` and those of every experiment.
     """
     try:
         base: Path | None = data_root(root)

@@ -22,6 +22,17 @@ Verification
     only by its git blob id) and only then renamed into place. A file that fails is
     deleted (nothing unverified is kept) and the others are kept; a file already in place
     and verified is not downloaded again. A file with no recorded hash is never fetched.
+    The hash lists are package data (``navbook/data/``), so an installed wheel verifies
+    exactly as a checkout does; an installation without them cannot fetch anything and
+    says so (:class:`DatasetFetchError`), rather than "fetching" nothing.
+Incomplete sources
+    Some copies of the data lack a file (``atrium/atrium.scn``, the atrium's laser scans).
+    A file the source does not have (not in the folder, HTTP 404) while every other file
+    was fetched and verified raises :class:`DatasetFetchIncomplete`, whose message names
+    each absent file and what it is needed for (:func:`needed_for`); the verified files
+    are kept. ``navbook datasets fetch`` then exits with status 3 (:data:`EXIT_PARTIAL`),
+    not 2, and ``navbook datasets fetch --book`` (what ``make book`` runs) succeeds as long
+    as every file the book needs (:func:`book_files`) is there.
 
 >>> from navbook.fetch import fetch
 >>> report = fetch(["bakery1"], source="/path/to/cas", dest="/tmp/cas")   # doctest: +SKIP
@@ -50,7 +61,11 @@ __all__ = [
     "URL_ENV",
     "FetchReport",
     "DatasetFetchError",
+    "DatasetFetchIncomplete",
     "SourceUnreachableError",
+    "EXIT_PARTIAL",
+    "book_files",
+    "needed_for",
     "default_source",
     "default_destination",
     "files_for",
@@ -66,6 +81,11 @@ WAYS_OUT = (
     "'navbook datasets fetch --from DIR', or set NAVBOOK_DATA to such a folder (the one "
     "holding atrium/ bakery/ sjursflat/ testdata/)"
 )
+#: Exit status of ``navbook datasets fetch`` when the source lacks some files and every
+#: other file was fetched and verified (:class:`DatasetFetchIncomplete`).
+EXIT_PARTIAL = 3
+#: Files the book can do without: it replays the atrium's odometry when its scans are absent.
+BOOK_OPTIONAL = {"atrium/atrium.scn": "the book replays the atrium's odometry without it"}
 
 
 class DatasetFetchError(DatasetNotFoundError):
@@ -76,6 +96,10 @@ class DatasetFetchError(DatasetNotFoundError):
     def __init__(self, message: str, *, report: FetchReport | None = None) -> None:
         super().__init__(message)
         self.report = report
+
+
+class DatasetFetchIncomplete(DatasetFetchError):
+    """The source lacks some files (``report.absent``); every other file is verified."""
 
 
 class SourceUnreachableError(DatasetFetchError):
@@ -100,6 +124,8 @@ class FetchReport:
         Those of ``fetched`` that replaced a file failing verification.
     failed : dict of str to str
         File → why it was not kept.
+    absent : list of str
+        Those of ``failed`` that the source does not have (not in the folder, HTTP 404).
     """
 
     source: str
@@ -108,6 +134,12 @@ class FetchReport:
     present: list[str] = field(default_factory=list)
     replaced: list[str] = field(default_factory=list)
     failed: dict[str, str] = field(default_factory=dict)
+    absent: list[str] = field(default_factory=list)
+
+
+def _count(n: int, noun: str) -> str:
+    """``"1 file"``, ``"3 files"``."""
+    return f"{n} {noun}{'' if n == 1 else 's'}"
 
 
 def default_source() -> str:
@@ -122,13 +154,14 @@ def default_destination() -> tuple[Path, str]:
     -------
     (pathlib.Path, str)
         ``$NAVBOOK_DATA`` when set; else the repository's ``data/cas/`` when it is a folder
-        (the lookup would find it before the user data folder); else the user data folder.
+        (the lookup would find it before the user data folder; only in a checkout); else
+        the user data folder.
     """
     env = os.environ.get("NAVBOOK_DATA")
     if env:
         return Path(env), "NAVBOOK_DATA"
-    repo = datasets._REPO / "data" / "cas"
-    if repo.is_dir():
+    repo = datasets.checkout_data_folder()
+    if repo is not None and repo.is_dir():
         return repo, "the repository's data/cas/"
     return datasets.user_data_folder(), "the user data folder"
 
@@ -139,8 +172,9 @@ def files_for(names: Sequence[str] | None = None) -> list[str]:
     Parameters
     ----------
     names : sequence of str, optional
-        Experiment names (``"bakery1"``, see :func:`navbook.datasets.names`) or recorded
-        file paths (``"bakery/bakery1map.tif"``). Default: every recorded file.
+        Experiment names (``"bakery1"``, see :func:`navbook.datasets.names`: its setup
+        and data files and the image of the original's final map) or recorded file paths
+        (``"bakery/bakery1map.tif"``). Default: every recorded file.
 
     Raises
     ------
@@ -157,9 +191,42 @@ def files_for(names: Sequence[str] | None = None) -> list[str]:
             out[rel] = None
             continue
         ds = datasets.DATASETS[datasets._canonical(name)]
-        for f in ds.all_files:
+        for f in (*ds.all_files, *((ds.map_image,) if ds.map_image else ())):
             out[f"{ds.folder}/{f}"] = None
     return list(out)
+
+
+def book_files() -> list[str]:
+    """The files the book's chapters read: every recorded file but :data:`BOOK_OPTIONAL`."""
+    return [rel for rel in datasets.known_files() if rel not in BOOK_OPTIONAL]
+
+
+def needed_for(rel: str) -> str:
+    """What the dataset file ``rel`` (``"atrium/atrium.scn"``) is needed for, in words.
+
+    >>> needed_for("atrium/atrium.scn")
+    "atrium's laser scans: needed for atrium SLAM"
+    """
+    folder, _, name = rel.partition("/")
+    if folder == "testdata":
+        return "the import test data: needed for chapter 8 and the importer's tests"
+    sets = [ds for ds in datasets.DATASETS.values() if ds.folder == folder]
+    for ds in sets:
+        if ds.map_image == name:
+            return (f"the original's final map of {ds.name}: drawn in the book's datasets "
+                    "chapter")
+    users = [ds.name for ds in sets if name in ds.all_files]
+    if not users:
+        return "no experiment"
+    who = " and ".join(users)
+    ext = Path(name).suffix.lower()
+    if any(name == ds.setup for ds in sets):
+        return f"the settings of {who}: needed for everything with it"
+    if ext in (".cnt", ".enc"):
+        return f"the odometry of {who}: needed for everything with " + (
+            "them" if len(users) > 1 else "it")
+    kind = "beacon observations" if ext == ".bcn" else "laser scans"
+    return f"{who}'s {kind}: needed for {who} SLAM"
 
 
 # --------------------------------------------------------------------------- sources
@@ -169,9 +236,10 @@ class _Failed(Exception):
     """One file could not be obtained or failed verification (``retry``: worth another
     attempt)."""
 
-    def __init__(self, reason: str, *, retry: bool) -> None:
+    def __init__(self, reason: str, *, retry: bool, absent: bool = False) -> None:
         super().__init__(reason)
         self.retry = retry
+        self.absent = absent  # the source does not have the file
 
 
 class _Unreachable(_Failed):
@@ -228,7 +296,8 @@ class _URLSource:
         except requests.HTTPError as e:
             code = e.response.status_code if e.response is not None else 0
             why = _short(e.response.reason or "") if e.response is not None else ""
-            raise _Failed(f"HTTP {code} {why}".rstrip(), retry=code >= 500) from None
+            raise _Failed(f"HTTP {code} {why}".rstrip(), retry=code >= 500,
+                          absent=code == 404) from None
         except requests.RequestException as e:  # ChunkedEncodingError: a truncated transfer
             raise _Failed(f"the transfer was cut short ({_network_reason(e)})",
                           retry=True) from None
@@ -247,7 +316,7 @@ class _DirSource:
     def get(self, rel: str, tmp: Path) -> None:
         src = self.folder / rel
         if not src.is_file():
-            raise _Failed(f"not in {self.folder}", retry=False)
+            raise _Failed(f"not in {self.folder}", retry=False, absent=True)
         try:
             shutil.copyfile(src, tmp)
         except OSError as e:
@@ -294,8 +363,8 @@ def _looks_like_html(path: Path) -> bool:
 
 def _expected(rel: str, sums: dict[str, str], blobs: dict[str, str]) -> str:
     if rel in sums:
-        return f"SHA-256 {sums[rel]} (data/SHA256SUMS)"
-    return f"git blob id {blobs[rel]} (data/GITBLOBSUMS)"
+        return f"SHA-256 {sums[rel]} (navbook/data/SHA256SUMS)"
+    return f"git blob id {blobs[rel]} (navbook/data/GITBLOBSUMS)"
 
 
 def _fetch_one(src, rel: str, final: Path, sums: dict[str, str], blobs: dict[str, str],
@@ -313,7 +382,7 @@ def _fetch_one(src, rel: str, final: Path, sums: dict[str, str], blobs: dict[str
                 raise
             except _Failed as e:  # name what the file should have been
                 raise _Failed(f"{e}; expected {_expected(rel, sums, blobs)}",
-                              retry=e.retry) from None
+                              retry=e.retry, absent=e.absent) from None
             bad = datasets.mismatch(tmp, rel, sums=sums, blobs=blobs)
             if bad:
                 size = tmp.stat().st_size
@@ -392,8 +461,12 @@ def fetch(
     SourceUnreachableError
         The source cannot be reached: the message names the URL, the reason and the two
         ways out (``--from DIR``, ``NAVBOOK_DATA``). The files fetched before are kept.
+    DatasetFetchIncomplete
+        The source lacks some files (a folder without them, HTTP 404) and every other file
+        is verified in place: the message names each absent file and what it is needed
+        for (:func:`needed_for`).
     DatasetFetchError
-        Some files failed (mismatch, truncated, HTTP error, HTML page, absent from the
+        No file is recorded (the package data are missing). Some files failed (mismatch, truncated, HTTP error, HTML page, absent from the
         folder): the message names each file, its URL and what was expected; the others are
         kept. Also for a ``source`` that is neither an http(s) URL nor a folder.
     DatasetNotFoundError
@@ -403,6 +476,11 @@ def fetch(
     if retries < 0:
         raise DatasetFetchError(f"retries must be >= 0, got {retries}")
     rels = files_for(names)
+    if not rels:
+        raise DatasetFetchError(
+            "no dataset file is recorded: the hash lists navbook/data/SHA256SUMS and "
+            "navbook/data/GITBLOBSUMS are missing from this installation of navbook, so "
+            "nothing can be verified; reinstall navbook")
     src = _make_source(default_source() if source is None else source,
                        progressbar=progressbar, timeout=timeout)
     dest = default_destination()[0] if dest is None else Path(dest).expanduser()
@@ -414,25 +492,59 @@ def fetch(
             _fetch_or_keep(src, rel, dest, sums, blobs, retries, report, say)
     except _Unreachable as e:
         rel = list(report.failed)[-1]
-        before = (f"; {len(report.fetched) + len(report.present)} files are in {dest}"
-                  if report.fetched or report.present else "")
+        n_in = len(report.fetched) + len(report.present)
+        before = (f"; {_count(n_in, 'file')} {'is' if n_in == 1 else 'are'} verified in "
+                  f"{dest}" if n_in else "")
         raise SourceUnreachableError(
             f"cannot reach {src.base} ({e}; while fetching {rel}){before}; {WAYS_OUT}",
             report=report) from None
     finally:
         _remove_empty(created)
+    if report.failed and set(report.failed) == set(report.absent):
+        raise DatasetFetchIncomplete(_incomplete_message(report, src, len(rels)),
+                                     report=report)
     if report.failed:
         n_ok = len(report.fetched) + len(report.present)
         what = "; ".join(f"{rel} from {src.where(rel)}: {why}"
                          for rel, why in report.failed.items())
         raise DatasetFetchError(
-            f"{len(report.failed)} of {len(rels)} files could not be fetched and were not "
-            f"kept: {what}. "
-            + (f"The other {n_ok} are verified in {dest}. " if n_ok else "")
+            f"{len(report.failed)} of {_count(len(rels), 'file')} could not be fetched and "
+            f"{'was' if len(report.failed) == 1 else 'were'} not kept: {what}. "
+            + (f"The other {n_ok} {'is' if n_ok == 1 else 'are'} verified in {dest}. "
+               if n_ok else "")
             + "Rerun 'navbook datasets fetch' to retry, or use --from URL (a mirror) or "
             "--from DIR (a local copy), or set NAVBOOK_DATA",
             report=report)
     return report
+
+
+def _incomplete_message(report: FetchReport, src, n: int) -> str:
+    """The message of :class:`DatasetFetchIncomplete`: what is kept, what is absent and
+    what each absent file is needed for, and how to get them."""
+    n_ok = len(report.fetched) + len(report.present)
+    k = len(report.absent)
+    each = "; ".join(
+        f"{rel}, {report.failed[rel].split('; expected')[0]} ({needed_for(rel)}"
+        + (f"; {BOOK_OPTIONAL[rel]})" if rel in BOOK_OPTIONAL else ")")
+        for rel in report.absent)
+    names = []
+    for rel in report.absent:
+        folder, _, name = rel.partition("/")
+        for ds in datasets.DATASETS.values():
+            if ds.folder == folder and name in (*ds.all_files, ds.map_image):
+                names.append(ds.name)
+                break
+        else:
+            names.append(rel)
+    again = " ".join(dict.fromkeys(names))
+    return (f"{n_ok} of {_count(n, 'file')} {'is' if n_ok == 1 else 'are'} verified in "
+            f"{report.destination}; {_count(k, 'file')} {'is' if k == 1 else 'are'} not in "
+            f"the source: {each}. The book needs only those that are there"
+            + ("" if set(report.absent) <= set(BOOK_OPTIONAL) else
+               " (not so here: 'make book' needs every file but "
+               + ", ".join(BOOK_OPTIONAL) + ")")
+            + f". To get the rest: 'navbook datasets fetch {again}' (from the network) or "
+            f"'navbook datasets fetch {again} --from DIR' (another copy)")
 
 
 def _fetch_or_keep(src, rel: str, dest: Path, sums: dict[str, str], blobs: dict[str, str],
@@ -461,6 +573,10 @@ def _fetch_or_keep(src, rel: str, dest: Path, sums: dict[str, str], blobs: dict[
         raise
     except _Failed as e:
         report.failed[rel] = str(e)
+        if e.absent:
+            report.absent.append(rel)
+            say(f"absent   {rel}: not in {src.base} ({needed_for(rel)})")
+            return
         say(f"FAILED   {rel} from {src.where(rel)}: {e}; not kept")
         return
     except OSError as e:  # the destination: not writable, full, a file in the way
