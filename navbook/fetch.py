@@ -537,13 +537,11 @@ def _incomplete_message(report: FetchReport, src, n: int) -> str:
         else:
             names.append(rel)
     again = " ".join(dict.fromkeys(names))
-    return (f"{n_ok} of {_count(n, 'file')} {'is' if n_ok == 1 else 'are'} verified in "
-            f"{report.destination}; {_count(k, 'file')} {'is' if k == 1 else 'are'} not in "
-            f"the source: {each}. The book needs only those that are there"
+    return (f"verified in {report.destination}: {n_ok} of {_count(n, 'file')}; "
+            f"{_count(k, 'file')} {'is' if k == 1 else 'are'} not in the source: {each}. "
             + ("" if set(report.absent) <= set(BOOK_OPTIONAL) else
-               " (not so here: 'make book' needs every file but "
-               + ", ".join(BOOK_OPTIONAL) + ")")
-            + f". To get the rest: 'navbook datasets fetch {again}' (from the network) or "
+               "'make book' needs every file but " + ", ".join(BOOK_OPTIONAL) + ". ")
+            + f"To get the rest: 'navbook datasets fetch {again}' (from the network) or "
             f"'navbook datasets fetch {again} --from DIR' (another copy)")
 
 
