@@ -14,7 +14,7 @@ help:
 	@echo "make benchmarks - print the speed and memory tables"
 	@echo "make notebooks - check the chapters' committed outputs against the library (nbval)"
 	@echo "make browser - open every built page in headless Chromium (after make book)"
-	@echo "make data   - fetch the CAS datasets when NAVBOOK_DATA is unset and data/cas/ is absent"
+	@echo "make data   - check the CAS datasets the book needs, fetch those missing (unless NAVBOOK_DATA is set)"
 	@echo "make lab    - JupyterLab on the chapters and exercises, live sliders (installs the lab extra)"
 
 $(BIN)/python:
@@ -39,15 +39,17 @@ unit: $(STAMP) data bubblewrap
 test: data lint unit notebooks book browser
 
 # --- the datasets -----------------------------------------------------------------------
-# Without NAVBOOK_DATA (CI sets it, so CI never downloads) and without data/cas/, get the CAS
-# toolbox data into the user data folder: `navbook datasets fetch` downloads what is missing
-# and verifies every file (nothing when all are there). If that fails, stop here with its
-# message rather than in eleven chapters.
+# Without NAVBOOK_DATA (CI sets it, so CI never downloads), make sure every file the book
+# needs is in the folder navbook uses (the repository's data/cas/ when it exists, else the
+# user data folder): `navbook datasets fetch --book` checks them, does nothing when all are
+# verified in place (no network needed, e.g. after `navbook datasets fetch --from DIR`) and
+# downloads and verifies only what is missing. If that fails, stop here with its message
+# rather than in eleven chapters.
 data: $(STAMP)
-	@if [ -z "$(NAVBOOK_DATA)" ] && [ ! -d data/cas ]; then \
-	  $(BIN)/navbook datasets fetch || { \
+	@if [ -z "$(NAVBOOK_DATA)" ]; then \
+	  $(BIN)/navbook datasets fetch --book --quiet || { \
 	    echo "make: stopped: the CAS datasets are not here and could not be fetched (see above)." >&2; \
-	    echo "make: run 'navbook datasets fetch --from DIR' with a folder holding them, or set NAVBOOK_DATA to it." >&2; \
+	    echo "make: run '$(BIN)/navbook datasets fetch --from DIR' with a folder holding them, or set NAVBOOK_DATA to it." >&2; \
 	    exit 1; }; \
 	fi
 

@@ -7,8 +7,9 @@
 
 Where the files are looked for, in this order: the ``root`` argument, the environment
 variable ``NAVBOOK_DATA``, the git-ignored folder ``data/cas/`` of the repository (only
-when navbook runs from a checkout of it), the user data folder (:func:`user_data_folder`, e.g. ``~/.local/share/navbook/cas``, where
-``navbook datasets fetch`` puts them); the first that is a folder is used. Each holds the
+when navbook runs from a checkout of it), the user data folder (:func:`user_data_folder`,
+e.g. ``~/.local/share/navbook/cas``, where ``navbook datasets fetch`` puts them); the first
+that is a folder is used. Each holds the
 toolbox's ``data`` folders ``atrium/``, ``bakery/``, ``sjursflat/``, ``testdata/``. The
 files are distributed with the toolbox under the GNU GPL (cas.kth.se/toolbox, openslam.org
 project "cas-rnt"; a copy of its ``toolbox/data/`` folder is in the GitHub repository
@@ -26,10 +27,10 @@ from __future__ import annotations
 
 import hashlib
 import os
-from importlib import resources
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from importlib import resources
 from os import PathLike
 from pathlib import Path
 

@@ -27,7 +27,7 @@ Verification
     says so (:class:`DatasetFetchError`), rather than "fetching" nothing.
 Incomplete sources
     Some copies of the data lack a file (``atrium/atrium.scn``, the atrium's laser scans).
-    A file the source does not have (not in the folder, HTTP 404) while every other file
+    A file a local folder does not have while every other file
     was fetched and verified raises :class:`DatasetFetchIncomplete`, whose message names
     each absent file and what it is needed for (:func:`needed_for`); the verified files
     are kept. ``navbook datasets fetch`` then exits with status 3 (:data:`EXIT_PARTIAL`),
@@ -125,7 +125,8 @@ class FetchReport:
     failed : dict of str to str
         File → why it was not kept.
     absent : list of str
-        Those of ``failed`` that the source does not have (not in the folder, HTTP 404).
+        Those of ``failed`` that the source folder does not have (an incomplete copy; a
+        URL's HTTP 404 is a failure: the mirror is not what it should be).
     """
 
     source: str
@@ -296,8 +297,7 @@ class _URLSource:
         except requests.HTTPError as e:
             code = e.response.status_code if e.response is not None else 0
             why = _short(e.response.reason or "") if e.response is not None else ""
-            raise _Failed(f"HTTP {code} {why}".rstrip(), retry=code >= 500,
-                          absent=code == 404) from None
+            raise _Failed(f"HTTP {code} {why}".rstrip(), retry=code >= 500) from None
         except requests.RequestException as e:  # ChunkedEncodingError: a truncated transfer
             raise _Failed(f"the transfer was cut short ({_network_reason(e)})",
                           retry=True) from None
@@ -462,13 +462,14 @@ def fetch(
         The source cannot be reached: the message names the URL, the reason and the two
         ways out (``--from DIR``, ``NAVBOOK_DATA``). The files fetched before are kept.
     DatasetFetchIncomplete
-        The source lacks some files (a folder without them, HTTP 404) and every other file
+        The source folder lacks some files and every other file
         is verified in place: the message names each absent file and what it is needed
         for (:func:`needed_for`).
     DatasetFetchError
-        No file is recorded (the package data are missing). Some files failed (mismatch, truncated, HTTP error, HTML page, absent from the
-        folder): the message names each file, its URL and what was expected; the others are
-        kept. Also for a ``source`` that is neither an http(s) URL nor a folder.
+        No file is recorded (the package data are missing). Some files failed (mismatch,
+        truncated, HTTP error, HTML page): the message names each file, its URL and what
+        was expected; the others are kept. Also for a ``source`` that is neither an http(s)
+        URL nor a folder.
     DatasetNotFoundError
         An unknown experiment name.
     """

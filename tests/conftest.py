@@ -57,7 +57,7 @@ def reference_dir() -> Path:
 @pytest.fixture
 def record_blob_id(monkeypatch, tmp_path_factory):
     """``record(rel, path)``: record the git blob id of a stand-in file (e.g. a synthetic
-    ``atrium.scn``) for ``rel`` in a copy of ``data/GITBLOBSUMS`` used for this test only,
+    ``atrium.scn``) for ``rel`` in a copy of ``navbook/data/GITBLOBSUMS`` used for this test only,
     as a mirror with a different file would need; returns the id."""
     from navbook import datasets
 

@@ -67,10 +67,17 @@ def test_no_data_folder(tmp_path, monkeypatch):
     assert "navbook datasets fetch" in msg and "--from DIR" in msg
 
 
+def _checkout(folder: Path) -> Path:
+    """A stand-in for a checkout of the repository: ``pyproject.toml`` beside the package."""
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "pyproject.toml").write_text('[project]\nname = "navbook"\n')
+    return folder
+
+
 def test_lookup_order_ends_with_the_user_data_folder(tmp_path, monkeypatch):
     """NAVBOOK_DATA, then the repository's data/cas/, then the user data folder."""
     monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path / "xdg"))
-    monkeypatch.setattr(datasets, "_REPO", tmp_path / "repo")
+    monkeypatch.setattr(datasets, "_REPO", _checkout(tmp_path / "repo"))
     env, repo, user = tmp_path / "env", tmp_path / "repo" / "data" / "cas", tmp_path / "xdg"
     user = user / "navbook" / "cas"
     monkeypatch.setenv("NAVBOOK_DATA", str(env))
@@ -81,6 +88,34 @@ def test_lookup_order_ends_with_the_user_data_folder(tmp_path, monkeypatch):
     monkeypatch.delenv("NAVBOOK_DATA")
     assert datasets.data_root() == repo
     assert datasets.data_root(user) == user
+
+
+def test_outside_a_checkout_only_navbook_data_and_the_user_data_folder(tmp_path, monkeypatch):
+    """Installed from a wheel (no pyproject.toml beside the package, as in site-packages),
+    the lookup is $NAVBOOK_DATA and the user data folder, never site-packages/data/cas."""
+    site = tmp_path / "site-packages"
+    (site / "data" / "cas").mkdir(parents=True)  # even if something made such a folder
+    monkeypatch.setattr(datasets, "_REPO", site)
+    monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path / "xdg"))
+    monkeypatch.setenv("NAVBOOK_DATA", str(tmp_path / "env"))
+    user = tmp_path / "xdg" / "navbook" / "cas"
+    assert datasets.checkout_data_folder() is None
+    assert datasets.lookup_order() == [(tmp_path / "env", "NAVBOOK_DATA"),
+                                       (user, "the user data folder")]
+    monkeypatch.delenv("NAVBOOK_DATA")
+    assert [p for p, _ in datasets.lookup_order()] == [user]
+    with pytest.raises(datasets.DatasetNotFoundError, match="no dataset folder found"):
+        datasets.data_root()
+
+
+def test_the_hash_lists_are_package_data():
+    """Read through importlib.resources from navbook/data/, so a wheel carries them."""
+    from importlib import resources
+
+    pkg = resources.files("navbook") / "data"
+    assert datasets.CHECKSUM_FILE == pkg / "SHA256SUMS"
+    assert datasets.BLOB_FILE == pkg / "GITBLOBSUMS"
+    assert datasets.CHECKSUM_FILE.is_file() and datasets.BLOB_FILE.is_file()
 
 
 def test_checksum_lists_cover_every_file_both_ways():
@@ -97,8 +132,8 @@ def test_checksum_lists_cover_every_file_both_ways():
 
 @pytest.mark.data
 def test_recorded_blob_ids_are_those_of_the_shared_copy(data_dir):
-    """The blob ids of data/GITBLOBSUMS are git's own (``git hash-object``) of the files
-    whose SHA-256 data/SHA256SUMS records."""
+    """The blob ids of navbook/data/GITBLOBSUMS are git's own (``git hash-object``) of the files
+    whose SHA-256 navbook/data/SHA256SUMS records."""
     blobs = datasets.blob_ids()
     for rel, want in datasets.checksums().items():
         assert datasets.sha256(data_dir / rel) == want
@@ -225,9 +260,9 @@ def test_mismatch_names_the_list_that_differs(tmp_path):
     assert datasets.mismatch(p, "x/f", sums={"x/f": h}, blobs={"x/f": b}) is None
     assert datasets.mismatch(p, "x/f", sums={}, blobs={"x/f": b}) is None
     bad = datasets.mismatch(p, "x/f", sums={"x/f": "0" * 64}, blobs={"x/f": b})
-    assert bad == f"SHA-256 is {h}, expected {'0' * 64} (data/SHA256SUMS)"
+    assert bad == f"SHA-256 is {h}, expected {'0' * 64} (navbook/data/SHA256SUMS)"
     bad = datasets.mismatch(p, "x/f", sums={"x/f": h}, blobs={"x/f": "1" * 40})
-    assert bad == f"git blob id is {b}, expected {'1' * 40} (data/GITBLOBSUMS)"
+    assert bad == f"git blob id is {b}, expected {'1' * 40} (navbook/data/GITBLOBSUMS)"
     with pytest.raises(KeyError):
         datasets.mismatch(p, "x/g", sums={"x/f": h}, blobs={})
 

@@ -26,9 +26,9 @@ from navbook.cli import main
 
 ROOT = Path(__file__).resolve().parent.parent
 BAD = "bakery/bakery1.scn"          # the file a faulty server spoils
-SUBSET = ["bakery1", "testdata"]    # experiments of the fault tests (6 files, 1.3 MB)
-SUBSET_FILES = {"bakery/bakery1setup.m", "bakery/bakery1.cnt", BAD, "testdata/testdata.enc",
-                "testdata/testdata.scn", "testdata/testdata.imu"}
+SUBSET = ["bakery1", "testdata"]    # experiments of the fault tests (7 files, 1.4 MB)
+SUBSET_FILES = {"bakery/bakery1setup.m", "bakery/bakery1.cnt", BAD, "bakery/bakery1map.tif",
+                "testdata/testdata.enc", "testdata/testdata.scn", "testdata/testdata.imu"}
 HTML = b"<!DOCTYPE html>\n<html><head><title>Rate limit</title></head><body>Try later</body>"
 
 
@@ -177,7 +177,7 @@ def test_a_bad_file_is_rejected_the_others_kept(mirror, tmp_path, capsys, fault)
         rc, out, err = _run([*argv, url], capsys)
     assert rc == 2
     msg = err.strip()
-    assert msg.startswith("navbook: error: 1 of 6 files could not be fetched") and "\n" not in msg
+    assert msg.startswith("navbook: error: 1 of 7 files could not be fetched") and "\n" not in msg
     assert f"{BAD} from {url}{BAD}: " in msg
     assert f"expected {want}" in msg or f"expected SHA-256 {want}" in msg
     assert {"404": "HTTP 404", "html": "an HTML page", "truncated": "cut short",
@@ -190,7 +190,7 @@ def test_a_bad_file_is_rejected_the_others_kept(mirror, tmp_path, capsys, fault)
     with serve(mirror) as (srv, url):        # a rerun against a good server completes
         rc, out, _ = _run([*argv, url], capsys)
     assert rc == 0 and srv.requests == [BAD]
-    assert "1 fetched, 5 already present" in out
+    assert "1 fetched, 6 already present" in out
     assert _tree(dest) == SUBSET_FILES
 
 
@@ -215,7 +215,7 @@ def test_from_dir_rejects_an_altered_copy(data_dir, tmp_path, capsys):
     (src / altered).unlink()
     (src / altered).symlink_to(data_dir / altered)
     rc, out, _ = _run(argv, capsys)
-    assert rc == 0 and "1 fetched, 5 already present" in out
+    assert rc == 0 and "1 fetched, 6 already present" in out
     assert _tree(dest) == SUBSET_FILES
 
 
@@ -303,6 +303,8 @@ def test_default_source_and_destination(tmp_path, monkeypatch):
     monkeypatch.setenv(fetch.URL_ENV, "http://mirror.example/cas/")
     assert fetch.default_source() == "http://mirror.example/cas/"
     monkeypatch.setattr(datasets, "_REPO", tmp_path / "repo")
+    (tmp_path / "repo").mkdir()
+    (tmp_path / "repo" / "pyproject.toml").write_text("")  # a checkout of the repository
     monkeypatch.setenv("NAVBOOK_DATA", str(tmp_path / "env"))
     assert fetch.default_destination() == (tmp_path / "env", "NAVBOOK_DATA")
     monkeypatch.delenv("NAVBOOK_DATA")
@@ -370,3 +372,104 @@ def test_with_navbook_data_set_make_never_downloads(tmp_path):
                         "-o", f"{_VENV}/.installed", "data"],
                        cwd=clone, env=env, capture_output=True, text=True, timeout=60)
     assert r.returncode == 0 and r.stdout + r.stderr == ""
+
+
+# ------------------------------------------------- the offline path (issue 27, item 3)
+
+
+def _copy_without(data_dir: Path, folder: Path, *, without: set[str]) -> Path:
+    """A local copy of every recorded file of ``data_dir`` except ``without``."""
+    for rel in datasets.known_files():
+        if rel in without or not (data_dir / rel).is_file():
+            continue
+        (folder / rel).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(data_dir / rel, folder / rel)
+    return folder
+
+
+@pytest.mark.data
+def test_from_an_incomplete_copy_keeps_the_rest_and_exits_partial(data_dir, tmp_path, capsys):
+    """A copy without atrium.scn: 21 files verified and kept, exit 3, the absent file named
+    with what it is needed for, the counts right; the book's files are then complete."""
+    src = _copy_without(data_dir, tmp_path / "src", without={"atrium/atrium.scn"})
+    dest = tmp_path / "cas"
+    n = len(datasets.known_files())
+    rc, out, err = _run(["datasets", "fetch", "--from", str(src), "--to", str(dest)], capsys)
+    assert rc == fetch.EXIT_PARTIAL == 3
+    assert f"fetching {n} files from {src}" in out
+    assert "absent   atrium/atrium.scn" in out
+    msg = err.strip()
+    assert "\n" not in msg and msg.startswith("navbook: partial: ")
+    assert f"verified in {dest}: {n - 1} of {n} files; 1 file is not in the source: " in msg
+    assert "atrium/atrium.scn, not in" in msg
+    assert "atrium's laser scans: needed for atrium SLAM" in msg
+    assert "'navbook datasets fetch atrium'" in msg and "files are in" not in msg
+    assert _tree(dest) == set(datasets.known_files()) - {"atrium/atrium.scn"}
+    rc, out, err = _run(["datasets", "fetch", "--book", "--from", str(src), "--to", str(dest)],
+                        capsys)
+    assert rc == 0 and err == ""
+    assert f"0 fetched, {n - 1} already present: all {n - 1} files are verified" in out
+
+
+@pytest.mark.data
+def test_a_copy_lacking_a_file_the_book_needs_says_so(data_dir, tmp_path):
+    src = _copy_without(data_dir, tmp_path / "src", without={"bakery/bakery1map.tif"})
+    with pytest.raises(fetch.DatasetFetchIncomplete) as e:
+        fetch.fetch(["bakery1"], source=src, dest=tmp_path / "cas")
+    msg = str(e.value)
+    assert "verified in" in msg and ": 3 of 4 files; 1 file is not in the source" in msg
+    assert "the original's final map of bakery1: drawn in the book's datasets chapter" in msg
+    assert "'make book' needs every file but atrium/atrium.scn" in msg
+    assert e.value.report.absent == ["bakery/bakery1map.tif"]
+
+
+def test_an_experiment_brings_its_map_image_and_every_file_says_what_it_is_for():
+    assert fetch.files_for(["bakery1"]) == ["bakery/bakery1setup.m", "bakery/bakery1.cnt",
+                                            "bakery/bakery1.scn", "bakery/bakery1map.tif"]
+    assert "atrium/atriummap.tif" in fetch.files_for(["atrium"])
+    assert set(fetch.book_files()) == set(datasets.known_files()) - {"atrium/atrium.scn"}
+    assert fetch.needed_for("atrium/atrium.scn") == "atrium's laser scans: needed for atrium SLAM"
+    assert fetch.needed_for("sjursflat/sjursflat.bcn") == (
+        "sjursflat-beacons's beacon observations: needed for sjursflat-beacons SLAM")
+    for rel in datasets.known_files():
+        assert fetch.needed_for(rel) != "no experiment", rel
+
+
+def test_nothing_to_fetch_when_files_are_expected_is_an_error(tmp_path, monkeypatch, capsys):
+    """An installation without the hash lists must not report 'all 0 verified'."""
+    monkeypatch.setattr(datasets, "CHECKSUM_FILE", tmp_path / "none1")
+    monkeypatch.setattr(datasets, "BLOB_FILE", tmp_path / "none2")
+    rc, out, err = _run(["datasets", "fetch", "--from", str(tmp_path), "--to",
+                         str(tmp_path / "cas")], capsys)
+    assert rc == 2 and "no dataset file is recorded" in err and "verified" not in out
+
+
+def test_datasets_without_data_mentions_the_offline_way(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(datasets, "_REPO", tmp_path / "site-packages")
+    rc, out, _ = _run(["datasets", "--no-steps"], capsys)
+    assert rc == 0
+    first = out.splitlines()[0]
+    assert first.startswith("data folder: none found") and "--from DIR" in first
+    assert "site-packages" not in out.split("simulated")[0]
+
+
+@pytest.mark.data
+@pytest.mark.skipif(shutil.which("make") is None or not (_VENV / "bin" / "navbook").exists(),
+                    reason="needs make and the navbook command in this environment")
+def test_make_data_proceeds_when_the_user_data_folder_has_the_books_files(data_dir, tmp_path):
+    """After `navbook datasets fetch --from DIR` into the user data folder with a copy that
+    lacks atrium.scn, `make data` succeeds without the network."""
+    user = tmp_path / "xdg" / "navbook" / "cas"
+    _copy_without(data_dir, user, without={"atrium/atrium.scn"})
+    clone = tmp_path / "clone"
+    clone.mkdir()
+    shutil.copy(ROOT / "Makefile", clone / "Makefile")
+    env = {k: v for k, v in os.environ.items() if k not in ("NAVBOOK_DATA", *_MAKE_VARS)}
+    env.update(HOME=str(tmp_path / "home"), XDG_DATA_HOME=str(tmp_path / "xdg"))
+    with closed_port() as port:
+        env[fetch.URL_ENV] = f"http://127.0.0.1:{port}/"
+        r = subprocess.run(["make", "--no-print-directory", f"VENV={_VENV}", "-o",
+                            f"{_VENV}/.installed", "data"], cwd=clone, env=env,
+                           capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert f"0 fetched, 21 already present: all 21 files are verified in {user}" in r.stdout
