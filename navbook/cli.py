@@ -486,7 +486,9 @@ def _cmd_slam(args: argparse.Namespace) -> int:
             f"{excerpt(f.name)} is missing: SLAM needs it; put it at {excerpt(f, 200)} (it is "
             "not in every copy of the CAS toolbox data, see the README); "
             f"'navbook rawdata {excerpt(args.experiment, 200)}' replays the odometry from the "
-            "encoder file alone")
+            "encoder file alone"
+            + (f"; 'navbook datasets fetch {unchecked.name}' gets the file"
+               if unchecked.name in _datasets().DATASETS else ""))
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         exp = load_experiment(args.experiment, root=args.root)

@@ -85,6 +85,7 @@ def test_slam_atrium_without_scans_says_what_to_do(data_dir, capsys):
     assert "atrium.scn is missing" in err
     assert str(data_dir / "atrium" / "atrium.scn") in err
     assert "navbook rawdata atrium" in err
+    assert "'navbook datasets fetch atrium' gets the file" in err
 
 
 def test_rawdata_atrium_works_with_encoders_alone(data_dir, tmp_path, capsys):
