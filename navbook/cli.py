@@ -404,6 +404,14 @@ class _Outputs:
     def add(self, option: str, path: Path, write: Callable[[Path], object]) -> None:
         self._items.append((option, path, write))
 
+    #: What each option writes, for :meth:`say_where`.
+    WHAT = {"--save-map": "map", "--history": "history", "--plot": "figure"}
+
+    def say_where(self) -> None:
+        """One line on stdout per file written: ``figure written to map.png``."""
+        for option, path, _ in self._items:
+            print(f"{self.WHAT.get(option, option)} written to {path}")
+
     def commit(self) -> None:
         done: list[tuple[Path, Path]] = []
         placed: list[Path] = []
@@ -502,11 +510,8 @@ def _cmd_slam(args: argparse.Namespace) -> int:
     bar = None
     poses: list = []                     # the estimated path, for --plot
 
-    if not args.quiet:
-        from tqdm import tqdm
-
-        bar = tqdm(total=args.steps, unit="step", file=sys.stderr, desc="slam",
-                   dynamic_ncols=True, leave=False)
+    if not args.quiet and sys.stderr.isatty():  # a bar only where someone watches it
+        bar = _progress_bar(exp, args.start, args.steps)
 
     def on_step(res, m):
         if args.plot:
@@ -532,7 +537,25 @@ def _cmd_slam(args: argparse.Namespace) -> int:
     out.commit()
     if not args.quiet:
         print(res.summary())
+    out.say_where()
     return 0
+
+
+def _progress_bar(exp, start: int, steps: int | None):
+    """The slam progress bar on stderr: its total is the number of steps the run will take
+    (counted from the data files), and it stays as a one-line summary when done."""
+    from tqdm import tqdm
+
+    from navbook.io import count_steps
+
+    try:
+        total: int | None = max(0, count_steps(exp) - (start - 1))
+    except NavbookInputError:  # the run itself reports what is wrong with the data
+        total = None
+    if steps is not None:
+        total = steps if total is None else min(total, steps)
+    return tqdm(total=total, unit="step", file=sys.stderr, desc="slam", dynamic_ncols=True,
+                leave=True)
 
 
 def _floor_plan_figure(m, poses, experiment, n_steps: int, infinite: bool = False):
@@ -616,6 +639,39 @@ def _add_grade(subparsers: argparse._SubParsersAction) -> None:
     )
     add_arguments(p)
     p.set_defaults(handler=run)
+
+
+@subcommand
+def _add_exercises(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "exercises", help="get the exercises (stubs and statements) to work on",
+        description="Copy the exercise stubs (exNN_*.py, the files you edit) and their "
+        "statement notebooks (exNN_*.ipynb) into a folder of your own; then "
+        "'navbook grade DIR' grades them. Works from an installed navbook too.",
+        usage="navbook exercises get [DIR] [--force]",
+    )
+    sub = p.add_subparsers(title="actions", metavar="get", required=True)
+    g = sub.add_parser("get", prog="navbook exercises get",
+                       help="copy the stubs and statement notebooks into DIR",
+                       description="Copy the exercise stubs and statement notebooks into "
+                       "DIR (default: exercises). Refuses when any of them is there already, "
+                       "unless --force.")
+    g.add_argument("dir", nargs="?", default="exercises", type=Path, metavar="DIR",
+                   help="folder to copy them into (default: exercises, what 'navbook grade' "
+                   "grades by default)")
+    g.add_argument("--force", action="store_true",
+                   help="overwrite exercise files already in DIR (your answers are lost)")
+    g.set_defaults(handler=_cmd_exercises_get)
+
+
+def _cmd_exercises_get(args: argparse.Namespace) -> int:
+    from navbook.exercises import get
+
+    files = get(args.dir, force=args.force)
+    stubs = sum(f.suffix == ".py" for f in files)
+    print(f"{stubs} exercise stubs and {len(files) - stubs} statement notebooks written to "
+          f"{args.dir}; edit the stubs, then run 'navbook grade {args.dir}'")
+    return 0
 
 
 # ----------------------------------------------------- simulate, localize, consistency
@@ -718,6 +774,7 @@ def _cmd_localize(args: argparse.Namespace) -> int:
     out.commit()
     if not args.quiet:
         print(res.summary())
+    out.say_where()
     return 0
 
 
@@ -726,7 +783,7 @@ def _add_consistency(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "consistency", help="NEES of a history against ground truth (navbook.consistency)",
         description="Compare a history CSV (navbook slam/localize --history) with a "
-        "truth.csv (navbook simulate): mean NEES, the fraction of steps inside the 95 %% "
+        "truth.csv (navbook simulate): mean NEES, the fraction of steps inside the 95 % "
         "chi-square bounds, and a verdict.",
     )
     p.add_argument("history", type=Path, metavar="HISTORY.csv")
@@ -761,6 +818,7 @@ def _cmd_consistency(args: argparse.Namespace) -> int:
         out = _Outputs()
         out.add("--plot", args.plot, _figure_writer(fig))
         out.commit()
+        out.say_where()
     return 0
 
 

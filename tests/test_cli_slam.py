@@ -24,7 +24,9 @@ def test_slam_writes_map_history_and_plot(data_dir, tmp_path, capsys):
     out, err = capsys.readouterr()
     assert rc == 0
     assert "12 steps" in out and "features" in out and "pairings" in out and " s." in out
-    assert "slam" in err   # the progress bar goes to stderr
+    assert err == ""   # stderr is no terminal here: no progress bar
+    assert f"map written to {mp}" in out and f"history written to {hist}" in out
+    assert f"figure written to {png}" in out
     rows = list(csv.reader(hist.open()))
     assert tuple(rows[0]) == HISTORY_HEADER
     ref = run_slam("bakery3", steps=12, compat=True)
@@ -34,6 +36,22 @@ def test_slam_writes_map_history_and_plot(data_dir, tmp_path, capsys):
     np.testing.assert_array_equal(d["state"], ref.map.x)
     assert png.stat().st_size > 10_000
     assert not list(tmp_path.glob("*.part"))
+
+
+def test_the_progress_bar_on_a_terminal_has_a_total_and_stays(data_dir, capsys, monkeypatch):
+    """On a terminal: the bar goes to stderr, knows its total (the steps the run takes) and
+    is left as a one-line summary (the last line, ending at 100 %)."""
+    import sys
+
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True)
+    monkeypatch.setenv("COLUMNS", "100")
+    assert main(["slam", "bakery3", "--steps", "12"]) == 0
+    err = capsys.readouterr().err
+    last = err.replace("\r", "\n").strip().splitlines()[-1]
+    assert last.startswith("slam: 100%") and "12/12" in last, err
+    assert main(["slam", "bakery3", "--start", "70"]) == 0  # 72 steps in bakery3: 3 left
+    last = capsys.readouterr().err.replace("\r", "\n").strip().splitlines()[-1]
+    assert "3/3" in last, last
 
 
 def test_history_matches_reference_steps(data_dir, reference_dir, tmp_path):

@@ -30,7 +30,7 @@ FLOORS: list[tuple[str, ...]] = [
     ("datasets", "fetch", "robots", "features"),
     ("map", "extraction"),
     ("slam", "localization", "sim", "consistency"),
-    ("plotting", "widgets", "gallery", "cli", "grading", "__main__", ""),
+    ("plotting", "widgets", "gallery", "cli", "grading", "exercises", "__main__", ""),
 ]
 TOP = len(FLOORS) - 1
 #: Third-party packages only the top floor may import.
