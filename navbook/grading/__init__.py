@@ -139,7 +139,8 @@ def run(args: argparse.Namespace) -> int:
         return 0
     path = Path(args.path)
     if not path.exists() and not path.is_symlink():
-        print(f"navbook: error: grade: {path} does not exist", file=sys.stderr)
+        print(f"navbook: error: grade: {path} does not exist ('navbook exercises get "
+              f"{path}' copies the exercise stubs there)", file=sys.stderr)
         return 2
     if args.batch:
         if not path.is_dir():
