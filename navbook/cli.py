@@ -83,9 +83,23 @@ def load_experiment(spec: str, *, root: str | None = None):
     return datasets.load(spec, root=root)
 
 
+#: The simulated experiments (:data:`navbook.sim.SIM_DATASETS`, not imported for --help:
+#: tests/test_cli_io.py checks the two agree).
+SIM_NAMES = ("sim-corridor", "sim-beacons")
+
+
+def _experiment_names() -> str:
+    """The experiment names for the help texts: the CAS ones and the simulated ones."""
+    from navbook.datasets import DATASETS
+
+    return (", ".join(DATASETS) + " (the CAS data, 'navbook datasets fetch'); "
+            + ", ".join(SIM_NAMES) + " (simulated, no download)")
+
+
 def _add_experiment_args(p: argparse.ArgumentParser) -> None:
     """The arguments every per-experiment subcommand shares."""
-    p.add_argument("experiment", help="setup file (.m or .toml) or experiment name")
+    p.add_argument("experiment", help="setup file (.m or .toml) or experiment name: "
+                   + _experiment_names())
     p.add_argument("--start", type=int, default=1, help="first step (skip START-1 steps)")
     p.add_argument("--steps", type=int, default=None, help="at most this many steps")
     p.add_argument("--root", help="data folder for experiment names")
@@ -448,8 +462,9 @@ def _add_slam(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "slam", help="build a stochastic map (EKF-SLAM with NNSF)",
         description="Run EKF-SLAM with nearest-neighbour matching on an experiment (the "
-        "toolbox's slam): prints a progress bar on stderr and a summary; optionally saves "
-        "the map, the per-step history and a figure of the map.",
+        "toolbox's slam): prints a progress bar on stderr (on a terminal) and a summary; "
+        "optionally saves the map, the per-step history and a figure of the map, and says "
+        "where. Experiments: " + _experiment_names() + ".",
     )
     _add_experiment_args(p)
     p.add_argument("--compat", action="store_true",
@@ -832,6 +847,18 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"navbook: error: {self.prog}: {message} (see '{self.prog} --help')\n")
 
 
+_EXAMPLES = """examples:
+  navbook slam sim-corridor --plot runs/map.png      SLAM on simulated data, no download
+  navbook datasets                                   which CAS data navbook found, and where
+  navbook datasets fetch                             download and verify the CAS data
+  navbook datasets fetch --from DIR                  copy them from a folder (offline)
+  navbook slam bakery1 --plot runs/bakery1.png       SLAM on a CAS experiment
+  navbook exercises get my-exercises                 the exercise stubs and statements
+  navbook grade my-exercises                         grade them
+
+'navbook COMMAND --help' describes each command."""
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every registered subcommand."""
     from navbook import __version__
@@ -839,6 +866,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="navbook",
         description="navbook: the CAS Robot Navigation Toolbox re-created in Python.",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog=_EXAMPLES,
     )
     parser.add_argument("--version", action="version", version=f"navbook {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")

@@ -48,3 +48,29 @@ def test_outside_a_checkout_the_package_copy_is_used(tmp_path, monkeypatch):
     monkeypatch.setattr(exercises.resources, "files", lambda name: pkg)
     assert exercises.names() == ["ex01_geometry.py"]
     assert [p.name for p in exercises.get(tmp_path / "out")] == ["ex01_geometry.py"]
+
+
+# ------------------------------------------------------- the command line's help texts
+
+
+def _help(argv, capsys) -> str:
+    assert main([*argv, "--help"]) == 0
+    return capsys.readouterr().out
+
+
+def test_help_texts_show_examples_names_and_no_format_escapes(capsys):
+    from navbook import cli
+    from navbook.sim import SIM_DATASETS
+
+    top = _help([], capsys)
+    assert "examples:" in top and "navbook datasets fetch --from DIR" in top
+    assert "navbook exercises get" in top
+    assert tuple(SIM_DATASETS) == cli.SIM_NAMES
+    slam = " ".join(_help(["slam"], capsys).split()).replace("- ", "-")  # wrapped at a -
+    for name in ("atrium", "bakery1", "sjursflat-lines", "sim-corridor", "sim-beacons"):
+        assert name in slam, name
+    assert "%%" not in _help(["consistency"], capsys)
+    usage = _help(["datasets"], capsys).split("\n\n")[0]
+    assert usage.startswith("usage: navbook datasets [-h] [--root DIR] [--no-steps]\n")
+    assert "navbook datasets fetch [NAME ...]" in usage  # fetch: an action, not required
+    assert "Exit status" in _help(["datasets", "fetch"], capsys)
