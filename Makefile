@@ -6,13 +6,14 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: book test lint unit notebooks browser chromium bubblewrap benchmarks clean help data lab
+.PHONY: book test lint unit notebooks notebooks-portable browser chromium bubblewrap benchmarks clean help data lab
 
 help:
 	@echo "make book   - build the rendered book into _build/html (creates .venv if needed)"
 	@echo "make test   - run everything CI checks (lint, unit tests, notebooks, exercises)"
 	@echo "make benchmarks - print the speed and memory tables"
 	@echo "make notebooks - check the chapters' committed outputs against the library (nbval)"
+	@echo "make notebooks-portable - the same under other BLAS threads, CPU kernels and SIMD paths"
 	@echo "make browser - open every built page in headless Chromium (after make book)"
 	@echo "make data   - check the CAS datasets the book needs, fetch those missing (unless NAVBOOK_DATA is set)"
 	@echo "make lab    - JupyterLab on the chapters and exercises, live sliders (installs the lab extra)"
@@ -71,6 +72,24 @@ $(NPM_STAMP): package.json package-lock.json
 notebooks: $(STAMP) data
 	$(VENV_PATH) NAVBOOK_STATIC=1 $(BIN)/python -m pytest -p no:cacheprovider --nbval --nbval-current-env \
 	  --nbval-sanitize-with chapters/nbval_sanitize.cfg --nbval-cell-timeout=600 $(CHAPTERS)
+
+# The same check on "another machine": other BLAS thread counts, OpenBLAS's kernels for an
+# older CPU and numpy without its SIMD paths above the baseline (a student's laptop is not
+# CI's). A chapter must print nothing whose digits depend on these. Not part of `make test`:
+# it runs every chapter three more times.
+NPY_SIMD = $(shell $(BIN)/python -c "import numpy; m = getattr(numpy, '_core', None) or numpy.core; \
+  u = m._multiarray_umath; print(' '.join(k for k in u.__cpu_dispatch__ if u.__cpu_features__.get(k)))" 2>/dev/null)
+PORTABLE_ENVS := "OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1" \
+                 "OPENBLAS_NUM_THREADS=3 OMP_NUM_THREADS=3" \
+                 "OPENBLAS_CORETYPE=Prescott NPY_DISABLE_CPU_FEATURES='$(NPY_SIMD)'"
+
+notebooks-portable: $(STAMP) data
+	@export $(VENV_PATH) NAVBOOK_STATIC=1; for e in $(PORTABLE_ENVS); do \
+	  echo "make notebooks-portable: nbval with $$e"; \
+	  eval "env $$e $(BIN)/python -m pytest -q -p no:cacheprovider \
+	    --nbval --nbval-current-env --nbval-sanitize-with chapters/nbval_sanitize.cfg \
+	    --nbval-cell-timeout=600 $(CHAPTERS)" || { echo "make: the chapters differ with $$e" >&2; exit 1; }; \
+	done
 
 # A clean build that executes every notebook; any warning fails it.
 book: $(STAMP) data $(NPM_STAMP)

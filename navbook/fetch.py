@@ -18,7 +18,7 @@ Destination
     (:func:`navbook.datasets.user_data_folder`) — the folders the dataset lookup searches.
 Verification
     Each file is written to a temporary name beside its place, checked against every hash
-    recorded for it (``data/SHA256SUMS``, ``data/GITBLOBSUMS``; ``atrium.scn`` is known
+    recorded for it (``navbook/data/SHA256SUMS``, ``GITBLOBSUMS``; ``atrium.scn`` is known
     only by its git blob id) and only then renamed into place. A file that fails is
     deleted (nothing unverified is kept) and the others are kept; a file already in place
     and verified is not downloaded again. A file with no recorded hash is never fetched.

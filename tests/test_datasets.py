@@ -186,7 +186,7 @@ def test_supplied_atrium_scan_is_checked_by_its_git_blob_id(data_dir, tmp_path,
         datasets.load("atrium", root=tmp_path)
     msg = str(e.value)
     assert str(scn) in msg and "be58caaec0d60211ca053b8b0582e195cd6ae70a" in msg
-    assert "data/GITBLOBSUMS" in msg and datasets.git_blob_sha1(scn) in msg
+    assert "navbook/data/GITBLOBSUMS" in msg and datasets.git_blob_sha1(scn) in msg
     # recorded as a mirror's file, it is verified (no note) and read like the others
     record_blob_id("atrium/atrium.scn", scn)
     with warnings.catch_warnings():
