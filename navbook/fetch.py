@@ -27,12 +27,12 @@ Verification
     says so (:class:`DatasetFetchError`), rather than "fetching" nothing.
 Incomplete sources
     Some copies of the data lack a file (``atrium/atrium.scn``, the atrium's laser scans).
-    A file a local folder does not have while every other file
-    was fetched and verified raises :class:`DatasetFetchIncomplete`, whose message names
-    each absent file and what it is needed for (:func:`needed_for`); the verified files
-    are kept. ``navbook datasets fetch`` then exits with status 3 (:data:`EXIT_PARTIAL`),
-    not 2, and ``navbook datasets fetch --book`` (what ``make book`` runs) succeeds as long
-    as every file the book needs (:func:`book_files`) is there.
+    When a local folder lacks some files and every other file was fetched and verified,
+    :class:`DatasetFetchIncomplete` is raised; its message names each absent file and
+    what it is needed for (:func:`needed_for`), and the verified files are kept.
+    ``navbook datasets fetch`` then exits with status 3 (:data:`EXIT_PARTIAL`), not 2, and
+    ``navbook datasets fetch --book`` (what ``make book`` runs) succeeds as long as every
+    file the book needs (:func:`book_files`) is there.
 
 >>> from navbook.fetch import fetch
 >>> report = fetch(["bakery1"], source="/path/to/cas", dest="/tmp/cas")   # doctest: +SKIP
@@ -227,7 +227,8 @@ def needed_for(rel: str) -> str:
         return f"the odometry of {who}: needed for everything with " + (
             "them" if len(users) > 1 else "it")
     kind = "beacon observations" if ext == ".bcn" else "laser scans"
-    return f"{who}'s {kind}: needed for {who} SLAM"
+    whose = f"{who}'s {kind}" if len(users) == 1 else f"the {kind} of {who}"
+    return f"{whose}: needed for {who} SLAM"
 
 
 # --------------------------------------------------------------------------- sources
