@@ -147,3 +147,18 @@ def test_packaging_metadata():
     m = re.search(r"!\[[^\]]+\]\((docs/[^)]+\.png)\)", readme)
     assert m and (ROOT / m.group(1)).is_file()
     assert (ROOT / m.group(1)).stat().st_size < 200_000  # small
+
+
+_TINY = re.compile(r"\b\d(?:\.\d+)?e-(?:0?9|[1-9]\d)\b")  # 1e-9 and below, as the hook's
+
+
+@pytest.mark.parametrize("path", [*CHAPTERS, *sorted((ROOT / "exercises").glob("*.ipynb"))],
+                         ids=lambda p: p.name)
+def test_no_notebook_prints_rounding_level_numbers(path):
+    """nbval compares printed text digit for digit: a finite-difference error or a 1e-19
+    difference prints other digits on another CPU, BLAS or thread count. Print the bound."""
+    nb = json.loads(path.read_text(encoding="utf-8"))
+    for i, cell in enumerate(nb["cells"]):
+        for out in cell.get("outputs", []):
+            text = "".join(out.get("text") or out.get("data", {}).get("text/plain", ""))
+            assert not _TINY.search(text), f"cell {i}: {_TINY.search(text).group(0)} in {text!r}"
