@@ -6,15 +6,16 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: book book-instructors test lint unit notebooks browser chromium bubblewrap benchmarks clean help data lab
+.PHONY: book book-instructors test lint unit notebooks notebooks-portable browser chromium bubblewrap benchmarks clean help data lab
 
 help:
 	@echo "make book   - build the rendered book into _build/html (creates .venv if needed)"
 	@echo "make test   - run everything CI checks (lint, unit tests, notebooks, exercises)"
 	@echo "make benchmarks - print the speed and memory tables"
 	@echo "make notebooks - check the chapters' committed outputs against the library (nbval)"
+	@echo "make notebooks-portable - the same under other BLAS threads, CPU kernels and SIMD paths"
 	@echo "make browser - open every built page in headless Chromium (after make book)"
-	@echo "make data   - fetch the CAS datasets when NAVBOOK_DATA is unset and data/cas/ is absent"
+	@echo "make data   - check the CAS datasets the book needs, fetch those missing (unless NAVBOOK_DATA is set)"
 	@echo "make book-instructors - the book with worked solutions (never published)"
 	@echo "make lab    - JupyterLab on the chapters and exercises, live sliders (installs the lab extra)"
 
@@ -52,15 +53,17 @@ unit: $(STAMP) data bubblewrap
 test: data lint unit notebooks book browser
 
 # --- the datasets -----------------------------------------------------------------------
-# Without NAVBOOK_DATA (CI sets it, so CI never downloads) and without data/cas/, get the CAS
-# toolbox data into the user data folder: `navbook datasets fetch` downloads what is missing
-# and verifies every file (nothing when all are there). If that fails, stop here with its
-# message rather than in eleven chapters.
+# Without NAVBOOK_DATA (CI sets it, so CI never downloads), make sure every file the book
+# needs is in the folder navbook uses (the repository's data/cas/ when it exists, else the
+# user data folder): `navbook datasets fetch --book` checks them, does nothing when all are
+# verified in place (no network needed, e.g. after `navbook datasets fetch --from DIR`) and
+# downloads and verifies only what is missing. If that fails, stop here with its message
+# rather than in eleven chapters.
 data: $(STAMP)
-	@if [ -z "$(NAVBOOK_DATA)" ] && [ ! -d data/cas ]; then \
-	  $(BIN)/navbook datasets fetch || { \
+	@if [ -z "$(NAVBOOK_DATA)" ]; then \
+	  $(BIN)/navbook datasets fetch --book --quiet || { \
 	    echo "make: stopped: the CAS datasets are not here and could not be fetched (see above)." >&2; \
-	    echo "make: run 'navbook datasets fetch --from DIR' with a folder holding them, or set NAVBOOK_DATA to it." >&2; \
+	    echo "make: run '$(BIN)/navbook datasets fetch --from DIR' with a folder holding them, or set NAVBOOK_DATA to it." >&2; \
 	    exit 1; }; \
 	fi
 
@@ -94,6 +97,24 @@ book-instructors: $(STAMP) $(NPM_STAMP)
 	$(VENV_PATH) NAVBOOK_STATIC=1 $(BIN)/jupyter-book build . --toc _instructors/_toc.yml \
 	  --config _instructors/_config.yml --path-output _build/instructors -W -n --keep-going
 	@echo "The instructors' edition is at $(CURDIR)/_build/instructors/_build/html/index.html"
+
+# The same check on "another machine": other BLAS thread counts, OpenBLAS's kernels for an
+# older CPU and numpy without its SIMD paths above the baseline (a student's laptop is not
+# CI's). A chapter must print nothing whose digits depend on these. Not part of `make test`:
+# it runs every chapter three more times.
+NPY_SIMD = $(shell $(BIN)/python -c "import numpy; m = getattr(numpy, '_core', None) or numpy.core; \
+  u = m._multiarray_umath; print(' '.join(k for k in u.__cpu_dispatch__ if u.__cpu_features__.get(k)))" 2>/dev/null)
+PORTABLE_ENVS := "OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1" \
+                 "OPENBLAS_NUM_THREADS=3 OMP_NUM_THREADS=3" \
+                 "OPENBLAS_CORETYPE=Prescott NPY_DISABLE_CPU_FEATURES='$(NPY_SIMD)'"
+
+notebooks-portable: $(STAMP) data
+	@export $(VENV_PATH) NAVBOOK_STATIC=1; for e in $(PORTABLE_ENVS); do \
+	  echo "make notebooks-portable: nbval with $$e"; \
+	  eval "env $$e $(BIN)/python -m pytest -q -p no:cacheprovider \
+	    --nbval --nbval-current-env --nbval-sanitize-with chapters/nbval_sanitize.cfg \
+	    --nbval-cell-timeout=600 $(CHAPTERS)" || { echo "make: the chapters differ with $$e" >&2; exit 1; }; \
+	done
 
 # A clean build that executes every notebook; any warning fails it.
 book: $(STAMP) data $(NPM_STAMP)

@@ -89,9 +89,23 @@ def load_experiment(spec: str, *, root: str | None = None):
     return datasets.load(spec, root=root)
 
 
+#: The simulated experiments (:data:`navbook.sim.SIM_DATASETS`, not imported for --help:
+#: tests/test_cli_io.py checks the two agree).
+SIM_NAMES = ("sim-corridor", "sim-beacons")
+
+
+def _experiment_names() -> str:
+    """The experiment names for the help texts: the CAS ones and the simulated ones."""
+    from navbook.datasets import DATASETS
+
+    return (", ".join(DATASETS) + " (the CAS data, 'navbook datasets fetch'); "
+            + ", ".join(SIM_NAMES) + " (simulated, no download)")
+
+
 def _add_experiment_args(p: argparse.ArgumentParser) -> None:
     """The arguments every per-experiment subcommand shares."""
-    p.add_argument("experiment", help="setup file (.m or .toml) or experiment name")
+    p.add_argument("experiment", help="setup file (.m or .toml) or experiment name: "
+                   + _experiment_names())
     p.add_argument("--start", type=int, default=1, help="first step (skip START-1 steps)")
     p.add_argument("--steps", type=int, default=None, help="at most this many steps")
     p.add_argument("--root", help="data folder for experiment names")
@@ -114,19 +128,29 @@ def _add_datasets(subparsers: argparse._SubParsersAction) -> None:
         description="List the CAS experiments (setup file, data files present and verified, "
         "the number of steps the data provide) and every data file: verified, modified, "
         "unverified or missing, and where it was found. The data folder is the first that "
-        "exists of: --root, $NAVBOOK_DATA, the repository's data/cas/, the user data folder. "
-        "'navbook datasets fetch' downloads the missing files and verifies them.",
+        "exists of: --root, $NAVBOOK_DATA, the repository's data/cas/ (in a checkout), the "
+        "user data folder. 'navbook datasets fetch' downloads the missing files and verifies "
+        "them; 'navbook datasets fetch --from DIR' copies them from a folder (offline).",
+        usage="navbook datasets [-h] [--root DIR] [--no-steps]\n"
+              "       navbook datasets fetch [NAME ...] [--from URL|DIR] [--to DIR] [--book]",
     )
-    p.add_argument("--root", help="data folder (default: the lookup above)")
+    p.add_argument("--root", metavar="DIR", help="data folder (default: the lookup above)")
     p.add_argument("--no-steps", action="store_true", help="do not count steps (faster)")
     p.set_defaults(handler=_cmd_datasets)
-    sub = p.add_subparsers(title="actions", metavar="fetch")
+    sub = p.add_subparsers(title="actions (optional)", metavar="fetch")
     f = sub.add_parser(
         "fetch", help="download the missing data files and verify them",
+        prog="navbook datasets fetch",
         description="Download (or copy) the CAS toolbox's data files that are missing and "
-        "verify each against data/SHA256SUMS and data/GITBLOBSUMS before it is kept: written "
+        "verify each against the hashes navbook records (navbook/data/SHA256SUMS and "
+        "GITBLOBSUMS) before it is kept: written "
         "to a temporary name, verified, renamed; a file that fails is deleted and the others "
         "are kept. Files already in place and verified are not downloaded again.",
+        epilog="Exit status: 0 when every requested file is verified in place; 3 (partial) "
+        "when the source lacks some files (e.g. a copy without atrium/atrium.scn) and every "
+        "other file is verified and kept, each absent file named with what it is needed "
+        "for; 2 for any other failure. Offline: 'navbook datasets fetch --from DIR' with a "
+        "folder holding atrium/ bakery/ sjursflat/ testdata/.",
     )
     f.add_argument("names", nargs="*", metavar="NAME",
                    help="experiments (bakery1, atrium, ...) or files (bakery/bakery1map.tif); "
@@ -141,6 +165,10 @@ def _add_datasets(subparsers: argparse._SubParsersAction) -> None:
     f.add_argument("--retries", type=int, default=2,
                    help="further attempts per file after a network error (default 2)")
     f.add_argument("--no-progress", action="store_true", help="no progress bars")
+    f.add_argument("--book", action="store_true",
+                   help="the files the book needs (all but atrium/atrium.scn); what "
+                   "'make book' runs: nothing is fetched when they are all verified in place")
+    f.add_argument("--quiet", action="store_true", help="no line per file, only the summary")
     f.set_defaults(handler=_cmd_datasets_fetch)
 
 
@@ -151,7 +179,9 @@ def _cmd_datasets(args: argparse.Namespace) -> int:
     tried = datasets.lookup_order(args.root)
     found = next(((p, why) for p, why in tried if p.is_dir()), None)
     print("data folder: " + (f"{found[0]} ({found[1]})" if found else
-                             "none found; 'navbook datasets fetch' downloads the data"))
+                             "none found; 'navbook datasets fetch' downloads the data, "
+                             "'navbook datasets fetch --from DIR' copies them from a folder "
+                             "(offline)"))
     print("looked in: " + "; ".join(f"{why}: {p}" + ("" if p.is_dir() else " (absent)")
                                     for p, why in tried))
     table = []
@@ -209,15 +239,25 @@ def _print_table(head: tuple[str, ...], table: list[tuple[str, ...]]) -> None:
 def _cmd_datasets_fetch(args: argparse.Namespace) -> int:
     from navbook import fetch
 
-    rels = fetch.files_for(args.names)  # an unknown name fails here, before any output
+    names = [*args.names, *(fetch.book_files() if args.book else ())]
+    rels = fetch.files_for(names)  # an unknown name fails here, before any output
     dest, why = (Path(args.dest), "--to") if args.dest else fetch.default_destination()
     source = args.source or fetch.default_source()
-    print(f"fetching {len(rels)} files from {source}\ninto {dest} ({why})", flush=True)
-    report = fetch.fetch(args.names, source=source, dest=dest, retries=args.retries,
-                         progressbar=not args.no_progress and sys.stderr.isatty(),
-                         log=lambda line: print(line, flush=True))
-    print(f"{len(report.fetched)} fetched, {len(report.present)} already present; all "
-          f"{len(report.fetched) + len(report.present)} verified in {dest}")
+    n = len(rels)
+    if not args.quiet and rels:
+        print(f"fetching {n} file{'s' if n != 1 else ''} from {source}\ninto {dest} ({why})",
+              flush=True)
+    try:
+        report = fetch.fetch(names, source=source, dest=dest, retries=args.retries,
+                             progressbar=not args.no_progress and sys.stderr.isatty(),
+                             log=None if args.quiet else lambda line: print(line, flush=True))
+    except fetch.DatasetFetchIncomplete as e:
+        print(f"navbook: partial: {' '.join(str(e).split())}", file=sys.stderr)
+        return fetch.EXIT_PARTIAL
+    got, had = len(report.fetched), len(report.present)
+    print(f"{got} fetched, {had} already present: "
+          + (f"the file is verified in {dest}" if n == 1 else
+             f"all {n} files are verified in {dest}"))
     return 0
 
 
@@ -389,6 +429,14 @@ class _Outputs:
     def add(self, option: str, path: Path, write: Callable[[Path], object]) -> None:
         self._items.append((option, path, write))
 
+    #: What each option writes, for :meth:`say_where`.
+    WHAT = {"--save-map": "map", "--history": "history", "--plot": "figure"}
+
+    def say_where(self) -> None:
+        """One line on stdout per file written: ``figure written to map.png``."""
+        for option, path, _ in self._items:
+            print(f"{self.WHAT.get(option, option)} written to {path}")
+
     def commit(self) -> None:
         done: list[tuple[Path, Path]] = []
         placed: list[Path] = []
@@ -425,8 +473,9 @@ def _add_slam(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "slam", help="build a stochastic map (EKF-SLAM with NNSF)",
         description="Run EKF-SLAM with nearest-neighbour matching on an experiment (the "
-        "toolbox's slam): prints a progress bar on stderr and a summary; optionally saves "
-        "the map, the per-step history and a figure of the map.",
+        "toolbox's slam): prints a progress bar on stderr (on a terminal) and a summary; "
+        "optionally saves the map, the per-step history and a figure of the map, and says "
+        "where. Experiments: " + _experiment_names() + ".",
     )
     _add_experiment_args(p)
     p.add_argument("--compat", action="store_true",
@@ -487,7 +536,9 @@ def _cmd_slam(args: argparse.Namespace) -> int:
             f"{excerpt(f.name)} is missing: SLAM needs it; put it at {excerpt(f, 200)} (it is "
             "not in every copy of the CAS toolbox data, see the README); "
             f"'navbook rawdata {excerpt(args.experiment, 200)}' replays the odometry from the "
-            "encoder file alone")
+            "encoder file alone"
+            + (f"; 'navbook datasets fetch {unchecked.name}' gets the file"
+               if unchecked.name in _datasets().DATASETS else ""))
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         exp = load_experiment(args.experiment, root=args.root)
@@ -503,11 +554,8 @@ def _cmd_slam(args: argparse.Namespace) -> int:
     bar = None
     poses: list = []                     # the estimated path, for --plot
 
-    if not args.quiet:
-        from tqdm import tqdm
-
-        bar = tqdm(total=args.steps, unit="step", file=sys.stderr, desc="slam",
-                   dynamic_ncols=True, leave=False)
+    if not args.quiet and sys.stderr.isatty():  # a bar only where someone watches it
+        bar = _progress_bar(exp, args.start, args.steps)
 
     def on_step(res, m):
         if args.plot:
@@ -534,6 +582,7 @@ def _cmd_slam(args: argparse.Namespace) -> int:
     out.commit()
     if not args.quiet:
         print(res.summary())
+    out.say_where()
     return 0
 
 
@@ -587,6 +636,23 @@ def _slam_options(args: argparse.Namespace) -> dict:
     if getattr(args, "fej", False):
         out["jacobians"] = "first-estimates"
     return out
+
+
+def _progress_bar(exp, start: int, steps: int | None):
+    """The slam progress bar on stderr: its total is the number of steps the run will take
+    (counted from the data files), and it stays as a one-line summary when done."""
+    from tqdm import tqdm
+
+    from navbook.io import count_steps
+
+    try:
+        total: int | None = max(0, count_steps(exp) - (start - 1))
+    except NavbookInputError:  # the run itself reports what is wrong with the data
+        total = None
+    if steps is not None:
+        total = steps if total is None else min(total, steps)
+    return tqdm(total=total, unit="step", file=sys.stderr, desc="slam", dynamic_ncols=True,
+                leave=True)
 
 
 def _floor_plan_figure(m, poses, experiment, n_steps: int, infinite: bool = False):
@@ -712,6 +778,39 @@ def _cmd_project(args: argparse.Namespace) -> int:
                                            encoding="utf-8"))
         out.commit()
         print(f"wrote {args.output}")
+    return 0
+
+
+@subcommand
+def _add_exercises(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "exercises", help="get the exercises (stubs and statements) to work on",
+        description="Copy the exercise stubs (exNN_*.py, the files you edit) and their "
+        "statement notebooks (exNN_*.ipynb) into a folder of your own; then "
+        "'navbook grade DIR' grades them. Works from an installed navbook too.",
+        usage="navbook exercises get [DIR] [--force]",
+    )
+    sub = p.add_subparsers(title="actions", metavar="get", required=True)
+    g = sub.add_parser("get", prog="navbook exercises get",
+                       help="copy the stubs and statement notebooks into DIR",
+                       description="Copy the exercise stubs and statement notebooks into "
+                       "DIR (default: exercises). Refuses when any of them is there already, "
+                       "unless --force.")
+    g.add_argument("dir", nargs="?", default="exercises", type=Path, metavar="DIR",
+                   help="folder to copy them into (default: exercises, what 'navbook grade' "
+                   "grades by default)")
+    g.add_argument("--force", action="store_true",
+                   help="overwrite exercise files already in DIR (your answers are lost)")
+    g.set_defaults(handler=_cmd_exercises_get)
+
+
+def _cmd_exercises_get(args: argparse.Namespace) -> int:
+    from navbook.exercises import get
+
+    files = get(args.dir, force=args.force)
+    stubs = sum(f.suffix == ".py" for f in files)
+    print(f"{stubs} exercise stubs and {len(files) - stubs} statement notebooks written to "
+          f"{args.dir}; edit the stubs, then run 'navbook grade {args.dir}'")
     return 0
 
 
@@ -888,6 +987,7 @@ def _cmd_localize(args: argparse.Namespace) -> int:
     out.commit()
     if not args.quiet:
         print(res.summary())
+    out.say_where()
     return 0
 
 
@@ -896,7 +996,7 @@ def _add_consistency(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "consistency", help="NEES of a history against ground truth (navbook.consistency)",
         description="Compare a history CSV (navbook slam/localize --history) with a "
-        "truth.csv (navbook simulate): mean NEES, the fraction of steps inside the 95 %% "
+        "truth.csv (navbook simulate): mean NEES, the fraction of steps inside the 95 % "
         "chi-square bounds, and a verdict.",
     )
     p.add_argument("history", type=Path, metavar="HISTORY.csv")
@@ -931,6 +1031,7 @@ def _cmd_consistency(args: argparse.Namespace) -> int:
         out = _Outputs()
         out.add("--plot", args.plot, _figure_writer(fig))
         out.commit()
+        out.say_where()
     return 0
 
 
@@ -945,6 +1046,18 @@ class _Parser(argparse.ArgumentParser):
                   f"'{_one_line(self.prog)} --help')\n")
 
 
+_EXAMPLES = """examples:
+  navbook slam sim-corridor --plot runs/map.png      SLAM on simulated data, no download
+  navbook datasets                                   which CAS data navbook found, and where
+  navbook datasets fetch                             download and verify the CAS data
+  navbook datasets fetch --from DIR                  copy them from a folder (offline)
+  navbook slam bakery1 --plot runs/bakery1.png       SLAM on a CAS experiment
+  navbook exercises get my-exercises                 the exercise stubs and statements
+  navbook grade my-exercises                         grade them
+
+'navbook COMMAND --help' describes each command."""
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every registered subcommand."""
     from navbook import __version__
@@ -952,6 +1065,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="navbook",
         description="navbook: the CAS Robot Navigation Toolbox re-created in Python.",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog=_EXAMPLES,
     )
     parser.add_argument("--version", action="version", version=f"navbook {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")

@@ -31,7 +31,7 @@ FLOORS: list[tuple[str, ...]] = [
     ("map", "extraction", "conformance"),
     ("slam", "association", "management", "fej", "localization", "ukf", "mcl", "sim",
      "graphslam", "fastslam", "consistency"),
-    ("plotting", "widgets", "gallery", "cli", "grading", "__main__", ""),
+    ("plotting", "widgets", "gallery", "cli", "grading", "exercises", "__main__", ""),
 ]
 TOP = len(FLOORS) - 1
 #: Third-party packages only the top floor may import.
