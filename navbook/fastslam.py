@@ -39,7 +39,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from navbook.features import ArLineFeature, Feature
-from navbook.geometry import setangletorange
+from navbook.geometry import circular_mean, setangletorange
 from navbook.graphslam import predict_batch, relative_motion
 from navbook.map import StochasticMap
 from navbook.robots import Compat, odometry_readings, odometry_sensor
@@ -55,7 +55,7 @@ from navbook.slam import (
     observe,
     resolve_experiment,
 )
-from navbook.stats import chi2inv
+from navbook.stats import chi2inv, effective_sample_size, systematic_resample
 
 if TYPE_CHECKING:
     from navbook.io import Experiment
@@ -66,41 +66,23 @@ __all__ = ["ParticleSet", "FastSlamResult", "low_variance_resample", "effective_
 
 # ---------------------------------------------------------------------------- helpers
 def effective_size(w: NDArray[np.float64]) -> float:
-    """Effective sample size ``1 / Σ w_i²`` of normalised weights ``(N,)``."""
-    return float(1.0 / np.sum(np.square(w)))
+    """Effective sample size ``1 / Σ w_i²`` of normalised weights ``(N,)``
+    (:func:`navbook.stats.effective_sample_size`)."""
+    return effective_sample_size(w)
 
 
 def low_variance_resample(w: NDArray[np.float64], rng: np.random.Generator
                           ) -> NDArray[np.intp]:
-    """Low-variance (systematic) resampling: indexes ``(N,)`` drawn by weight.
-
-    One uniform ``u ~ U[0, 1/N)`` and the ``N`` points ``u + i/N`` against the cumulative
-    weights (Thrun, Burgard & Fox 2005, table 4.4).
-
-    Parameters
-    ----------
-    w : ndarray, shape (N,)
-        Normalised weights.
-    rng : numpy.random.Generator
-
-    Returns
-    -------
-    ndarray of int, shape (N,)
-        Sorted particle indexes.
-    """
-    n = w.shape[0]
-    u = (rng.random() + np.arange(n)) / n
-    c = np.cumsum(w)
-    c[-1] = 1.0
-    return np.searchsorted(c, u, side="right").astype(np.intp)
+    """Low-variance (systematic) resampling: indexes ``(N,)`` drawn by weight
+    (:func:`navbook.stats.systematic_resample`, Thrun, Burgard & Fox 2005, table 4.4)."""
+    return systematic_resample(w, rng)
 
 
 def weighted_pose(X: NDArray[np.float64], w: NDArray[np.float64]
                   ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Weighted mean ``(3,)`` (circular for θ, in ``[0, 2π)``) and covariance ``(3, 3)``
     of poses ``X (N, 3)`` with normalised weights ``w (N,)``."""
-    th = math.atan2(float(w @ np.sin(X[:, 2])), float(w @ np.cos(X[:, 2])))
-    mean = np.array([float(w @ X[:, 0]), float(w @ X[:, 1]), float(setangletorange(th))])
+    mean = np.array([float(w @ X[:, 0]), float(w @ X[:, 1]), circular_mean(X[:, 2], w)])
     D = X - mean
     D[:, 2] = (D[:, 2] + math.pi) % (2 * math.pi) - math.pi
     C = (D * w[:, None]).T @ D
