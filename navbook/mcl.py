@@ -698,8 +698,8 @@ def mcl_step(ps: ParticleSet, lmap: StochasticMap, experiment: Experiment, step:
     x_u, C_u = particle_mean(X_post, w) if local else (x_p, C_p)
     lmap.set_robot(lmap.robot.copy(x=x_u, C=C_u))
     return ParticleStep(step.k, t, len(readings), (x_p, C_p), (x_u.copy(), C_u.copy()),
-                        local, matching, innov, X_post.copy(), w.copy(), stages, ess,
-                        resampled, injected)
+                        local, matching, innov, particles=X_post.copy(), weights=w.copy(),
+                        stages=stages, ess=ess, resampled=resampled, injected=injected)
 
 
 def _factory(experiment: Experiment, lmap: StochasticMap, *, compat: Compat,
