@@ -21,6 +21,7 @@ parts:
       - file: chapters/05b_known_correspondences
       - file: chapters/06_ekf_slam
       - file: chapters/06b_consistency
+      - file: chapters/06c_feature_management
       - file: chapters/07_five_datasets
       - file: chapters/08_own_data
       - file: chapters/09_extending
