@@ -30,7 +30,7 @@ __all__ = ["find_forbidden_uses", "module_uses", "module_references", "fingerpri
            "navbook_fingerprints", "DYNAMIC_CODE"]
 
 # what unpacks code carried as data: never needed to write an exercise
-DYNAMIC_CODE = {"exec": "exec()", "eval": "eval()", "compile": "compile()",
+DYNAMIC_CODE = {"exec": "the builtin exec", "eval": "the builtin eval", "compile": "compile()",
                 "marshal": "marshal (compiled code)", "zipimport": "zipimport"}
 MIN_FINGERPRINT_NODES = 25  # smaller functions are too plain to call a copy
 
