@@ -53,7 +53,7 @@ def excerpt(text: object, limit: int = EXCERPT_LIMIT) -> str:
 
 #: A run of non-blank characters longer than this in a message is taken for echoed input
 #: and shortened to an :func:`excerpt` of :data:`EXCERPT_LIMIT` characters.
-RUN_LIMIT = 80
+RUN_LIMIT = 120
 #: Longest message (characters); the rest becomes `` ...``.
 MESSAGE_LIMIT = 1000
 
