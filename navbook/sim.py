@@ -664,13 +664,13 @@ def _laser(pose: NDArray[np.float64], world: World, cfg: SimConfig,
     return np.column_stack([rho * np.cos(a), rho * np.sin(a)]), lab[keep]
 
 
-def _beacons(pose: NDArray[np.float64], world: World, cfg: SimConfig,
-             rng: np.random.Generator, sp: NDArray[np.float64] | None = None
-             ) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
-    nb = len(world.beacons)
-    if nb == 0:
-        return np.zeros((0, 2)), np.zeros(0, np.int64)
-    sp = _sensor_pose(pose, cfg.xs) if sp is None else sp
+def _beacons_seen(sp: NDArray[np.float64], world: World, cfg: SimConfig
+                  ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
+                             NDArray[np.bool_]]:
+    """The world's beacons seen from the sensor pose ``sp`` ``(3,)``: their positions in
+    the sensor frame ``(B, 2)`` [m], distances and bearings ``(B,)`` [m, rad], and which
+    are visible ``(B,)``: within range ``rs`` and the field of view ``fov``, not behind a
+    wall. Shared by the beacon sensor and the range-bearing sensor."""
     c, s = math.cos(sp[2]), math.sin(sp[2])
     rel = world.beacons - sp[:2]
     local = np.column_stack([c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1]])
@@ -682,6 +682,16 @@ def _beacons(pose: NDArray[np.float64], world: World, cfg: SimConfig,
     if len(world.walls):
         wd, _ = _ray_cast(sp[:2], sp[2] + bearing, world.walls)
         seen &= ~(wd < dist - 1e-6)            # a wall in front of the beacon hides it
+    return local, dist, bearing, seen
+
+
+def _beacons(pose: NDArray[np.float64], world: World, cfg: SimConfig,
+             rng: np.random.Generator, sp: NDArray[np.float64] | None = None
+             ) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    if len(world.beacons) == 0:
+        return np.zeros((0, 2)), np.zeros(0, np.int64)
+    sp = _sensor_pose(pose, cfg.xs) if sp is None else sp
+    local, dist, bearing, seen = _beacons_seen(sp, world, cfg)
     order = np.argsort(bearing, kind="stable")
     order = order[seen[order]]
     if not len(order):
@@ -743,20 +753,9 @@ def _range_bearing(pose: NDArray[np.float64], world: World, cfg: SimConfig,
     beacon with noise ``N(0, diag(rbstdrho², rbstdphi²))``, in bearing order, ``(k, 2)``,
     and the beacons' world feature ids ``(k,)``. Visible as for the beacon sensor
     (range ``rs``, field of view ``fov``, not behind a wall)."""
-    nb = len(world.beacons)
-    if nb == 0:
+    if len(world.beacons) == 0:
         return np.zeros((0, 2)), np.zeros(0, np.int64)
-    c, s = math.cos(pose[2]), math.sin(pose[2])
-    rel = world.beacons - pose[:2]
-    local = np.column_stack([c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1]])
-    dist = np.hypot(local[:, 0], local[:, 1])
-    bearing = np.arctan2(local[:, 1], local[:, 0])
-    seen = (dist <= cfg.rs) & (dist > 1e-6)
-    if not cfg.cyclic:
-        seen &= np.abs(bearing) <= 0.5 * cfg.fov
-    if len(world.walls):
-        wd, _ = _ray_cast(pose[:2], pose[2] + bearing, world.walls)
-        seen &= ~(wd < dist - 1e-6)
+    _, dist, bearing, seen = _beacons_seen(pose, world, cfg)
     order = [int(i) for i in np.argsort(bearing, kind="stable") if seen[i]]
     if not order:
         return np.zeros((0, 2)), np.zeros(0, np.int64)
